@@ -1,0 +1,11 @@
+//! Numerical core: the Euler–Lagrange plant (Eq. 6), Riemann–Liouville operators, the FoFtNTSM (Eqs. 10, 13) and
+//! FTSMC controllers, signals, fixed-step time stepping and metrics. No I/O, no async, no JSON in here.
+
+pub mod control;
+pub mod fractional;
+pub mod metrics;
+pub mod plant;
+pub mod run;
+pub mod signals;
+
+pub use run::{Flow, Observer, RunOutput, Scenario, SimError, Trajectory, run};
