@@ -114,7 +114,11 @@ impl Trajectory {
             joints.sort_by_key(|(i, _)| *i);
             joints.into_iter().map(|(_, c)| c).collect()
         };
-        let t = columns.iter().find(|(n, _)| n == "t").map(|(_, c)| c.clone()).unwrap_or_default();
+        let t = columns
+            .iter()
+            .find(|(n, _)| n == "t")
+            .map(|(_, c)| c.clone())
+            .unwrap_or_default();
         Self {
             t,
             q: get("q"),
@@ -129,7 +133,10 @@ impl Trajectory {
 }
 
 /// Writes named columns as CSV with a header row (full f64 precision, shortest round-trip form).
-pub fn write_csv<W: std::io::Write>(columns: &[(String, Vec<f64>)], mut out: W) -> std::io::Result<()> {
+pub fn write_csv<W: std::io::Write>(
+    columns: &[(String, Vec<f64>)],
+    mut out: W,
+) -> std::io::Result<()> {
     let header: Vec<&str> = columns.iter().map(|(n, _)| n.as_str()).collect();
     writeln!(out, "{}", header.join(","))?;
     let rows = columns.first().map_or(0, |(_, c)| c.len());

@@ -189,7 +189,14 @@ pub struct FtsmcSpec {
 
 impl Default for FtsmcSpec {
     fn default() -> Self {
-        Self { a: 1.0, b: 0.3, gamma1: 2.0, gamma2: 1.5, eta: 0.5, zeta: 1.3 }
+        Self {
+            a: 1.0,
+            b: 0.3,
+            gamma1: 2.0,
+            gamma2: 1.5,
+            eta: 0.5,
+            zeta: 1.3,
+        }
     }
 }
 
@@ -230,7 +237,17 @@ pub struct PlantParams {
 
 impl Default for PlantParams {
     fn default() -> Self {
-        Self { m1: 0.4, m2: 1.2, r1: 0.5, r2: 0.85, l1: 1.0, l2: 1.0, j1: 5.0, j2: 5.0, g: 9.8 }
+        Self {
+            m1: 0.4,
+            m2: 1.2,
+            r1: 0.5,
+            r2: 0.85,
+            l1: 1.0,
+            l2: 1.0,
+            j1: 5.0,
+            j2: 5.0,
+            g: 9.8,
+        }
     }
 }
 
@@ -279,7 +296,10 @@ pub struct InitialState {
 
 impl Default for InitialState {
     fn default() -> Self {
-        Self { q: vec![0.3, 0.1], dq: vec![0.0, 0.0] }
+        Self {
+            q: vec![0.3, 0.1],
+            dq: vec![0.0, 0.0],
+        }
     }
 }
 
@@ -334,7 +354,11 @@ pub struct NoiseSpec {
 
 impl Default for NoiseSpec {
     fn default() -> Self {
-        Self { position_std: vec![1e-3, 1e-3], velocity_std: vec![1e-2, 1e-2], seed: 1 }
+        Self {
+            position_std: vec![1e-3, 1e-3],
+            velocity_std: vec![1e-2, 1e-2],
+            seed: 1,
+        }
     }
 }
 
@@ -363,7 +387,11 @@ pub struct SolverSpec {
 
 impl Default for SolverSpec {
     fn default() -> Self {
-        Self { dt: 1e-3, duration: 20.0, fractional_method: FractionalMethod::Fast }
+        Self {
+            dt: 1e-3,
+            duration: 20.0,
+            fractional_method: FractionalMethod::Fast,
+        }
     }
 }
 
@@ -395,7 +423,11 @@ pub struct MetricsSpec {
 
 impl Default for MetricsSpec {
     fn default() -> Self {
-        Self { transient_time: 5.0, settling_tolerance: 1e-3, hf_window: 0.02 }
+        Self {
+            transient_time: 5.0,
+            settling_tolerance: 1e-3,
+            hf_window: 0.02,
+        }
     }
 }
 
@@ -412,7 +444,11 @@ pub struct Limits {
 
 impl Default for Limits {
     fn default() -> Self {
-        Self { max_steps: 2_000_000, max_exact_steps: 200_000, max_output_points: 1_000_000 }
+        Self {
+            max_steps: 2_000_000,
+            max_exact_steps: 200_000,
+            max_output_points: 1_000_000,
+        }
     }
 }
 
@@ -427,7 +463,16 @@ pub struct FieldError {
 
 impl std::fmt::Display for FieldError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}: {}", if self.pointer.is_empty() { "/" } else { &self.pointer }, self.message)
+        write!(
+            f,
+            "{}: {}",
+            if self.pointer.is_empty() {
+                "/"
+            } else {
+                &self.pointer
+            },
+            self.message
+        )
     }
 }
 
@@ -436,7 +481,10 @@ pub fn parse_json(text: &str) -> Result<ExperimentSpec, FieldError> {
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|err| {
         let pointer = path_to_pointer(err.path());
-        FieldError { pointer, message: err.into_inner().to_string() }
+        FieldError {
+            pointer,
+            message: err.into_inner().to_string(),
+        }
     })
 }
 
@@ -446,12 +494,210 @@ fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
     for seg in path.iter() {
         match seg {
             Segment::Seq { index } => out.push_str(&format!("/{index}")),
-            Segment::Map { key } => out.push_str(&format!("/{}", key.replace('~', "~0").replace('/', "~1"))),
+            Segment::Map { key } => {
+                out.push_str(&format!("/{}", key.replace('~', "~0").replace('/', "~1")))
+            }
             Segment::Enum { variant } => out.push_str(&format!("/{variant}")),
             Segment::Unknown => {}
         }
     }
     out
+}
+
+/// Collects validation problems with their JSON pointers.
+struct Checker {
+    errors: Vec<FieldError>,
+}
+
+impl Checker {
+    fn fail(&mut self, pointer: impl Into<String>, message: impl Into<String>) {
+        self.errors.push(FieldError {
+            pointer: pointer.into(),
+            message: message.into(),
+        });
+    }
+
+    fn finite(&mut self, ptr: &str, v: f64) -> bool {
+        if v.is_finite() {
+            true
+        } else {
+            self.fail(ptr, format!("must be a finite number, got {v}"));
+            false
+        }
+    }
+
+    /// v in the interval; `lo_open`/`hi_open` say whether the ends are excluded.
+    fn range(&mut self, ptr: &str, v: f64, lo: f64, lo_open: bool, hi: f64, hi_open: bool) {
+        if !self.finite(ptr, v) {
+            return;
+        }
+        let ok_lo = if lo_open { v > lo } else { v >= lo };
+        let ok_hi = if hi_open { v < hi } else { v <= hi };
+        if !(ok_lo && ok_hi) {
+            let l = if lo == f64::NEG_INFINITY {
+                "(-inf".to_string()
+            } else {
+                format!("{}{lo}", if lo_open { "(" } else { "[" })
+            };
+            let h = if hi == f64::INFINITY {
+                "inf)".to_string()
+            } else {
+                format!("{hi}{}", if hi_open { ")" } else { "]" })
+            };
+            self.fail(ptr, format!("must be in {l}, {h}, got {v}"));
+        }
+    }
+
+    fn positive(&mut self, ptr: &str, v: f64) {
+        self.range(ptr, v, 0.0, true, f64::INFINITY, true);
+    }
+
+    /// A per-joint array of length DOF; returns it as an array if its length is right.
+    fn joints(
+        &mut self,
+        ptr: &str,
+        v: &[f64],
+        each: impl Fn(&mut Self, &str, f64),
+    ) -> Option<[f64; DOF]> {
+        if v.len() != DOF {
+            self.fail(
+                ptr,
+                format!(
+                    "must have exactly {DOF} entries (one per joint), got {}",
+                    v.len()
+                ),
+            );
+            return None;
+        }
+        for (i, x) in v.iter().enumerate() {
+            each(self, &format!("{ptr}/{i}"), *x);
+        }
+        Some([v[0], v[1]])
+    }
+
+    fn sinusoids(
+        &mut self,
+        ptr: &str,
+        joints: &[Vec<Sinusoid>],
+    ) -> Option<sim::signals::SumOfSinusoids<DOF>> {
+        if joints.len() != DOF {
+            self.fail(
+                format!("{ptr}/joints"),
+                format!(
+                    "must have exactly {DOF} entries (one list of terms per joint), got {}",
+                    joints.len()
+                ),
+            );
+            return None;
+        }
+        for (i, terms) in joints.iter().enumerate() {
+            if terms.len() > 64 {
+                self.fail(
+                    format!("{ptr}/joints/{i}"),
+                    format!("at most 64 terms per joint, got {}", terms.len()),
+                );
+            }
+            for (k, s) in terms.iter().enumerate() {
+                let base = format!("{ptr}/joints/{i}/{k}");
+                self.range(
+                    &format!("{base}/amplitude"),
+                    s.amplitude,
+                    -1e6,
+                    false,
+                    1e6,
+                    false,
+                );
+                self.range(&format!("{base}/omega"), s.omega, 0.0, false, 1000.0, false);
+                self.range(&format!("{base}/phase"), s.phase, -1e3, false, 1e3, false);
+                self.range(&format!("{base}/offset"), s.offset, -1e6, false, 1e6, false);
+            }
+        }
+        let conv = |terms: &Vec<Sinusoid>| -> Vec<sim::signals::Sinusoid> {
+            terms
+                .iter()
+                .map(|s| sim::signals::Sinusoid {
+                    amplitude: s.amplitude,
+                    omega: s.omega,
+                    phase: s.phase,
+                    offset: s.offset,
+                })
+                .collect()
+        };
+        Some(sim::signals::SumOfSinusoids::new([
+            conv(&joints[0]),
+            conv(&joints[1]),
+        ]))
+    }
+
+    fn plant_params(&mut self, ptr: &str, p: &PlantParams) {
+        for (name, v) in [
+            ("m1", p.m1),
+            ("m2", p.m2),
+            ("r1", p.r1),
+            ("r2", p.r2),
+            ("l1", p.l1),
+            ("l2", p.l2),
+            ("j1", p.j1),
+            ("j2", p.j2),
+        ] {
+            self.range(&format!("{ptr}/{name}"), v, 0.0, true, 1e6, false);
+        }
+        self.range(&format!("{ptr}/g"), p.g, 0.0, false, 1e3, false);
+    }
+}
+
+fn overrides_list(o: &PlantOverrides) -> [(&'static str, Option<f64>); 9] {
+    [
+        ("m1", o.m1),
+        ("m2", o.m2),
+        ("r1", o.r1),
+        ("r2", o.r2),
+        ("l1", o.l1),
+        ("l2", o.l2),
+        ("j1", o.j1),
+        ("j2", o.j2),
+        ("g", o.g),
+    ]
+}
+
+fn params_from(p: &PlantParams) -> sim::plant::TwoLinkParams {
+    sim::plant::TwoLinkParams {
+        m1: p.m1,
+        m2: p.m2,
+        r1: p.r1,
+        r2: p.r2,
+        l1: p.l1,
+        l2: p.l2,
+        j1: p.j1,
+        j2: p.j2,
+        g: p.g,
+    }
+}
+
+impl PlantSpec {
+    /// The simulated plant's parameters: nominal, then `actual_scale` factors, then `actual` values.
+    fn actual_params(&self) -> PlantParams {
+        let mut p = self.params.clone();
+        let fields: [&mut f64; 9] = [
+            &mut p.m1, &mut p.m2, &mut p.r1, &mut p.r2, &mut p.l1, &mut p.l2, &mut p.j1, &mut p.j2,
+            &mut p.g,
+        ];
+        let scale = self.actual_scale.clone().unwrap_or_default();
+        let actual = self.actual.clone().unwrap_or_default();
+        for ((field, (_, f)), (_, v)) in fields
+            .into_iter()
+            .zip(overrides_list(&scale))
+            .zip(overrides_list(&actual))
+        {
+            if let Some(f) = f {
+                *field *= f;
+            }
+            if let Some(v) = v {
+                *field = v;
+            }
+        }
+        p
+    }
 }
 
 impl ExperimentSpec {
@@ -460,8 +706,320 @@ impl ExperimentSpec {
         self.to_scenario(limits).map(|_| ())
     }
 
-    /// Validates and converts into the core's scenario.
-    pub fn to_scenario(&self, _limits: &Limits) -> Result<sim::Scenario, Vec<FieldError>> {
-        todo!()
+    /// Validates every field (all problems at once, each with its JSON pointer and allowed range) and converts the
+    /// spec into the core's scenario.
+    pub fn to_scenario(&self, limits: &Limits) -> Result<sim::Scenario, Vec<FieldError>> {
+        let mut c = Checker { errors: Vec::new() };
+        if let Some(name) = self.name.as_ref().filter(|n| n.chars().count() > 200) {
+            c.fail(
+                "/name",
+                format!(
+                    "must be at most 200 characters, got {}",
+                    name.chars().count()
+                ),
+            );
+        }
+
+        // Solver and limits.
+        let s = &self.solver;
+        c.range("/solver/dt", s.dt, 1e-5, false, 1e-2, false);
+        c.range("/solver/duration", s.duration, 0.0, true, 600.0, false);
+        let mut steps = 0usize;
+        if s.dt.is_finite() && s.duration.is_finite() && s.dt > 0.0 && s.duration > 0.0 {
+            let raw = s.duration / s.dt;
+            steps = raw.round().max(1.0) as usize;
+            if (raw - raw.round()).abs() > 1e-6 * raw.max(1.0) {
+                c.fail(
+                    "/solver/duration",
+                    format!(
+                        "must be a whole number of steps of dt = {} s (duration/dt = {raw})",
+                        s.dt
+                    ),
+                );
+            }
+            if steps as u64 > limits.max_steps {
+                c.fail(
+                    "/solver/duration",
+                    format!(
+                        "duration/dt = {steps} steps exceeds the limit of {} steps",
+                        limits.max_steps
+                    ),
+                );
+            }
+            if s.fractional_method == FractionalMethod::Exact
+                && steps as u64 > limits.max_exact_steps
+            {
+                c.fail(
+                    "/solver/fractional_method",
+                    format!("`exact` allows at most {} steps (its cost grows as steps²), got {steps}; use `fast`", limits.max_exact_steps),
+                );
+            }
+        }
+        if self.output.every == 0 {
+            c.fail("/output/every", "must be an integer ≥ 1, got 0");
+        } else if steps > 0 && (steps as u64 / self.output.every + 1) > limits.max_output_points {
+            c.fail(
+                "/output/every",
+                format!(
+                    "keeps {} trajectory points, more than the limit of {}; use every ≥ {}",
+                    steps as u64 / self.output.every + 1,
+                    limits.max_output_points,
+                    (steps as u64).div_ceil(limits.max_output_points.saturating_sub(1).max(1))
+                ),
+            );
+        }
+
+        // Metrics.
+        let m = &self.metrics;
+        c.range(
+            "/metrics/transient_time",
+            m.transient_time,
+            0.0,
+            false,
+            s.duration.max(0.0),
+            true,
+        );
+        c.range(
+            "/metrics/settling_tolerance",
+            m.settling_tolerance,
+            0.0,
+            true,
+            f64::INFINITY,
+            true,
+        );
+        c.range("/metrics/hf_window", m.hf_window, 0.0, true, 10.0, false);
+
+        // Controller.
+        let controller = match &self.controller {
+            ControllerSpec::Foftntsm(g) => {
+                let p = "/controller";
+                for (name, v) in [
+                    ("k1", g.k1),
+                    ("k2", g.k2),
+                    ("kbar1", g.kbar1),
+                    ("kbar2", g.kbar2),
+                    ("big_k1", g.big_k1),
+                    ("big_k2", g.big_k2),
+                ] {
+                    c.range(&format!("{p}/{name}"), v, 0.0, true, 1e6, false);
+                }
+                for (name, v) in [
+                    ("psi1", g.psi1),
+                    ("psi11", g.psi11),
+                    ("omega1", g.omega1),
+                    ("beta", g.beta),
+                ] {
+                    c.range(&format!("{p}/{name}"), v, 0.0, true, 1.0, true);
+                }
+                for (name, v) in [("psi2", g.psi2), ("psi22", g.psi22), ("omega2", g.omega2)] {
+                    c.range(&format!("{p}/{name}"), v, 1.0, true, 10.0, false);
+                }
+                c.range(&format!("{p}/zeta"), g.zeta, 0.0, false, 1e6, false);
+                if g.omega2.is_finite()
+                    && g.beta.is_finite()
+                    && g.omega2 > 1.0
+                    && g.beta > 0.0
+                    && g.beta < 1.0
+                    && g.omega2 * g.beta >= 1.0
+                {
+                    c.fail(
+                        format!("{p}/omega2"),
+                        format!(
+                            "omega2·beta must be < 1 (s grows like t^(−beta) at t = 0, so the order-beta integral of ⌈s⌋^omega2 diverges otherwise): with beta = {} omega2 must be < {}",
+                            g.beta,
+                            1.0 / g.beta
+                        ),
+                    );
+                }
+                sim::control::ControllerConfig::Foftntsm(sim::control::FoftntsmParams {
+                    k1: g.k1,
+                    k2: g.k2,
+                    kbar1: g.kbar1,
+                    kbar2: g.kbar2,
+                    psi1: g.psi1,
+                    psi2: g.psi2,
+                    psi11: g.psi11,
+                    psi22: g.psi22,
+                    beta: g.beta,
+                    big_k1: g.big_k1,
+                    big_k2: g.big_k2,
+                    omega1: g.omega1,
+                    omega2: g.omega2,
+                    zeta: g.zeta,
+                    robust_term: match g.robust_term {
+                        RobustTerm::Constant => sim::control::RobustTerm::Constant,
+                        RobustTerm::Sign => sim::control::RobustTerm::Sign,
+                    },
+                    singular_term: match g.singular_term {
+                        SingularTerm::Paper => sim::control::SingularTerm::Paper,
+                        SingularTerm::StepAveraged => sim::control::SingularTerm::StepAveraged,
+                    },
+                })
+            }
+            ControllerSpec::Ftsmc(g) => {
+                let p = "/controller";
+                c.range(&format!("{p}/a"), g.a, 0.0, true, 1e6, false);
+                c.range(&format!("{p}/b"), g.b, 0.0, true, 1e6, false);
+                c.range(&format!("{p}/gamma2"), g.gamma2, 1.0, true, 2.0, true);
+                if g.gamma1.is_finite()
+                    && g.gamma2.is_finite()
+                    && !(g.gamma1 > g.gamma2 && g.gamma1 <= 10.0)
+                {
+                    c.fail(
+                        format!("{p}/gamma1"),
+                        format!(
+                            "must be in (gamma2, 10] = ({}, 10], got {}",
+                            g.gamma2, g.gamma1
+                        ),
+                    );
+                } else {
+                    c.finite(&format!("{p}/gamma1"), g.gamma1);
+                }
+                c.range(&format!("{p}/eta"), g.eta, 0.0, false, 1e6, false);
+                c.range(&format!("{p}/zeta"), g.zeta, 0.0, false, 1e6, false);
+                sim::control::ControllerConfig::Ftsmc(sim::control::FtsmcParams {
+                    a: g.a,
+                    b: g.b,
+                    gamma1: g.gamma1,
+                    gamma2: g.gamma2,
+                    eta: g.eta,
+                    zeta: g.zeta,
+                })
+            }
+        };
+
+        // Plant.
+        let pl = &self.plant;
+        c.plant_params("/plant/params", &pl.params);
+        if let Some(scale) = &pl.actual_scale {
+            for (name, v) in overrides_list(scale) {
+                if let Some(v) = v {
+                    c.range(
+                        &format!("/plant/actual_scale/{name}"),
+                        v,
+                        0.0,
+                        true,
+                        1e3,
+                        false,
+                    );
+                }
+            }
+        }
+        if let (Some(scale), Some(actual)) = (&pl.actual_scale, &pl.actual) {
+            for ((name, a), (_, b)) in overrides_list(scale)
+                .into_iter()
+                .zip(overrides_list(actual))
+            {
+                if a.is_some() && b.is_some() {
+                    c.fail(
+                        format!("/plant/actual/{name}"),
+                        format!("`{name}` may appear in `actual` or in `actual_scale`, not both"),
+                    );
+                }
+            }
+        }
+        let actual_params = pl.actual_params();
+        if pl.actual.is_some() || pl.actual_scale.is_some() {
+            // Report problems of the resulting values at the field that set them.
+            let before = c.errors.len();
+            c.plant_params("/plant/actual", &actual_params);
+            for e in &mut c.errors[before..] {
+                let name = e.pointer.rsplit('/').next().unwrap_or_default().to_string();
+                let in_actual = pl.actual.as_ref().is_some_and(|a| {
+                    overrides_list(a)
+                        .iter()
+                        .any(|(n, v)| *n == name && v.is_some())
+                });
+                e.pointer = format!(
+                    "/plant/{}/{name}",
+                    if in_actual { "actual" } else { "actual_scale" }
+                );
+            }
+        }
+        let torque_limit = pl
+            .torque_limit
+            .as_ref()
+            .and_then(|v| c.joints("/plant/torque_limit", v, |c, p, x| c.positive(p, x)));
+        let model = match pl.inertia_model {
+            InertiaModel::AsPrinted => sim::plant::InertiaModel::AsPrinted,
+            InertiaModel::Textbook => sim::plant::InertiaModel::Textbook,
+        };
+
+        // State and signals.
+        let q0 = c.joints("/initial_state/q", &self.initial_state.q, |c, p, x| {
+            c.range(p, x, -100.0, false, 100.0, false)
+        });
+        let dq0 = c.joints("/initial_state/dq", &self.initial_state.dq, |c, p, x| {
+            c.range(p, x, -1000.0, false, 1000.0, false)
+        });
+        let reference = match &self.reference {
+            ReferenceSpec::Paper => Some(sim::signals::paper_reference()),
+            ReferenceSpec::Sinusoids { joints } => c.sinusoids("/reference", joints),
+        };
+        let disturbance = match &self.disturbance {
+            DisturbanceSpec::Paper => Some(sim::signals::paper_disturbance()),
+            DisturbanceSpec::None => Some(sim::signals::SumOfSinusoids::zero()),
+            DisturbanceSpec::Sinusoids { joints } => c.sinusoids("/disturbance", joints),
+        };
+        let noise = match &self.noise {
+            None => None,
+            Some(n) => {
+                let ps = c.joints("/noise/position_std", &n.position_std, |c, p, x| {
+                    c.range(p, x, 0.0, false, 10.0, false)
+                });
+                let vs = c.joints("/noise/velocity_std", &n.velocity_std, |c, p, x| {
+                    c.range(p, x, 0.0, false, 100.0, false)
+                });
+                if n.seed >= (1u64 << 53) {
+                    c.fail(
+                        "/noise/seed",
+                        format!("must be an integer in [0, 2^53), got {}", n.seed),
+                    );
+                }
+                match (ps, vs) {
+                    (Some(position_std), Some(velocity_std)) => Some(sim::run::NoiseConfig {
+                        seed: n.seed,
+                        position_std,
+                        velocity_std,
+                    }),
+                    _ => None,
+                }
+            }
+        };
+
+        if !c.errors.is_empty() {
+            return Err(c.errors);
+        }
+        let (Some(q0), Some(dq0), Some(reference), Some(disturbance)) =
+            (q0, dq0, reference, disturbance)
+        else {
+            return Err(vec![FieldError {
+                pointer: String::new(),
+                message: "invalid spec".into(),
+            }]);
+        };
+        Ok(sim::Scenario {
+            nominal: sim::plant::TwoLink::new(params_from(&pl.params), model),
+            actual: sim::plant::TwoLink::new(params_from(&actual_params), model),
+            controller,
+            q0,
+            dq0,
+            reference,
+            disturbance,
+            noise,
+            torque_limit,
+            dt: s.dt,
+            steps,
+            method: match s.fractional_method {
+                FractionalMethod::Fast => sim::fractional::Method::Fast,
+                FractionalMethod::Exact => sim::fractional::Method::Exact,
+            },
+            output_every: self.output.every as usize,
+            metrics: sim::metrics::MetricsConfig {
+                transient_time: m.transient_time,
+                settling_tolerance: m.settling_tolerance,
+                hf_window: m.hf_window,
+            },
+        })
     }
 }

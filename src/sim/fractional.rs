@@ -1,1 +1,423 @@
-//! (being written)
+//! Riemann–Liouville fractional operators on a uniform grid tₙ = n·h, lower terminal 0, zero pre-history
+//! (paper Definition 1, Eq. 1), as streaming operators: push fₙ, read the value at tₙ.
+//!
+//! Order α ∈ (−1, 1]: α > 0 is the derivative D^α, α < 0 the integral I^(−α) = D^α, α = 0 the identity. Both methods
+//! use the Grünwald–Letnikov (GL) sum
+//!
+//! ```text
+//!   D^α f(tₙ) ≈ h^(−α) Σ_{j=0..n} w_j f(t_{n−j}),   w₀ = 1,  w_j = w_{j−1} (1 − (α + 1)/j),
+//! ```
+//!
+//! which is first-order accurate for smooth f (error O(h) at fixed t > 0).
+//!
+//! * [`Method::Exact`]: the full-memory sum, O(n) work at step n. The reference.
+//! * [`Method::Fast`]: the most recent `J` lags with exact weights, and the rest of the kernel by a sum of
+//!   exponentials, so work and memory per step are O(1). The weights have the exact integral representation
+//!   (Beta function, u = e^(−σ))
+//!
+//!   ```text
+//!     w_j = −(sin πα / π) ∫₀^∞ e^(−jσ) e^(ασ) (1 − e^(−σ))^α dσ,   j ≥ 1,
+//!   ```
+//!
+//!   and the trapezoidal rule in x = ln σ turns it into Σ_k c_k e^(−λ_k j), exponentially accurate in the node
+//!   spacing (Beylkin–Monzón; the same idea as Jiang et al. 2017 and Baffet–Hesthaven 2017). Nodes with λ_k j ≪ 1
+//!   for every j of the run are lumped into one λ = 0 mode (a running sum). Each mode updates recursively,
+//!   V_k ← e^(−λ_k) V_k + c_k e^(−λ_k J) f_{n−J}. With J = 64 and node spacing 0.25 the tail weights match the
+//!   exact ones to about 1e-12 relative, for runs up to the service's step limit.
+
+use std::sync::Arc;
+
+/// How a fractional operator is discretised.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Method {
+    /// O(1) per step: exact recent weights plus a sum of exponentials.
+    #[default]
+    Fast,
+    /// Full-memory Grünwald–Letnikov: O(n) at step n.
+    Exact,
+}
+
+/// GL weights w₀..w_{len−1} of order α.
+pub fn gl_weights(alpha: f64, len: usize) -> Vec<f64> {
+    let mut w = Vec::with_capacity(len);
+    let mut prev = 1.0;
+    for j in 0..len {
+        if j > 0 {
+            prev *= 1.0 - (alpha + 1.0) / j as f64;
+        }
+        w.push(prev);
+    }
+    w
+}
+
+/// Dot product with several independent accumulators so that the compiler can vectorise it.
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    debug_assert_eq!(a.len(), b.len());
+    let mut acc = [0.0f64; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// Full-memory GL: keeps every sample. Weights are stored reversed so the sum is one contiguous dot product.
+#[derive(Debug, Clone)]
+pub struct ExactGl {
+    alpha: f64,
+    scale: f64,
+    /// `rev[i] = w_{cap−1−i}`.
+    rev: Arc<Vec<f64>>,
+    hist: Vec<f64>,
+}
+
+impl ExactGl {
+    /// An operator of order α for at most `capacity` samples at step `h`.
+    pub fn new(alpha: f64, h: f64, capacity: usize) -> Self {
+        let mut w = gl_weights(alpha, capacity.max(1));
+        w.reverse();
+        Self {
+            alpha,
+            scale: h.powf(-alpha),
+            rev: Arc::new(w),
+            hist: Vec::with_capacity(capacity.max(1)),
+        }
+    }
+
+    /// Pushes fₙ and returns the GL approximation of D^α f(tₙ).
+    pub fn push(&mut self, x: f64) -> f64 {
+        if self.hist.len() == self.rev.len() {
+            // Past the planned capacity: extend the weights (rare; keeps the operator correct for any length).
+            let mut w = gl_weights(self.alpha, 2 * self.rev.len());
+            w.reverse();
+            self.rev = Arc::new(w);
+        }
+        self.hist.push(x);
+        let n = self.hist.len();
+        let cap = self.rev.len();
+        self.scale * dot(&self.rev[cap - n..], &self.hist)
+    }
+}
+
+/// A compressed GL kernel: exact recent weights and the exponential modes of the tail. Shared between joints.
+#[derive(Debug, Clone)]
+pub struct FastKernel {
+    /// The order α.
+    pub alpha: f64,
+    scale: f64,
+    /// w₀..w_{J−1}.
+    recent: Vec<f64>,
+    /// e^(−λ_k).
+    decay: Vec<f64>,
+    /// c_k e^(−λ_k J).
+    inflow: Vec<f64>,
+}
+
+/// Number of lags with exact weights in the fast method.
+pub const FAST_WINDOW: usize = 64;
+/// Node spacing of the trapezoidal rule in x = ln σ.
+const NODE_SPACING: f64 = 0.25;
+
+impl FastKernel {
+    /// Builds the kernel of order α at step h for runs of up to `max_len` samples.
+    pub fn new(alpha: f64, h: f64, max_len: usize) -> Self {
+        let window = FAST_WINDOW;
+        let recent = gl_weights(alpha, window);
+        let (mut decay, mut inflow) = (Vec::new(), Vec::new());
+        // C = −sin(πα)/π; zero for integer α (then the tail weights vanish: α = 1 has w_j = 0 for j ≥ 2).
+        let c = -(std::f64::consts::PI * alpha).sin() / std::f64::consts::PI;
+        if c.abs() > 1e-300 {
+            let g = |sigma: f64| c * (alpha * sigma).exp() * (-(-sigma).exp_m1()).powf(alpha);
+            // Upper end: e^(−Jσ) negligible. Lower end: σ·j ≤ 1e-12 for every j of the run, lumped into λ = 0.
+            let sigma_hi = 50.0 / window as f64;
+            let sigma_lo = 1e-12 / max_len.max(window) as f64;
+            let dx = NODE_SPACING;
+            let x_hi = sigma_hi.ln();
+            let n_nodes = ((x_hi - sigma_lo.ln()) / dx).ceil() as i64;
+            let x_lo = x_hi - n_nodes as f64 * dx;
+            let jf = window as f64;
+            for k in 0..=n_nodes {
+                let x = x_lo + k as f64 * dx;
+                let lambda = x.exp();
+                let weight = dx * lambda * g(lambda);
+                decay.push((-lambda).exp());
+                inflow.push(weight * (-lambda * jf).exp());
+            }
+            // The nodes below x_lo, continued to −∞ with e^(−λj) ≈ 1: the λ = 0 mode. The terms decay like
+            // e^((1+α)x), so sum until they no longer change the total.
+            let mut lump = 0.0;
+            let mut k = 1i64;
+            loop {
+                let lambda = (x_lo - k as f64 * dx).exp();
+                let term = dx * lambda * g(lambda);
+                lump += term;
+                if term.abs() <= 1e-17 * lump.abs() || k > 1_000_000 {
+                    break;
+                }
+                k += 1;
+            }
+            decay.push(1.0);
+            inflow.push(lump);
+        }
+        Self {
+            alpha,
+            scale: h.powf(-alpha),
+            recent,
+            decay,
+            inflow,
+        }
+    }
+
+    /// The tail weight w_j (j ≥ J) that the modes represent: for tests.
+    pub fn tail_weight(&self, j: usize) -> f64 {
+        let extra = (j - FAST_WINDOW) as i32;
+        self.decay
+            .iter()
+            .zip(&self.inflow)
+            .map(|(a, b)| b * a.powi(extra))
+            .sum()
+    }
+
+    /// Number of exponential modes.
+    pub fn modes(&self) -> usize {
+        self.decay.len()
+    }
+}
+
+/// The streaming fast operator for one signal.
+#[derive(Debug, Clone)]
+pub struct FastGl {
+    kernel: Arc<FastKernel>,
+    /// Ring buffer of the last J samples, stored twice so that newest-first is one contiguous slice.
+    buf: Vec<f64>,
+    head: usize,
+    count: usize,
+    modes: Vec<f64>,
+}
+
+impl FastGl {
+    pub fn new(kernel: Arc<FastKernel>) -> Self {
+        let m = kernel.modes();
+        Self {
+            kernel,
+            buf: vec![0.0; 2 * FAST_WINDOW],
+            head: 0,
+            count: 0,
+            modes: vec![0.0; m],
+        }
+    }
+
+    /// Pushes fₙ and returns the approximation of D^α f(tₙ).
+    #[inline]
+    pub fn push(&mut self, x: f64) -> f64 {
+        let j = FAST_WINDOW;
+        self.head = if self.head == 0 { j - 1 } else { self.head - 1 };
+        // The slot being reused holds f_{n−J}, the sample that leaves the exact window.
+        let leaving = self.buf[self.head];
+        self.buf[self.head] = x;
+        self.buf[self.head + j] = x;
+        self.count += 1;
+        let k = &*self.kernel;
+        let mut tail = 0.0;
+        if self.count > j {
+            let mut acc = [0.0f64; 4];
+            let chunks = self.modes.len() / 4 * 4;
+            for c in (0..chunks).step_by(4) {
+                for l in 0..4 {
+                    let v = k.decay[c + l] * self.modes[c + l] + k.inflow[c + l] * leaving;
+                    self.modes[c + l] = v;
+                    acc[l] += v;
+                }
+            }
+            for c in chunks..self.modes.len() {
+                let v = k.decay[c] * self.modes[c] + k.inflow[c] * leaving;
+                self.modes[c] = v;
+                acc[0] += v;
+            }
+            tail = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+        }
+        k.scale * (dot(&k.recent, &self.buf[self.head..self.head + j]) + tail)
+    }
+}
+
+/// A streaming RL operator, exact or fast.
+#[derive(Debug, Clone)]
+pub enum FracOp {
+    Exact(ExactGl),
+    Fast(FastGl),
+}
+
+impl FracOp {
+    /// An operator of order α (D^α for α > 0, I^(−α) for α < 0) at step h, for runs of up to `max_len` samples.
+    pub fn new(method: Method, alpha: f64, h: f64, max_len: usize) -> Self {
+        match method {
+            Method::Exact => Self::Exact(ExactGl::new(alpha, h, max_len)),
+            Method::Fast => Self::Fast(FastGl::new(Arc::new(FastKernel::new(alpha, h, max_len)))),
+        }
+    }
+
+    /// Pushes the newest sample and returns the operator's value at its time.
+    #[inline]
+    pub fn push(&mut self, x: f64) -> f64 {
+        match self {
+            Self::Exact(op) => op.push(x),
+            Self::Fast(op) => op.push(x),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gamma(x: f64) -> f64 {
+        libm::tgamma(x)
+    }
+
+    /// Applies the operator to f on the grid and returns the value at the last point t = n·h.
+    fn apply(method: Method, alpha: f64, h: f64, n: usize, f: impl Fn(f64) -> f64) -> Vec<f64> {
+        let mut op = FracOp::new(method, alpha, h, n + 1);
+        (0..=n).map(|k| op.push(f(k as f64 * h))).collect()
+    }
+
+    /// D^α t^k = Γ(k+1)/Γ(k+1−α) t^(k−α), checked at t = 1 for both methods.
+    #[test]
+    fn derivative_of_powers_matches_closed_form() {
+        let h = 1e-4;
+        let n = 10_000;
+        for &alpha in &[0.1, 0.5, 0.9] {
+            for k in 0..=2 {
+                let exact = gamma(k as f64 + 1.0) / gamma(k as f64 + 1.0 - alpha);
+                for method in [Method::Exact, Method::Fast] {
+                    let v = *apply(method, alpha, h, n, |t| t.powi(k))
+                        .last()
+                        .unwrap_or(&f64::NAN);
+                    let err = (v - exact).abs() / exact.abs();
+                    // First order: the relative error is a modest multiple of h.
+                    assert!(
+                        err < 20.0 * h,
+                        "alpha={alpha} k={k} {method:?}: got {v}, want {exact}, rel err {err}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// I^α 1 = t^α/Γ(1+α), I^α t = t^(1+α)/Γ(2+α).
+    #[test]
+    fn integral_of_one_and_t_matches_closed_form() {
+        let h = 1e-4;
+        let n = 20_000; // t = 2
+        let t = n as f64 * h;
+        for &a in &[0.1, 0.5, 0.9] {
+            for method in [Method::Exact, Method::Fast] {
+                let one = *apply(method, -a, h, n, |_| 1.0).last().unwrap_or(&f64::NAN);
+                let want = t.powf(a) / gamma(1.0 + a);
+                assert!(
+                    (one - want).abs() / want < 10.0 * h,
+                    "I^{a} 1 {method:?}: {one} vs {want}"
+                );
+                let lin = *apply(method, -a, h, n, |s| s).last().unwrap_or(&f64::NAN);
+                let want = t.powf(1.0 + a) / gamma(2.0 + a);
+                assert!(
+                    (lin - want).abs() / want < 10.0 * h,
+                    "I^{a} t {method:?}: {lin} vs {want}"
+                );
+            }
+        }
+    }
+
+    /// α = 1 is the backward difference, i.e. the ordinary derivative to first order.
+    #[test]
+    fn order_one_is_the_ordinary_derivative() {
+        let h = 1e-4;
+        for method in [Method::Exact, Method::Fast] {
+            let v = apply(method, 1.0, h, 10_000, f64::sin);
+            let got = v[10_000];
+            assert!((got - 1.0f64.cos()).abs() < h, "{method:?}: {got}");
+        }
+    }
+
+    /// Halving h halves the error: observed order log2(err(h)/err(h/2)) ≈ 1.
+    #[test]
+    fn observed_order_is_one() {
+        for &alpha in &[0.5, -0.9, 0.9, -0.1] {
+            let f = |t: f64| t * t + t;
+            // Closed form at t = 1: D^α t² + D^α t = 2/Γ(3−α) + 1/Γ(2−α).
+            let reference = 2.0 / gamma(3.0 - alpha) + 1.0 / gamma(2.0 - alpha);
+            let e1 = (apply(Method::Exact, alpha, 1e-3, 1000, f)[1000] - reference).abs();
+            let e2 = (apply(Method::Exact, alpha, 5e-4, 2000, f)[2000] - reference).abs();
+            let order = (e1 / e2).log2();
+            assert!(
+                (order - 1.0).abs() < 0.1,
+                "alpha={alpha}: order {order} (e1={e1}, e2={e2})"
+            );
+        }
+    }
+
+    /// The exponential modes reproduce the exact tail weights to near round-off for a long run.
+    #[test]
+    fn fast_kernel_tail_weights_match_exact() {
+        for &alpha in &[0.9, 0.5, 0.1, -0.1, -0.5, -0.9] {
+            let len = 2_000_000;
+            let kernel = FastKernel::new(alpha, 1e-3, len);
+            let w = gl_weights(alpha, len);
+            let mut j = FAST_WINDOW;
+            while j < len {
+                let rel = (kernel.tail_weight(j) - w[j]).abs() / w[j].abs();
+                assert!(
+                    rel < 5e-11,
+                    "alpha={alpha} j={j}: rel err {rel:e} with {} modes",
+                    kernel.modes()
+                );
+                j = j * 5 / 4 + 1;
+            }
+        }
+    }
+
+    /// Fast and exact agree over a 200 000-step run to 1e-9 relative (to the signal's scale).
+    #[test]
+    fn fast_matches_exact_over_a_long_run() {
+        let n = 200_000;
+        let h = 1e-4;
+        let f = |t: f64| 1.0 + 0.5 * (3.0 * t).sin() + 0.2 * (37.0 * t).cos() * (-0.1 * t).exp();
+        for &alpha in &[0.9, -0.1, -0.9] {
+            let mut exact = FracOp::new(Method::Exact, alpha, h, n + 1);
+            let mut fast = FracOp::new(Method::Fast, alpha, h, n + 1);
+            let mut worst = 0.0f64;
+            for k in 0..=n {
+                let x = f(k as f64 * h);
+                let (a, b) = (exact.push(x), fast.push(x));
+                worst = worst.max((a - b).abs() / a.abs().max(1.0));
+            }
+            assert!(
+                worst < 1e-9,
+                "alpha={alpha}: worst relative difference {worst:e}"
+            );
+        }
+    }
+
+    /// I^α followed by D^α gives back the signal (Property 2), to first order.
+    #[test]
+    fn derivative_undoes_integral() {
+        let h = 1e-4;
+        let n = 10_000;
+        let mut i = FracOp::new(Method::Fast, -0.9, h, n + 1);
+        let mut d = FracOp::new(Method::Fast, 0.9, h, n + 1);
+        let mut last = 0.0;
+        for k in 0..=n {
+            let t = k as f64 * h;
+            last = d.push(i.push(t.cos()));
+        }
+        assert!((last - 1.0f64.cos()).abs() < 1e-3, "{last}");
+    }
+}

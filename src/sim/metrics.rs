@@ -1,12 +1,223 @@
-//! Metrics (stub).
+//! Metrics of a run on the true tracking error q̄ = q − q_d and the applied torque τ, on the step grid tₙ = n·h,
+//! and the paper's fixed-time bounds.
+//!
+//! Integrals use the trapezoid rule on the grid. The fixed-time bounds come from Lemma 1 (Eq. 4) applied as in the
+//! paper: for V̇ ≤ −2^((p+1)/2) k V^((p+1)/2) − 2^((r+1)/2) n^((1−r)/2) k' V^((r+1)/2) (0 < p < 1 < r),
+//!
+//! ```text
+//!   T ≤ 1/(2^((p+1)/2) k (1 − (p+1)/2)) + 1/(2^((r+1)/2) n^((1−r)/2) k' ((r+1)/2 − 1)),
+//! ```
+//!
+//! with (K₁, ω₁, K₂, ω₂) for T₁ (Eq. 25), (k₁, ψ₁, k₂, ψ₂) for T₂ (Eq. 35) and (k̄₁, ψ₁₁, k̄₂, ψ₂₂) for T₃ (the
+//! q̄̇ = −k̄₁⌈q̄⌋^ψ₁₁ − k̄₂⌈q̄⌋^ψ₂₂ phase with V₃ = ½Σq̄²). n is the number of joints.
+
+/// The paper's fixed-time bounds in s.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FixedTimeBounds { pub t1: f64, pub t2: f64, pub t3: f64 }
-impl FixedTimeBounds { pub fn total(&self) -> f64 { self.t1 + self.t2 + self.t3 } }
+pub struct FixedTimeBounds {
+    pub t1: f64,
+    pub t2: f64,
+    pub t3: f64,
+}
+
+impl FixedTimeBounds {
+    pub fn total(&self) -> f64 {
+        self.t1 + self.t2 + self.t3
+    }
+}
+
+/// Lemma-1 bound for gains (k, p < 1) and (k', r > 1) in n dimensions, as in Eqs. 25 and 35.
+pub fn lemma1_bound(k: f64, p: f64, k_prime: f64, r: f64, n: usize) -> f64 {
+    let a = (p + 1.0) / 2.0;
+    let b = (r + 1.0) / 2.0;
+    let n = n as f64;
+    1.0 / (2f64.powf(a) * k * (1.0 - a))
+        + 1.0 / (2f64.powf(b) * n.powf((1.0 - r) / 2.0) * k_prime * (b - 1.0))
+}
+
+/// Settings of the metrics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MetricsConfig {
+    /// Start of the steady-state window in s.
+    pub transient_time: f64,
+    /// Settling tolerance in rad.
+    pub settling_tolerance: f64,
+    /// Width in s of the centred moving average for the high-frequency torque rms.
+    pub hf_window: f64,
+}
+
+impl Default for MetricsConfig {
+    fn default() -> Self {
+        Self {
+            transient_time: 5.0,
+            settling_tolerance: 1e-3,
+            hf_window: 0.02,
+        }
+    }
+}
+
+/// Metrics per joint (see `result::Metrics` for units).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Metrics {
-    pub iae: Vec<f64>, pub ise: Vec<f64>, pub itae: Vec<f64>, pub rms_error: Vec<f64>,
-    pub rms_error_after_transient: Vec<f64>, pub max_abs_error_after_transient: Vec<f64>,
-    pub settling_time: Vec<Option<f64>>, pub control_effort: Vec<f64>, pub control_tv_rate: Vec<f64>,
-    pub control_hf_rms: Vec<f64>, pub max_abs_torque: Vec<f64>, pub fixed_time_bounds: Option<FixedTimeBounds>,
+    pub iae: Vec<f64>,
+    pub ise: Vec<f64>,
+    pub itae: Vec<f64>,
+    pub rms_error: Vec<f64>,
+    pub rms_error_after_transient: Vec<f64>,
+    pub max_abs_error_after_transient: Vec<f64>,
+    pub settling_time: Vec<Option<f64>>,
+    pub control_effort: Vec<f64>,
+    pub control_tv_rate: Vec<f64>,
+    pub control_hf_rms: Vec<f64>,
+    pub max_abs_torque: Vec<f64>,
+    pub fixed_time_bounds: Option<FixedTimeBounds>,
     pub steps: u64,
+}
+
+/// Trapezoid rule of the samples y on a uniform grid of step h.
+fn trapezoid(y: impl ExactSizeIterator<Item = f64>, h: f64) -> f64 {
+    let n = y.len();
+    let mut sum = 0.0;
+    for (k, v) in y.enumerate() {
+        sum += if k == 0 || k + 1 == n { 0.5 * v } else { v };
+    }
+    if n < 2 { 0.0 } else { sum * h }
+}
+
+/// Computes the metrics from the full-resolution series: `err[i][n]` = q̄ᵢ(tₙ), `tau[i][n]` = τᵢ(tₙ), n = 0..=steps.
+pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) -> Metrics {
+    let len = err.first().map_or(0, Vec::len);
+    let steps = len.saturating_sub(1);
+    let duration = steps as f64 * h;
+    // First grid index with t ≥ transient_time (with a little slack for round-off in n·h).
+    let first_steady = ((cfg.transient_time / h) - 1e-9).ceil().max(0.0) as usize;
+    let steady = first_steady.min(len.saturating_sub(1));
+    let half = ((cfg.hf_window / h) / 2.0).round() as usize;
+    let mut m = Metrics {
+        steps: steps as u64,
+        ..Metrics::default()
+    };
+    for (e, u) in err.iter().zip(tau) {
+        let iae = trapezoid(e.iter().map(|x| x.abs()), h);
+        let ise = trapezoid(e.iter().map(|x| x * x), h);
+        let itae = trapezoid(e.iter().enumerate().map(|(k, x)| k as f64 * h * x.abs()), h);
+        m.iae.push(iae);
+        m.ise.push(ise);
+        m.itae.push(itae);
+        m.rms_error.push(if duration > 0.0 {
+            (ise / duration).sqrt()
+        } else {
+            e.first().map_or(0.0, |x| x.abs())
+        });
+        let tail = &e[steady..];
+        let span = (tail.len().saturating_sub(1)) as f64 * h;
+        let rms_tail = if span > 0.0 {
+            (trapezoid(tail.iter().map(|x| x * x), h) / span).sqrt()
+        } else {
+            tail.first().map_or(0.0, |x| x.abs())
+        };
+        m.rms_error_after_transient.push(rms_tail);
+        m.max_abs_error_after_transient
+            .push(tail.iter().fold(0.0, |a: f64, x| a.max(x.abs())));
+        // Settling: the first grid time after which |q̄| stays below the tolerance.
+        let last_above = e.iter().rposition(|x| x.abs() >= cfg.settling_tolerance);
+        m.settling_time.push(match last_above {
+            None => Some(0.0),
+            Some(k) if k + 1 < len => Some((k + 1) as f64 * h),
+            Some(_) => None,
+        });
+        m.control_effort.push(trapezoid(u.iter().map(|x| x * x), h));
+        let tv: f64 = u.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+        m.control_tv_rate
+            .push(if duration > 0.0 { tv / duration } else { 0.0 });
+        m.control_hf_rms.push(hf_rms(u, half, steady));
+        m.max_abs_torque
+            .push(u.iter().fold(0.0, |a: f64, x| a.max(x.abs())));
+    }
+    m
+}
+
+/// RMS over n ≥ from of u minus its centred moving average over 2·half + 1 samples (the window is cut at the ends).
+fn hf_rms(u: &[f64], half: usize, from: usize) -> f64 {
+    let n = u.len();
+    if n == 0 || from >= n {
+        return 0.0;
+    }
+    let mut prefix = Vec::with_capacity(n + 1);
+    prefix.push(0.0);
+    let mut acc = 0.0;
+    for x in u {
+        acc += x;
+        prefix.push(acc);
+    }
+    let mut sum2 = 0.0;
+    for k in from..n {
+        let lo = k.saturating_sub(half);
+        let hi = (k + half).min(n - 1);
+        let mean = (prefix[hi + 1] - prefix[lo]) / (hi + 1 - lo) as f64;
+        sum2 += (u[k] - mean).powi(2);
+    }
+    (sum2 / (n - from) as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integrals_of_a_known_error() {
+        // q̄ = e^(−t) on [0, 10]: IAE = ISE·2 = 1 − e^(−10) etc.
+        let h = 1e-3;
+        let n = 10_000;
+        let e: Vec<f64> = (0..=n).map(|k| (-(k as f64) * h).exp()).collect();
+        let u: Vec<f64> = (0..=n)
+            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
+        let cfg = MetricsConfig {
+            transient_time: 5.0,
+            settling_tolerance: 1e-3,
+            hf_window: 0.02,
+        };
+        let m = compute(&[e], &[u], h, &cfg);
+        let t_end = 10.0f64;
+        assert!((m.iae[0] - (1.0 - (-t_end).exp())).abs() < 1e-6);
+        assert!((m.ise[0] - 0.5 * (1.0 - (-2.0 * t_end).exp())).abs() < 1e-6);
+        // ∫ t e^(−t) = 1 − (1 + T) e^(−T).
+        assert!((m.itae[0] - (1.0 - (1.0 + t_end) * (-t_end).exp())).abs() < 1e-6);
+        // |q̄| < 1e-3 once t > ln 1000 = 6.9078.
+        let ts = m.settling_time[0].unwrap_or(f64::NAN);
+        assert!((ts - 1000f64.ln()).abs() <= h, "{ts}");
+        assert!((m.max_abs_error_after_transient[0] - (-5.0f64).exp()).abs() < 1e-12);
+        // Alternating ±1: TV = 2 per step, rate = 2/h; HF rms = 20/21; effort = duration.
+        assert!((m.control_tv_rate[0] - 2.0 / h).abs() < 1e-6);
+        // A 21-sample window of ±1 has mean ±1/21, so every residual is 20/21 (except the last 10, cut windows).
+        assert!(
+            (m.control_hf_rms[0] - 20.0 / 21.0).abs() < 2e-3,
+            "{}",
+            m.control_hf_rms[0]
+        );
+        assert!((m.control_effort[0] - t_end).abs() < 1e-9);
+        assert_eq!(m.max_abs_torque[0], 1.0);
+    }
+
+    #[test]
+    fn settling_is_null_when_never_settled_and_zero_when_always() {
+        let cfg = MetricsConfig::default();
+        let m = compute(
+            &[vec![1.0; 100], vec![0.0; 100]],
+            &[vec![0.0; 100], vec![0.0; 100]],
+            0.1,
+            &cfg,
+        );
+        assert_eq!(m.settling_time, vec![None, Some(0.0)]);
+    }
+
+    #[test]
+    fn paper_bounds() {
+        // T₂ (Eq. 35) with k₁ = 28, ψ₁ = 0.7, k₂ = 5, ψ₂ = 1.01, n = 2.
+        let t2 = lemma1_bound(28.0, 0.7, 5.0, 1.01, 2);
+        let by_hand = 1.0 / (2f64.powf(0.85) * 28.0 * 0.15)
+            + 1.0 / (2f64.powf(1.005) * 2f64.powf(-0.005) * 5.0 * 0.005);
+        assert!((t2 - by_hand).abs() < 1e-9);
+        assert!((t2 - 20.13).abs() < 0.01, "{t2}");
+    }
 }

@@ -1,4 +1,20 @@
-//! Fixed-step simulation loop (stub; being written).
+//! Fixed-step closed-loop simulation.
+//!
+//! At tₙ = n·h the controller reads the (noisy) measurement and returns τₙ, which is held over [tₙ, tₙ₊₁)
+//! (zero-order hold) after the optional actuator limit; the plant M q̈ + C q̇ + G = τ + d (Eq. 6) advances by one
+//! classical RK4 step with d(t) evaluated at the stage times. A non-finite state or torque ends the run with
+//! [`SimError::NonFinite`] naming the time. The [`Observer`] is called at least every 10 ms of wall time (and at the
+//! end) to report progress and may stop the run.
+
+use std::time::{Duration, Instant};
+
+use nalgebra::SVector;
+
+use super::control::{ControllerConfig, FoftntsmParams, RefSample};
+use super::fractional::Method;
+use super::metrics::{self, FixedTimeBounds, Metrics, MetricsConfig};
+use super::plant::{Plant, TwoLink};
+use super::signals::{Noise, SumOfSinusoids};
 
 /// What an observer tells the loop after a progress report.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -15,6 +31,7 @@ pub trait Observer {
 
 /// An observer that never stops the run.
 pub struct NoObserver;
+
 impl Observer for NoObserver {
     fn progress(&mut self, _fraction: f64, _sim_time: f64) -> Flow {
         Flow::Continue
@@ -39,17 +56,280 @@ impl SimError {
     }
 }
 
-pub struct Scenario;
-pub struct Trajectory;
-impl Trajectory {
-    pub fn into_columns(self) -> Vec<(String, Vec<f64>)> {
-        todo!()
+/// Measurement noise settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NoiseConfig {
+    pub seed: u64,
+    pub position_std: [f64; 2],
+    pub velocity_std: [f64; 2],
+}
+
+/// Everything a run needs, already validated.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    /// The model the controller uses.
+    pub nominal: TwoLink,
+    /// The simulated plant.
+    pub actual: TwoLink,
+    pub controller: ControllerConfig,
+    pub q0: [f64; 2],
+    pub dq0: [f64; 2],
+    pub reference: SumOfSinusoids<2>,
+    pub disturbance: SumOfSinusoids<2>,
+    pub noise: Option<NoiseConfig>,
+    /// Actuator limit per joint in N·m.
+    pub torque_limit: Option<[f64; 2]>,
+    /// Step h in s.
+    pub dt: f64,
+    /// Number of steps; the grid is t₀ … t_steps.
+    pub steps: usize,
+    pub method: Method,
+    /// Keep every `output_every`-th grid point in the trajectory.
+    pub output_every: usize,
+    pub metrics: MetricsConfig,
+}
+
+impl Scenario {
+    /// The paper's Scenario 1 with FoFtNTSM, h = 1e-3 s over 20 s.
+    pub fn paper() -> Self {
+        Self {
+            nominal: TwoLink::paper(),
+            actual: TwoLink::paper(),
+            controller: ControllerConfig::Foftntsm(FoftntsmParams::default()),
+            q0: [0.3, 0.1],
+            dq0: [0.0, 0.0],
+            reference: super::signals::paper_reference(),
+            disturbance: super::signals::paper_disturbance(),
+            noise: None,
+            torque_limit: None,
+            dt: 1e-3,
+            steps: 20_000,
+            method: Method::Fast,
+            output_every: 1,
+            metrics: MetricsConfig::default(),
+        }
     }
 }
+
+/// A trajectory in columns: time and, per joint, q, q̇, q_d, q̄, τ, s, d.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Trajectory {
+    pub t: Vec<f64>,
+    pub q: [Vec<f64>; 2],
+    pub dq: [Vec<f64>; 2],
+    pub q_d: [Vec<f64>; 2],
+    pub q_err: [Vec<f64>; 2],
+    pub tau: [Vec<f64>; 2],
+    pub s: [Vec<f64>; 2],
+    pub d: [Vec<f64>; 2],
+}
+
+impl Trajectory {
+    /// Column names in their fixed order.
+    pub fn column_names() -> Vec<String> {
+        let mut names = vec!["t".to_string()];
+        for base in ["q", "dq", "q_d", "q_err", "tau", "s", "d"] {
+            for j in 1..=2 {
+                names.push(format!("{base}{j}"));
+            }
+        }
+        names
+    }
+
+    /// Named columns in the fixed order `t, q1, q2, dq1, dq2, q_d1, q_d2, q_err1, q_err2, tau1, tau2, s1, s2, d1, d2`.
+    pub fn into_columns(self) -> Vec<(String, Vec<f64>)> {
+        let names = Self::column_names();
+        let [q1, q2] = self.q;
+        let [dq1, dq2] = self.dq;
+        let [qd1, qd2] = self.q_d;
+        let [e1, e2] = self.q_err;
+        let [u1, u2] = self.tau;
+        let [s1, s2] = self.s;
+        let [d1, d2] = self.d;
+        let cols = vec![
+            self.t, q1, q2, dq1, dq2, qd1, qd2, e1, e2, u1, u2, s1, s2, d1, d2,
+        ];
+        names.into_iter().zip(cols).collect()
+    }
+
+    fn reserve(&mut self, n: usize) {
+        self.t.reserve_exact(n);
+        for col in [
+            &mut self.q,
+            &mut self.dq,
+            &mut self.q_d,
+            &mut self.q_err,
+            &mut self.tau,
+            &mut self.s,
+            &mut self.d,
+        ] {
+            for c in col.iter_mut() {
+                c.reserve_exact(n);
+            }
+        }
+    }
+}
+
+/// The result of a run.
+#[derive(Debug, Clone, PartialEq)]
 pub struct RunOutput {
     pub trajectory: Trajectory,
-    pub metrics: super::metrics::Metrics,
+    pub metrics: Metrics,
 }
-pub fn run(_s: &Scenario, _o: &mut dyn Observer) -> Result<RunOutput, SimError> {
-    todo!()
+
+/// Fixed-time bounds of the paper for FoFtNTSM gains (n = 2 joints).
+pub fn fixed_time_bounds(p: &FoftntsmParams) -> FixedTimeBounds {
+    FixedTimeBounds {
+        t1: metrics::lemma1_bound(p.big_k1, p.omega1, p.big_k2, p.omega2, 2),
+        t2: metrics::lemma1_bound(p.k1, p.psi1, p.k2, p.psi2, 2),
+        t3: metrics::lemma1_bound(p.kbar1, p.psi11, p.kbar2, p.psi22, 2),
+    }
+}
+
+/// How often the loop looks at the clock, in steps; the observer is called when 5 ms have passed.
+const CLOCK_EVERY: usize = 16;
+const REPORT_PERIOD: Duration = Duration::from_millis(5);
+
+/// Runs the scenario to the end, or until the observer stops it.
+pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimError> {
+    let h = sc.dt;
+    let n_steps = sc.steps;
+    let mut ctrl = sc.controller.build(sc.nominal, h, n_steps, sc.method);
+    let mut noise = sc
+        .noise
+        .as_ref()
+        .map(|n| Noise::<2>::new(n.seed, n.position_std, n.velocity_std));
+    let plant = sc.actual;
+    let mut q = SVector::<f64, 2>::from(sc.q0);
+    let mut dq = SVector::<f64, 2>::from(sc.dq0);
+
+    let every = sc.output_every.max(1);
+    let mut traj = Trajectory::default();
+    traj.reserve(n_steps / every + 1);
+    let mut err: [Vec<f64>; 2] = [
+        Vec::with_capacity(n_steps + 1),
+        Vec::with_capacity(n_steps + 1),
+    ];
+    let mut taus: [Vec<f64>; 2] = [
+        Vec::with_capacity(n_steps + 1),
+        Vec::with_capacity(n_steps + 1),
+    ];
+
+    let mut last_report = Instant::now();
+    for n in 0..=n_steps {
+        let t = n as f64 * h;
+        if n % CLOCK_EVERY == 0 && last_report.elapsed() >= REPORT_PERIOD {
+            last_report = Instant::now();
+            if observer.progress(n as f64 / n_steps.max(1) as f64, t) == Flow::Stop {
+                return Err(SimError::Cancelled { time: t });
+            }
+        }
+        let (qd, dqd, ddqd) = sc.reference.eval(t);
+        let (qm, dqm) = match noise.as_mut() {
+            Some(noise_gen) => {
+                let (nq, ndq) = noise_gen.sample();
+                (q + nq, dq + ndq)
+            }
+            None => (q, dq),
+        };
+        let out = ctrl.step(
+            &qm,
+            &dqm,
+            &RefSample {
+                q: qd,
+                dq: dqd,
+                ddq: ddqd,
+            },
+        );
+        let mut tau = out.tau;
+        if let Some(limit) = sc.torque_limit {
+            for i in 0..2 {
+                tau[i] = tau[i].clamp(-limit[i], limit[i]);
+            }
+        }
+        if !(tau[0].is_finite() && tau[1].is_finite()) {
+            return Err(SimError::NonFinite {
+                time: t,
+                quantity: "control torque",
+            });
+        }
+        let e = q - qd;
+        for i in 0..2 {
+            err[i].push(e[i]);
+            taus[i].push(tau[i]);
+        }
+        if n % every == 0 {
+            let d = sc.disturbance.value(t);
+            traj.t.push(t);
+            for i in 0..2 {
+                traj.q[i].push(q[i]);
+                traj.dq[i].push(dq[i]);
+                traj.q_d[i].push(qd[i]);
+                traj.q_err[i].push(e[i]);
+                traj.tau[i].push(tau[i]);
+                traj.s[i].push(out.s[i]);
+                traj.d[i].push(d[i]);
+            }
+        }
+        if n == n_steps {
+            break;
+        }
+        (q, dq) = rk4_step(&plant, &sc.disturbance, t, h, q, dq, &tau);
+        if !(q.iter().chain(dq.iter()).all(|x| x.is_finite())) {
+            return Err(SimError::NonFinite {
+                time: t + h,
+                quantity: "plant state",
+            });
+        }
+    }
+    observer.progress(1.0, n_steps as f64 * h);
+    let mut metrics = metrics::compute(&err, &taus, h, &sc.metrics);
+    if let ControllerConfig::Foftntsm(p) = &sc.controller {
+        metrics.fixed_time_bounds = Some(fixed_time_bounds(p));
+    }
+    Ok(RunOutput {
+        trajectory: traj,
+        metrics,
+    })
+}
+
+/// One classical RK4 step of the plant with τ held and d evaluated at the stage times.
+#[inline]
+pub fn rk4_step(
+    plant: &TwoLink,
+    dist: &SumOfSinusoids<2>,
+    t: f64,
+    h: f64,
+    q: SVector<f64, 2>,
+    dq: SVector<f64, 2>,
+    tau: &SVector<f64, 2>,
+) -> (SVector<f64, 2>, SVector<f64, 2>) {
+    let f = |t: f64, q: &SVector<f64, 2>, dq: &SVector<f64, 2>| {
+        plant.accel(q, dq, &(tau + dist.value(t)))
+    };
+    let half = 0.5 * h;
+    let d_mid = dist.value(t + half);
+    let k1v = f(t, &q, &dq);
+    let k1x = dq;
+    let q2 = q + k1x * half;
+    let v2 = dq + k1v * half;
+    let k2v = plant.accel(&q2, &v2, &(tau + d_mid));
+    let k2x = v2;
+    let q3 = q + k2x * half;
+    let v3 = dq + k2v * half;
+    let k3v = plant.accel(&q3, &v3, &(tau + d_mid));
+    let k3x = v3;
+    let q4 = q + k3x * h;
+    let v4 = dq + k3v * h;
+    let k4v = f(t + h, &q4, &v4);
+    let k4x = v4;
+    (
+        q + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0),
+        dq + (k1v + (k2v + k3v) * 2.0 + k4v) * (h / 6.0),
+    )
+}
+
+/// Total mechanical energy ½q̇ᵀMq̇ + P(q) of a plant: for the energy-balance test.
+pub fn energy(plant: &TwoLink, q: &SVector<f64, 2>, dq: &SVector<f64, 2>) -> f64 {
+    plant.kinetic_energy(q, dq) + plant.potential_energy(q)
 }

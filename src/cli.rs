@@ -1,0 +1,82 @@
+//! `foftsim simulate SPEC.json|- [--format json|csv]`: run one spec and print the result to stdout.
+
+use std::io::{Read, Write};
+
+use anyhow::Context;
+
+use crate::result::{Metrics, SimulationResult, Trajectory, write_csv};
+use crate::runner::{RunError, run_spec};
+use crate::sim::run::NoObserver;
+use crate::spec::{self, Limits};
+
+/// Arguments of `foftsim simulate`.
+#[derive(Debug, Clone)]
+pub struct SimulateArgs {
+    /// Path of the JSON spec, or `-` for standard input.
+    pub spec: String,
+    /// `json` (default: normalised spec, metrics, trajectory) or `csv` (the trajectory with a header row).
+    pub format: String,
+}
+
+/// Runs the command; returns the process exit code (0 success, 2 invalid spec, 1 simulation failure).
+pub fn simulate(args: &SimulateArgs) -> anyhow::Result<i32> {
+    let text = if args.spec == "-" {
+        let mut s = String::new();
+        std::io::stdin()
+            .read_to_string(&mut s)
+            .context("reading the spec from standard input")?;
+        s
+    } else {
+        std::fs::read_to_string(&args.spec)
+            .with_context(|| format!("reading the spec file {}", args.spec))?
+    };
+    if args.format != "json" && args.format != "csv" {
+        eprintln!("--format must be `json` or `csv`, got `{}`", args.format);
+        return Ok(2);
+    }
+    let text = if text.trim().is_empty() {
+        "{}".to_string()
+    } else {
+        text
+    };
+    let parsed = match spec::parse_json(&text) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("invalid spec: {e}");
+            return Ok(2);
+        }
+    };
+    let outcome = match run_spec(&parsed, &Limits::default(), &mut NoObserver) {
+        Ok(o) => o,
+        Err(RunError::Invalid(errors)) => {
+            eprintln!(
+                "invalid spec ({} problem{}):",
+                errors.len(),
+                if errors.len() == 1 { "" } else { "s" }
+            );
+            for e in errors {
+                eprintln!("  {e}");
+            }
+            return Ok(2);
+        }
+        Err(RunError::Sim(e)) => {
+            eprintln!("simulation failed: {e}");
+            return Ok(1);
+        }
+    };
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    if args.format == "csv" {
+        write_csv(&outcome.columns, &mut out)?;
+    } else {
+        let result = SimulationResult {
+            spec: parsed,
+            metrics: Metrics::clone(&outcome.metrics),
+            trajectory: Trajectory::from_columns(&outcome.columns),
+        };
+        serde_json::to_writer(&mut out, &result)?;
+        writeln!(out)?;
+    }
+    out.flush()?;
+    Ok(0)
+}

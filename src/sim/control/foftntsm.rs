@@ -1,0 +1,187 @@
+//! FoFtNTSM, the paper's controller (Eqs. 10 and 13), with Riemann–Liouville operators from [`crate::sim::fractional`]:
+//!
+//! ```text
+//!   e = q̄̇ + k̄₁⌈q̄⌋^ψ₁₁ + k̄₂⌈q̄⌋^ψ₂₂,                        q̄ = q − q_d,
+//!   s = D^β e + k₁ D^(β−1)⌈e⌋^ψ₁ + k₂ D^(β−1)⌈e⌋^ψ₂,         D^(β−1) = I^(1−β),                     (10)
+//!   τ = −M(q)[ζ + N + k̄₁ψ₁₁|q̄|^(ψ₁₁−1)q̄̇ + k̄₂ψ₂₂|q̄|^(ψ₂₂−1)q̄̇ + k₁⌈e⌋^ψ₁ + k₂⌈e⌋^ψ₂
+//!             + D^(−β)(K₁⌈s⌋^ω₁ + K₂⌈s⌋^ω₂)],            D^(−β) = I^β,                          (13)
+//!   N = −q̈_d − M⁻¹(q)(C(q, q̇)q̇ + G(q))   with the nominal M, C, G at the measured state.
+//! ```
+//!
+//! By linearity the two I^(1−β) terms of s share one operator. Each control step pushes one sample into each of the
+//! three operators per joint (D^β, I^(1−β), I^β), so s and the reaching integral include the current sample.
+//!
+//! Choices where the paper is silent or inconsistent (all selectable):
+//! * ζ is a scalar added to a vector in Eq. 13: [`RobustTerm::Constant`] adds ζ·[1, …, 1] (as printed, default);
+//!   [`RobustTerm::Sign`] adds ζ·sign(s).
+//! * |q̄|^(ψ₁₁−1) is 0 where q̄ = 0 exactly ([`SingularTerm::Paper`], default); [`SingularTerm::StepAveraged`] uses
+//!   the bounded slope k̄₁(⌈q̄ₙ⌋^ψ₁₁ − ⌈q̄ₙ₋₁⌋^ψ₁₁)/h (the paper's term at the first step).
+//! * RL operators start at t = 0 with zero pre-history, so D^β e behaves like e(0)t^(−β)/Γ(1−β) near 0 and the first
+//!   torques are large. It is not smoothed away; validation requires ω₂·β < 1 so that I^β⌈s⌋^ω₂ stays finite.
+
+use nalgebra::SVector;
+
+use super::{ControlOutput, Controller, RefSample};
+use crate::sim::fractional::{FracOp, Method};
+use crate::sim::plant::TwoLink;
+
+/// How ζ enters Eq. 13.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RobustTerm {
+    /// ζ·[1, …, 1], as printed.
+    #[default]
+    Constant,
+    /// ζ·sign(s).
+    Sign,
+}
+
+/// How k̄₁ψ₁₁|q̄|^(ψ₁₁−1)q̄̇ is evaluated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SingularTerm {
+    /// |q̄|^(ψ₁₁−1) = 0 only where q̄ = 0 (the paper's rule).
+    #[default]
+    Paper,
+    /// (⌈q̄ₙ⌋^ψ₁₁ − ⌈q̄ₙ₋₁⌋^ψ₁₁)/h, bounded.
+    StepAveraged,
+}
+
+/// Table 2 gains plus ζ and the two interpretation switches.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FoftntsmParams {
+    pub k1: f64,
+    pub k2: f64,
+    pub kbar1: f64,
+    pub kbar2: f64,
+    pub psi1: f64,
+    pub psi2: f64,
+    pub psi11: f64,
+    pub psi22: f64,
+    pub beta: f64,
+    pub big_k1: f64,
+    pub big_k2: f64,
+    pub omega1: f64,
+    pub omega2: f64,
+    /// Bound ‖M⁻¹d‖ ≤ ζ (Assumption 1); not given by the paper, default 1.3 (sup‖M⁻¹d‖ ≈ 1.28 for its plant and d).
+    pub zeta: f64,
+    pub robust_term: RobustTerm,
+    pub singular_term: SingularTerm,
+}
+
+impl Default for FoftntsmParams {
+    fn default() -> Self {
+        Self {
+            k1: 28.0,
+            k2: 5.0,
+            kbar1: 5.0,
+            kbar2: 6.0,
+            psi1: 0.7,
+            psi2: 1.01,
+            psi11: 0.8,
+            psi22: 1.01,
+            beta: 0.9,
+            big_k1: 0.1,
+            big_k2: 0.1,
+            omega1: 0.9,
+            omega2: 1.01,
+            zeta: 1.3,
+            robust_term: RobustTerm::Constant,
+            singular_term: SingularTerm::Paper,
+        }
+    }
+}
+
+/// (⌈x⌋^a, ⌈x⌋^b, |x|^a, |x|^b) sharing one logarithm.
+#[inline]
+fn powers(x: f64, a: f64, b: f64) -> (f64, f64, f64, f64) {
+    if x == 0.0 {
+        return (0.0, 0.0, 0.0, 0.0);
+    }
+    let l = x.abs().ln();
+    let (pa, pb) = ((a * l).exp(), (b * l).exp());
+    (pa.copysign(x), pb.copysign(x), pa, pb)
+}
+
+pub struct Foftntsm {
+    p: FoftntsmParams,
+    plant: TwoLink,
+    h: f64,
+    /// D^β e, per joint.
+    d_beta: [FracOp; 2],
+    /// I^(1−β)(k₁⌈e⌋^ψ₁ + k₂⌈e⌋^ψ₂), per joint.
+    i_surface: [FracOp; 2],
+    /// I^β(K₁⌈s⌋^ω₁ + K₂⌈s⌋^ω₂), per joint.
+    i_reach: [FracOp; 2],
+    /// ⌈q̄ₙ₋₁⌋^ψ₁₁ for the step-averaged singular term.
+    prev_sig: Option<[f64; 2]>,
+}
+
+impl Foftntsm {
+    pub fn new(p: FoftntsmParams, plant: TwoLink, h: f64, max_len: usize, method: Method) -> Self {
+        let op = |alpha: f64| -> [FracOp; 2] {
+            let first = FracOp::new(method, alpha, h, max_len);
+            [first.clone(), first]
+        };
+        Self {
+            d_beta: op(p.beta),
+            i_surface: op(p.beta - 1.0),
+            i_reach: op(-p.beta),
+            p,
+            plant,
+            h,
+            prev_sig: None,
+        }
+    }
+}
+
+impl Controller<2> for Foftntsm {
+    fn step(
+        &mut self,
+        q: &SVector<f64, 2>,
+        dq: &SVector<f64, 2>,
+        r: &RefSample<2>,
+    ) -> ControlOutput<2> {
+        let p = &self.p;
+        let (m, cq, g) = self.plant.terms(q, dq);
+        let mut s = SVector::<f64, 2>::zeros();
+        let mut v = SVector::<f64, 2>::zeros();
+        let mut sig11 = [0.0; 2];
+        for i in 0..2 {
+            let qb = q[i] - r.q[i];
+            let dqb = dq[i] - r.dq[i];
+            let (s11, s22, a11, a22) = powers(qb, p.psi11, p.psi22);
+            sig11[i] = s11;
+            let e = dqb + p.kbar1 * s11 + p.kbar2 * s22;
+            let (se1, se2, _, _) = powers(e, p.psi1, p.psi2);
+            let surface = p.k1 * se1 + p.k2 * se2;
+            s[i] = self.d_beta[i].push(e) + self.i_surface[i].push(surface);
+            let (ss1, ss2, _, _) = powers(s[i], p.omega1, p.omega2);
+            let reach = self.i_reach[i].push(p.big_k1 * ss1 + p.big_k2 * ss2);
+            // |q̄|^(ψ−1) q̄̇ = (|q̄|^ψ / |q̄|) q̄̇, 0 where q̄ = 0.
+            let paper_11 = if qb == 0.0 {
+                0.0
+            } else {
+                p.kbar1 * p.psi11 * a11 / qb.abs() * dqb
+            };
+            let singular_11 = match (p.singular_term, self.prev_sig) {
+                (SingularTerm::StepAveraged, Some(prev)) => p.kbar1 * (s11 - prev[i]) / self.h,
+                _ => paper_11,
+            };
+            let singular_22 = if qb == 0.0 {
+                0.0
+            } else {
+                p.kbar2 * p.psi22 * a22 / qb.abs() * dqb
+            };
+            let robust = match p.robust_term {
+                RobustTerm::Constant => p.zeta,
+                RobustTerm::Sign => p.zeta * super::sign(s[i]),
+            };
+            v[i] = robust - r.ddq[i] + singular_11 + singular_22 + surface + reach;
+        }
+        self.prev_sig = Some(sig11);
+        // τ = −M[ζ + N + …] with N = −q̈_d − M⁻¹(Cq̇ + G): τ = Cq̇ + G − M v, where v holds ζ − q̈_d + ….
+        ControlOutput {
+            tau: cq + g - m * v,
+            s,
+        }
+    }
+}
