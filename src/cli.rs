@@ -22,23 +22,16 @@ pub struct SimulateArgs {
 pub fn simulate(args: &SimulateArgs) -> anyhow::Result<i32> {
     let text = if args.spec == "-" {
         let mut s = String::new();
-        std::io::stdin()
-            .read_to_string(&mut s)
-            .context("reading the spec from standard input")?;
+        std::io::stdin().read_to_string(&mut s).context("reading the spec from standard input")?;
         s
     } else {
-        std::fs::read_to_string(&args.spec)
-            .with_context(|| format!("reading the spec file {}", args.spec))?
+        std::fs::read_to_string(&args.spec).with_context(|| format!("reading the spec file {}", args.spec))?
     };
     if args.format != "json" && args.format != "csv" {
         eprintln!("--format must be `json` or `csv`, got `{}`", args.format);
         return Ok(2);
     }
-    let text = if text.trim().is_empty() {
-        "{}".to_string()
-    } else {
-        text
-    };
+    let text = if text.trim().is_empty() { "{}".to_string() } else { text };
     let parsed = match spec::parse_json(&text) {
         Ok(s) => s,
         Err(e) => {
@@ -49,11 +42,7 @@ pub fn simulate(args: &SimulateArgs) -> anyhow::Result<i32> {
     let outcome = match run_spec(&parsed, &Limits::default(), &mut NoObserver) {
         Ok(o) => o,
         Err(RunError::Invalid(errors)) => {
-            eprintln!(
-                "invalid spec ({} problem{}):",
-                errors.len(),
-                if errors.len() == 1 { "" } else { "s" }
-            );
+            eprintln!("invalid spec ({} problem{}):", errors.len(), if errors.len() == 1 { "" } else { "s" });
             for e in errors {
                 eprintln!("  {e}");
             }

@@ -3,11 +3,7 @@
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(
-    name = "foftsim",
-    version,
-    about = "Fractional fixed-time sliding-mode control simulations"
-)]
+#[command(name = "foftsim", version, about = "Fractional fixed-time sliding-mode control simulations")]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -27,10 +23,7 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    let command = cli.command.unwrap_or(Command::Simulate {
-        spec: "-".into(),
-        format: "json".into(),
-    });
+    let command = cli.command.unwrap_or(Command::Simulate { spec: "-".into(), format: "json".into() });
     match command {
         Command::Simulate { spec, format } => {
             let code = foftsim::cli::simulate(&foftsim::cli::SimulateArgs { spec, format })?;

@@ -33,18 +33,19 @@ pub struct Metrics {
     pub itae: Vec<f64>,
     /// √(ISE / duration) in rad.
     pub rms_error: Vec<f64>,
-    /// RMS of q̄ over t ≥ transient_time, in rad.
-    pub rms_error_after_transient: Vec<f64>,
-    /// max |q̄| over t ≥ transient_time, in rad.
-    pub max_abs_error_after_transient: Vec<f64>,
+    /// RMS of q̄ over t ≥ transient_time, in rad; null when the run ends before transient_time.
+    pub rms_error_after_transient: Vec<Option<f64>>,
+    /// max |q̄| over t ≥ transient_time, in rad; null when the run ends before transient_time.
+    pub max_abs_error_after_transient: Vec<Option<f64>>,
     /// First grid time in s after which |q̄ᵢ| stays below the settling tolerance; 0 if always below, null if never.
     pub settling_time: Vec<Option<f64>>,
     /// ∫τ² dt in N²·m²·s.
     pub control_effort: Vec<f64>,
     /// Σ|τₙ₊₁ − τₙ| / duration in N·m/s: the chattering index.
     pub control_tv_rate: Vec<f64>,
-    /// RMS over t ≥ transient_time of τ minus its centred moving average (hf_window wide), in N·m.
-    pub control_hf_rms: Vec<f64>,
+    /// RMS over t ≥ transient_time of τ minus its centred moving average (hf_window wide), in N·m; null when the
+    /// run ends before transient_time.
+    pub control_hf_rms: Vec<Option<f64>>,
     /// max |τ| in N·m.
     pub max_abs_torque: Vec<f64>,
     /// The paper's fixed-time bounds (FoFtNTSM only; null for other controllers).
@@ -114,11 +115,7 @@ impl Trajectory {
             joints.sort_by_key(|(i, _)| *i);
             joints.into_iter().map(|(_, c)| c).collect()
         };
-        let t = columns
-            .iter()
-            .find(|(n, _)| n == "t")
-            .map(|(_, c)| c.clone())
-            .unwrap_or_default();
+        let t = columns.iter().find(|(n, _)| n == "t").map(|(_, c)| c.clone()).unwrap_or_default();
         Self {
             t,
             q: get("q"),
@@ -133,10 +130,7 @@ impl Trajectory {
 }
 
 /// Writes named columns as CSV with a header row (full f64 precision, shortest round-trip form).
-pub fn write_csv<W: std::io::Write>(
-    columns: &[(String, Vec<f64>)],
-    mut out: W,
-) -> std::io::Result<()> {
+pub fn write_csv<W: std::io::Write>(columns: &[(String, Vec<f64>)], mut out: W) -> std::io::Result<()> {
     let header: Vec<&str> = columns.iter().map(|(n, _)| n.as_str()).collect();
     writeln!(out, "{}", header.join(","))?;
     let rows = columns.first().map_or(0, |(_, c)| c.len());

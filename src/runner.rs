@@ -22,15 +22,8 @@ pub enum RunError {
 }
 
 /// Validates `spec` against `limits`, runs it, and reports progress and polls for cancellation through `observer`.
-pub fn run_spec(
-    spec: &ExperimentSpec,
-    limits: &Limits,
-    observer: &mut dyn Observer,
-) -> Result<RunOutcome, RunError> {
+pub fn run_spec(spec: &ExperimentSpec, limits: &Limits, observer: &mut dyn Observer) -> Result<RunOutcome, RunError> {
     let scenario = spec.to_scenario(limits).map_err(RunError::Invalid)?;
     let out = sim::run(&scenario, observer)?;
-    Ok(RunOutcome {
-        metrics: Metrics::from(&out.metrics),
-        columns: out.trajectory.into_columns(),
-    })
+    Ok(RunOutcome { metrics: Metrics::from(&out.metrics), columns: out.trajectory.into_columns() })
 }

@@ -189,14 +189,7 @@ pub struct FtsmcSpec {
 
 impl Default for FtsmcSpec {
     fn default() -> Self {
-        Self {
-            a: 1.0,
-            b: 0.3,
-            gamma1: 2.0,
-            gamma2: 1.5,
-            eta: 0.5,
-            zeta: 1.3,
-        }
+        Self { a: 1.0, b: 0.3, gamma1: 2.0, gamma2: 1.5, eta: 0.5, zeta: 1.3 }
     }
 }
 
@@ -237,17 +230,7 @@ pub struct PlantParams {
 
 impl Default for PlantParams {
     fn default() -> Self {
-        Self {
-            m1: 0.4,
-            m2: 1.2,
-            r1: 0.5,
-            r2: 0.85,
-            l1: 1.0,
-            l2: 1.0,
-            j1: 5.0,
-            j2: 5.0,
-            g: 9.8,
-        }
+        Self { m1: 0.4, m2: 1.2, r1: 0.5, r2: 0.85, l1: 1.0, l2: 1.0, j1: 5.0, j2: 5.0, g: 9.8 }
     }
 }
 
@@ -296,10 +279,7 @@ pub struct InitialState {
 
 impl Default for InitialState {
     fn default() -> Self {
-        Self {
-            q: vec![0.3, 0.1],
-            dq: vec![0.0, 0.0],
-        }
+        Self { q: vec![0.3, 0.1], dq: vec![0.0, 0.0] }
     }
 }
 
@@ -354,11 +334,7 @@ pub struct NoiseSpec {
 
 impl Default for NoiseSpec {
     fn default() -> Self {
-        Self {
-            position_std: vec![1e-3, 1e-3],
-            velocity_std: vec![1e-2, 1e-2],
-            seed: 1,
-        }
+        Self { position_std: vec![1e-3, 1e-3], velocity_std: vec![1e-2, 1e-2], seed: 1 }
     }
 }
 
@@ -387,11 +363,7 @@ pub struct SolverSpec {
 
 impl Default for SolverSpec {
     fn default() -> Self {
-        Self {
-            dt: 1e-3,
-            duration: 20.0,
-            fractional_method: FractionalMethod::Fast,
-        }
+        Self { dt: 1e-3, duration: 20.0, fractional_method: FractionalMethod::Fast }
     }
 }
 
@@ -413,7 +385,8 @@ impl Default for OutputSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct MetricsSpec {
-    /// Start of the steady-state window in s (≥ 0, < duration) for the "after transient" metrics and HF rms. Default 5.
+    /// Start in s (in [0, 3600]) of the steady-state window of the "after transient" metrics and the HF rms; those
+    /// metrics are null when the run ends before it. Default 5.
     pub transient_time: f64,
     /// Tolerance in rad of the settling time (> 0). Default 1e-3.
     pub settling_tolerance: f64,
@@ -423,11 +396,7 @@ pub struct MetricsSpec {
 
 impl Default for MetricsSpec {
     fn default() -> Self {
-        Self {
-            transient_time: 5.0,
-            settling_tolerance: 1e-3,
-            hf_window: 0.02,
-        }
+        Self { transient_time: 5.0, settling_tolerance: 1e-3, hf_window: 0.02 }
     }
 }
 
@@ -444,11 +413,7 @@ pub struct Limits {
 
 impl Default for Limits {
     fn default() -> Self {
-        Self {
-            max_steps: 2_000_000,
-            max_exact_steps: 200_000,
-            max_output_points: 1_000_000,
-        }
+        Self { max_steps: 2_000_000, max_exact_steps: 200_000, max_output_points: 1_000_000 }
     }
 }
 
@@ -463,16 +428,7 @@ pub struct FieldError {
 
 impl std::fmt::Display for FieldError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "{}: {}",
-            if self.pointer.is_empty() {
-                "/"
-            } else {
-                &self.pointer
-            },
-            self.message
-        )
+        write!(f, "{}: {}", if self.pointer.is_empty() { "/" } else { &self.pointer }, self.message)
     }
 }
 
@@ -481,10 +437,7 @@ pub fn parse_json(text: &str) -> Result<ExperimentSpec, FieldError> {
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|err| {
         let pointer = path_to_pointer(err.path());
-        FieldError {
-            pointer,
-            message: err.into_inner().to_string(),
-        }
+        FieldError { pointer, message: err.into_inner().to_string() }
     })
 }
 
@@ -494,9 +447,7 @@ fn path_to_pointer(path: &serde_path_to_error::Path) -> String {
     for seg in path.iter() {
         match seg {
             Segment::Seq { index } => out.push_str(&format!("/{index}")),
-            Segment::Map { key } => {
-                out.push_str(&format!("/{}", key.replace('~', "~0").replace('/', "~1")))
-            }
+            Segment::Map { key } => out.push_str(&format!("/{}", key.replace('~', "~0").replace('/', "~1"))),
             Segment::Enum { variant } => out.push_str(&format!("/{variant}")),
             Segment::Unknown => {}
         }
@@ -511,10 +462,7 @@ struct Checker {
 
 impl Checker {
     fn fail(&mut self, pointer: impl Into<String>, message: impl Into<String>) {
-        self.errors.push(FieldError {
-            pointer: pointer.into(),
-            message: message.into(),
-        });
+        self.errors.push(FieldError { pointer: pointer.into(), message: message.into() });
     }
 
     fn finite(&mut self, ptr: &str, v: f64) -> bool {
@@ -553,20 +501,9 @@ impl Checker {
     }
 
     /// A per-joint array of length DOF; returns it as an array if its length is right.
-    fn joints(
-        &mut self,
-        ptr: &str,
-        v: &[f64],
-        each: impl Fn(&mut Self, &str, f64),
-    ) -> Option<[f64; DOF]> {
+    fn joints(&mut self, ptr: &str, v: &[f64], each: impl Fn(&mut Self, &str, f64)) -> Option<[f64; DOF]> {
         if v.len() != DOF {
-            self.fail(
-                ptr,
-                format!(
-                    "must have exactly {DOF} entries (one per joint), got {}",
-                    v.len()
-                ),
-            );
+            self.fail(ptr, format!("must have exactly {DOF} entries (one per joint), got {}", v.len()));
             return None;
         }
         for (i, x) in v.iter().enumerate() {
@@ -575,38 +512,21 @@ impl Checker {
         Some([v[0], v[1]])
     }
 
-    fn sinusoids(
-        &mut self,
-        ptr: &str,
-        joints: &[Vec<Sinusoid>],
-    ) -> Option<sim::signals::SumOfSinusoids<DOF>> {
+    fn sinusoids(&mut self, ptr: &str, joints: &[Vec<Sinusoid>]) -> Option<sim::signals::SumOfSinusoids<DOF>> {
         if joints.len() != DOF {
             self.fail(
                 format!("{ptr}/joints"),
-                format!(
-                    "must have exactly {DOF} entries (one list of terms per joint), got {}",
-                    joints.len()
-                ),
+                format!("must have exactly {DOF} entries (one list of terms per joint), got {}", joints.len()),
             );
             return None;
         }
         for (i, terms) in joints.iter().enumerate() {
             if terms.len() > 64 {
-                self.fail(
-                    format!("{ptr}/joints/{i}"),
-                    format!("at most 64 terms per joint, got {}", terms.len()),
-                );
+                self.fail(format!("{ptr}/joints/{i}"), format!("at most 64 terms per joint, got {}", terms.len()));
             }
             for (k, s) in terms.iter().enumerate() {
                 let base = format!("{ptr}/joints/{i}/{k}");
-                self.range(
-                    &format!("{base}/amplitude"),
-                    s.amplitude,
-                    -1e6,
-                    false,
-                    1e6,
-                    false,
-                );
+                self.range(&format!("{base}/amplitude"), s.amplitude, -1e6, false, 1e6, false);
                 self.range(&format!("{base}/omega"), s.omega, 0.0, false, 1000.0, false);
                 self.range(&format!("{base}/phase"), s.phase, -1e3, false, 1e3, false);
                 self.range(&format!("{base}/offset"), s.offset, -1e6, false, 1e6, false);
@@ -623,10 +543,7 @@ impl Checker {
                 })
                 .collect()
         };
-        Some(sim::signals::SumOfSinusoids::new([
-            conv(&joints[0]),
-            conv(&joints[1]),
-        ]))
+        Some(sim::signals::SumOfSinusoids::new([conv(&joints[0]), conv(&joints[1])]))
     }
 
     fn plant_params(&mut self, ptr: &str, p: &PlantParams) {
@@ -661,34 +578,18 @@ fn overrides_list(o: &PlantOverrides) -> [(&'static str, Option<f64>); 9] {
 }
 
 fn params_from(p: &PlantParams) -> sim::plant::TwoLinkParams {
-    sim::plant::TwoLinkParams {
-        m1: p.m1,
-        m2: p.m2,
-        r1: p.r1,
-        r2: p.r2,
-        l1: p.l1,
-        l2: p.l2,
-        j1: p.j1,
-        j2: p.j2,
-        g: p.g,
-    }
+    sim::plant::TwoLinkParams { m1: p.m1, m2: p.m2, r1: p.r1, r2: p.r2, l1: p.l1, l2: p.l2, j1: p.j1, j2: p.j2, g: p.g }
 }
 
 impl PlantSpec {
     /// The simulated plant's parameters: nominal, then `actual_scale` factors, then `actual` values.
     fn actual_params(&self) -> PlantParams {
         let mut p = self.params.clone();
-        let fields: [&mut f64; 9] = [
-            &mut p.m1, &mut p.m2, &mut p.r1, &mut p.r2, &mut p.l1, &mut p.l2, &mut p.j1, &mut p.j2,
-            &mut p.g,
-        ];
+        let fields: [&mut f64; 9] =
+            [&mut p.m1, &mut p.m2, &mut p.r1, &mut p.r2, &mut p.l1, &mut p.l2, &mut p.j1, &mut p.j2, &mut p.g];
         let scale = self.actual_scale.clone().unwrap_or_default();
         let actual = self.actual.clone().unwrap_or_default();
-        for ((field, (_, f)), (_, v)) in fields
-            .into_iter()
-            .zip(overrides_list(&scale))
-            .zip(overrides_list(&actual))
-        {
+        for ((field, (_, f)), (_, v)) in fields.into_iter().zip(overrides_list(&scale)).zip(overrides_list(&actual)) {
             if let Some(f) = f {
                 *field *= f;
             }
@@ -711,13 +612,7 @@ impl ExperimentSpec {
     pub fn to_scenario(&self, limits: &Limits) -> Result<sim::Scenario, Vec<FieldError>> {
         let mut c = Checker { errors: Vec::new() };
         if let Some(name) = self.name.as_ref().filter(|n| n.chars().count() > 200) {
-            c.fail(
-                "/name",
-                format!(
-                    "must be at most 200 characters, got {}",
-                    name.chars().count()
-                ),
-            );
+            c.fail("/name", format!("must be at most 200 characters, got {}", name.chars().count()));
         }
 
         // Solver and limits.
@@ -731,27 +626,22 @@ impl ExperimentSpec {
             if (raw - raw.round()).abs() > 1e-6 * raw.max(1.0) {
                 c.fail(
                     "/solver/duration",
-                    format!(
-                        "must be a whole number of steps of dt = {} s (duration/dt = {raw})",
-                        s.dt
-                    ),
+                    format!("must be a whole number of steps of dt = {} s (duration/dt = {raw})", s.dt),
                 );
             }
             if steps as u64 > limits.max_steps {
                 c.fail(
                     "/solver/duration",
-                    format!(
-                        "duration/dt = {steps} steps exceeds the limit of {} steps",
-                        limits.max_steps
-                    ),
+                    format!("duration/dt = {steps} steps exceeds the limit of {} steps", limits.max_steps),
                 );
             }
-            if s.fractional_method == FractionalMethod::Exact
-                && steps as u64 > limits.max_exact_steps
-            {
+            if s.fractional_method == FractionalMethod::Exact && steps as u64 > limits.max_exact_steps {
                 c.fail(
                     "/solver/fractional_method",
-                    format!("`exact` allows at most {} steps (its cost grows as steps²), got {steps}; use `fast`", limits.max_exact_steps),
+                    format!(
+                        "`exact` allows at most {} steps (its cost grows as steps²), got {steps}; use `fast`",
+                        limits.max_exact_steps
+                    ),
                 );
             }
         }
@@ -771,22 +661,8 @@ impl ExperimentSpec {
 
         // Metrics.
         let m = &self.metrics;
-        c.range(
-            "/metrics/transient_time",
-            m.transient_time,
-            0.0,
-            false,
-            s.duration.max(0.0),
-            true,
-        );
-        c.range(
-            "/metrics/settling_tolerance",
-            m.settling_tolerance,
-            0.0,
-            true,
-            f64::INFINITY,
-            true,
-        );
+        c.range("/metrics/transient_time", m.transient_time, 0.0, false, 3600.0, false);
+        c.range("/metrics/settling_tolerance", m.settling_tolerance, 0.0, true, f64::INFINITY, true);
         c.range("/metrics/hf_window", m.hf_window, 0.0, true, 10.0, false);
 
         // Controller.
@@ -803,12 +679,7 @@ impl ExperimentSpec {
                 ] {
                     c.range(&format!("{p}/{name}"), v, 0.0, true, 1e6, false);
                 }
-                for (name, v) in [
-                    ("psi1", g.psi1),
-                    ("psi11", g.psi11),
-                    ("omega1", g.omega1),
-                    ("beta", g.beta),
-                ] {
+                for (name, v) in [("psi1", g.psi1), ("psi11", g.psi11), ("omega1", g.omega1), ("beta", g.beta)] {
                     c.range(&format!("{p}/{name}"), v, 0.0, true, 1.0, true);
                 }
                 for (name, v) in [("psi2", g.psi2), ("psi22", g.psi22), ("omega2", g.omega2)] {
@@ -861,16 +732,10 @@ impl ExperimentSpec {
                 c.range(&format!("{p}/a"), g.a, 0.0, true, 1e6, false);
                 c.range(&format!("{p}/b"), g.b, 0.0, true, 1e6, false);
                 c.range(&format!("{p}/gamma2"), g.gamma2, 1.0, true, 2.0, true);
-                if g.gamma1.is_finite()
-                    && g.gamma2.is_finite()
-                    && !(g.gamma1 > g.gamma2 && g.gamma1 <= 10.0)
-                {
+                if g.gamma1.is_finite() && g.gamma2.is_finite() && !(g.gamma1 > g.gamma2 && g.gamma1 <= 10.0) {
                     c.fail(
                         format!("{p}/gamma1"),
-                        format!(
-                            "must be in (gamma2, 10] = ({}, 10], got {}",
-                            g.gamma2, g.gamma1
-                        ),
+                        format!("must be in (gamma2, 10] = ({}, 10], got {}", g.gamma2, g.gamma1),
                     );
                 } else {
                     c.finite(&format!("{p}/gamma1"), g.gamma1);
@@ -894,22 +759,12 @@ impl ExperimentSpec {
         if let Some(scale) = &pl.actual_scale {
             for (name, v) in overrides_list(scale) {
                 if let Some(v) = v {
-                    c.range(
-                        &format!("/plant/actual_scale/{name}"),
-                        v,
-                        0.0,
-                        true,
-                        1e3,
-                        false,
-                    );
+                    c.range(&format!("/plant/actual_scale/{name}"), v, 0.0, true, 1e3, false);
                 }
             }
         }
         if let (Some(scale), Some(actual)) = (&pl.actual_scale, &pl.actual) {
-            for ((name, a), (_, b)) in overrides_list(scale)
-                .into_iter()
-                .zip(overrides_list(actual))
-            {
+            for ((name, a), (_, b)) in overrides_list(scale).into_iter().zip(overrides_list(actual)) {
                 if a.is_some() && b.is_some() {
                     c.fail(
                         format!("/plant/actual/{name}"),
@@ -925,30 +780,23 @@ impl ExperimentSpec {
             c.plant_params("/plant/actual", &actual_params);
             for e in &mut c.errors[before..] {
                 let name = e.pointer.rsplit('/').next().unwrap_or_default().to_string();
-                let in_actual = pl.actual.as_ref().is_some_and(|a| {
-                    overrides_list(a)
-                        .iter()
-                        .any(|(n, v)| *n == name && v.is_some())
-                });
-                e.pointer = format!(
-                    "/plant/{}/{name}",
-                    if in_actual { "actual" } else { "actual_scale" }
-                );
+                let in_actual = pl
+                    .actual
+                    .as_ref()
+                    .is_some_and(|a| overrides_list(a).iter().any(|(n, v)| *n == name && v.is_some()));
+                e.pointer = format!("/plant/{}/{name}", if in_actual { "actual" } else { "actual_scale" });
             }
         }
-        let torque_limit = pl
-            .torque_limit
-            .as_ref()
-            .and_then(|v| c.joints("/plant/torque_limit", v, |c, p, x| c.positive(p, x)));
+        let torque_limit =
+            pl.torque_limit.as_ref().and_then(|v| c.joints("/plant/torque_limit", v, |c, p, x| c.positive(p, x)));
         let model = match pl.inertia_model {
             InertiaModel::AsPrinted => sim::plant::InertiaModel::AsPrinted,
             InertiaModel::Textbook => sim::plant::InertiaModel::Textbook,
         };
 
         // State and signals.
-        let q0 = c.joints("/initial_state/q", &self.initial_state.q, |c, p, x| {
-            c.range(p, x, -100.0, false, 100.0, false)
-        });
+        let q0 =
+            c.joints("/initial_state/q", &self.initial_state.q, |c, p, x| c.range(p, x, -100.0, false, 100.0, false));
         let dq0 = c.joints("/initial_state/dq", &self.initial_state.dq, |c, p, x| {
             c.range(p, x, -1000.0, false, 1000.0, false)
         });
@@ -964,24 +812,17 @@ impl ExperimentSpec {
         let noise = match &self.noise {
             None => None,
             Some(n) => {
-                let ps = c.joints("/noise/position_std", &n.position_std, |c, p, x| {
-                    c.range(p, x, 0.0, false, 10.0, false)
-                });
-                let vs = c.joints("/noise/velocity_std", &n.velocity_std, |c, p, x| {
-                    c.range(p, x, 0.0, false, 100.0, false)
-                });
+                let ps =
+                    c.joints("/noise/position_std", &n.position_std, |c, p, x| c.range(p, x, 0.0, false, 10.0, false));
+                let vs =
+                    c.joints("/noise/velocity_std", &n.velocity_std, |c, p, x| c.range(p, x, 0.0, false, 100.0, false));
                 if n.seed >= (1u64 << 53) {
-                    c.fail(
-                        "/noise/seed",
-                        format!("must be an integer in [0, 2^53), got {}", n.seed),
-                    );
+                    c.fail("/noise/seed", format!("must be an integer in [0, 2^53), got {}", n.seed));
                 }
                 match (ps, vs) {
-                    (Some(position_std), Some(velocity_std)) => Some(sim::run::NoiseConfig {
-                        seed: n.seed,
-                        position_std,
-                        velocity_std,
-                    }),
+                    (Some(position_std), Some(velocity_std)) => {
+                        Some(sim::run::NoiseConfig { seed: n.seed, position_std, velocity_std })
+                    }
                     _ => None,
                 }
             }
@@ -990,13 +831,8 @@ impl ExperimentSpec {
         if !c.errors.is_empty() {
             return Err(c.errors);
         }
-        let (Some(q0), Some(dq0), Some(reference), Some(disturbance)) =
-            (q0, dq0, reference, disturbance)
-        else {
-            return Err(vec![FieldError {
-                pointer: String::new(),
-                message: "invalid spec".into(),
-            }]);
+        let (Some(q0), Some(dq0), Some(reference), Some(disturbance)) = (q0, dq0, reference, disturbance) else {
+            return Err(vec![FieldError { pointer: String::new(), message: "invalid spec".into() }]);
         };
         Ok(sim::Scenario {
             nominal: sim::plant::TwoLink::new(params_from(&pl.params), model),

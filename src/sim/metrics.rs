@@ -30,8 +30,7 @@ pub fn lemma1_bound(k: f64, p: f64, k_prime: f64, r: f64, n: usize) -> f64 {
     let a = (p + 1.0) / 2.0;
     let b = (r + 1.0) / 2.0;
     let n = n as f64;
-    1.0 / (2f64.powf(a) * k * (1.0 - a))
-        + 1.0 / (2f64.powf(b) * n.powf((1.0 - r) / 2.0) * k_prime * (b - 1.0))
+    1.0 / (2f64.powf(a) * k * (1.0 - a)) + 1.0 / (2f64.powf(b) * n.powf((1.0 - r) / 2.0) * k_prime * (b - 1.0))
 }
 
 /// Settings of the metrics.
@@ -47,11 +46,7 @@ pub struct MetricsConfig {
 
 impl Default for MetricsConfig {
     fn default() -> Self {
-        Self {
-            transient_time: 5.0,
-            settling_tolerance: 1e-3,
-            hf_window: 0.02,
-        }
+        Self { transient_time: 5.0, settling_tolerance: 1e-3, hf_window: 0.02 }
     }
 }
 
@@ -62,12 +57,15 @@ pub struct Metrics {
     pub ise: Vec<f64>,
     pub itae: Vec<f64>,
     pub rms_error: Vec<f64>,
-    pub rms_error_after_transient: Vec<f64>,
-    pub max_abs_error_after_transient: Vec<f64>,
+    /// `None` when no grid point lies at or after the transient time.
+    pub rms_error_after_transient: Vec<Option<f64>>,
+    /// `None` when no grid point lies at or after the transient time.
+    pub max_abs_error_after_transient: Vec<Option<f64>>,
     pub settling_time: Vec<Option<f64>>,
     pub control_effort: Vec<f64>,
     pub control_tv_rate: Vec<f64>,
-    pub control_hf_rms: Vec<f64>,
+    /// `None` when no grid point lies at or after the transient time.
+    pub control_hf_rms: Vec<Option<f64>>,
     pub max_abs_torque: Vec<f64>,
     pub fixed_time_bounds: Option<FixedTimeBounds>,
     pub steps: u64,
@@ -90,12 +88,10 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
     let duration = steps as f64 * h;
     // First grid index with t ≥ transient_time (with a little slack for round-off in n·h).
     let first_steady = ((cfg.transient_time / h) - 1e-9).ceil().max(0.0) as usize;
-    let steady = first_steady.min(len.saturating_sub(1));
+    let has_steady = first_steady < len;
+    let steady = first_steady.min(len);
     let half = ((cfg.hf_window / h) / 2.0).round() as usize;
-    let mut m = Metrics {
-        steps: steps as u64,
-        ..Metrics::default()
-    };
+    let mut m = Metrics { steps: steps as u64, ..Metrics::default() };
     for (e, u) in err.iter().zip(tau) {
         let iae = trapezoid(e.iter().map(|x| x.abs()), h);
         let ise = trapezoid(e.iter().map(|x| x * x), h);
@@ -103,11 +99,7 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
         m.iae.push(iae);
         m.ise.push(ise);
         m.itae.push(itae);
-        m.rms_error.push(if duration > 0.0 {
-            (ise / duration).sqrt()
-        } else {
-            e.first().map_or(0.0, |x| x.abs())
-        });
+        m.rms_error.push(if duration > 0.0 { (ise / duration).sqrt() } else { e.first().map_or(0.0, |x| x.abs()) });
         let tail = &e[steady..];
         let span = (tail.len().saturating_sub(1)) as f64 * h;
         let rms_tail = if span > 0.0 {
@@ -115,9 +107,8 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
         } else {
             tail.first().map_or(0.0, |x| x.abs())
         };
-        m.rms_error_after_transient.push(rms_tail);
-        m.max_abs_error_after_transient
-            .push(tail.iter().fold(0.0, |a: f64, x| a.max(x.abs())));
+        m.rms_error_after_transient.push(has_steady.then_some(rms_tail));
+        m.max_abs_error_after_transient.push(has_steady.then(|| tail.iter().fold(0.0, |a: f64, x| a.max(x.abs()))));
         // Settling: the first grid time after which |q̄| stays below the tolerance.
         let last_above = e.iter().rposition(|x| x.abs() >= cfg.settling_tolerance);
         m.settling_time.push(match last_above {
@@ -127,11 +118,9 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
         });
         m.control_effort.push(trapezoid(u.iter().map(|x| x * x), h));
         let tv: f64 = u.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
-        m.control_tv_rate
-            .push(if duration > 0.0 { tv / duration } else { 0.0 });
-        m.control_hf_rms.push(hf_rms(u, half, steady));
-        m.max_abs_torque
-            .push(u.iter().fold(0.0, |a: f64, x| a.max(x.abs())));
+        m.control_tv_rate.push(if duration > 0.0 { tv / duration } else { 0.0 });
+        m.control_hf_rms.push(has_steady.then(|| hf_rms(u, half, steady)));
+        m.max_abs_torque.push(u.iter().fold(0.0, |a: f64, x| a.max(x.abs())));
     }
     m
 }
@@ -169,14 +158,8 @@ mod tests {
         let h = 1e-3;
         let n = 10_000;
         let e: Vec<f64> = (0..=n).map(|k| (-(k as f64) * h).exp()).collect();
-        let u: Vec<f64> = (0..=n)
-            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
-            .collect();
-        let cfg = MetricsConfig {
-            transient_time: 5.0,
-            settling_tolerance: 1e-3,
-            hf_window: 0.02,
-        };
+        let u: Vec<f64> = (0..=n).map(|k| if k % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let cfg = MetricsConfig { transient_time: 5.0, settling_tolerance: 1e-3, hf_window: 0.02 };
         let m = compute(&[e], &[u], h, &cfg);
         let t_end = 10.0f64;
         assert!((m.iae[0] - (1.0 - (-t_end).exp())).abs() < 1e-6);
@@ -186,15 +169,12 @@ mod tests {
         // |q̄| < 1e-3 once t > ln 1000 = 6.9078.
         let ts = m.settling_time[0].unwrap_or(f64::NAN);
         assert!((ts - 1000f64.ln()).abs() <= h, "{ts}");
-        assert!((m.max_abs_error_after_transient[0] - (-5.0f64).exp()).abs() < 1e-12);
+        assert!((m.max_abs_error_after_transient[0].unwrap_or(f64::NAN) - (-5.0f64).exp()).abs() < 1e-12);
         // Alternating ±1: TV = 2 per step, rate = 2/h; HF rms = 20/21; effort = duration.
         assert!((m.control_tv_rate[0] - 2.0 / h).abs() < 1e-6);
         // A 21-sample window of ±1 has mean ±1/21, so every residual is 20/21 (except the last 10, cut windows).
-        assert!(
-            (m.control_hf_rms[0] - 20.0 / 21.0).abs() < 2e-3,
-            "{}",
-            m.control_hf_rms[0]
-        );
+        let hf = m.control_hf_rms[0].unwrap_or(f64::NAN);
+        assert!((hf - 20.0 / 21.0).abs() < 2e-3, "{hf}");
         assert!((m.control_effort[0] - t_end).abs() < 1e-9);
         assert_eq!(m.max_abs_torque[0], 1.0);
     }
@@ -202,21 +182,21 @@ mod tests {
     #[test]
     fn settling_is_null_when_never_settled_and_zero_when_always() {
         let cfg = MetricsConfig::default();
-        let m = compute(
-            &[vec![1.0; 100], vec![0.0; 100]],
-            &[vec![0.0; 100], vec![0.0; 100]],
-            0.1,
-            &cfg,
-        );
+        let m = compute(&[vec![1.0; 100], vec![0.0; 100]], &[vec![0.0; 100], vec![0.0; 100]], 0.1, &cfg);
         assert_eq!(m.settling_time, vec![None, Some(0.0)]);
+        // 100 points at h = 0.1 end at 9.9 s, past the 5 s transient, so the window exists.
+        assert!(m.rms_error_after_transient[0].is_some());
+        let short = compute(&[vec![1.0; 10]], &[vec![0.0; 10]], 0.1, &cfg);
+        assert_eq!(short.rms_error_after_transient, vec![None]);
+        assert_eq!(short.control_hf_rms, vec![None]);
     }
 
     #[test]
     fn paper_bounds() {
         // T₂ (Eq. 35) with k₁ = 28, ψ₁ = 0.7, k₂ = 5, ψ₂ = 1.01, n = 2.
         let t2 = lemma1_bound(28.0, 0.7, 5.0, 1.01, 2);
-        let by_hand = 1.0 / (2f64.powf(0.85) * 28.0 * 0.15)
-            + 1.0 / (2f64.powf(1.005) * 2f64.powf(-0.005) * 5.0 * 0.005);
+        let by_hand =
+            1.0 / (2f64.powf(0.85) * 28.0 * 0.15) + 1.0 / (2f64.powf(1.005) * 2f64.powf(-0.005) * 5.0 * 0.005);
         assert!((t2 - by_hand).abs() < 1e-9);
         assert!((t2 - 20.13).abs() < 0.01, "{t2}");
     }

@@ -25,12 +25,7 @@ pub trait Plant<const N: usize> {
     }
 
     /// q̈ = M⁻¹(q) (f − C(q, q̇) q̇ − G(q)) for the generalised force f = τ + d. `None` if M is singular.
-    fn acceleration(
-        &self,
-        q: &SVector<f64, N>,
-        dq: &SVector<f64, N>,
-        f: &SVector<f64, N>,
-    ) -> Option<SVector<f64, N>> {
+    fn acceleration(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>, f: &SVector<f64, N>) -> Option<SVector<f64, N>> {
         let rhs = f - self.coriolis(q, dq) - self.gravity(q);
         self.mass(q).cholesky().map(|c| c.solve(&rhs))
     }
@@ -63,17 +58,7 @@ pub struct TwoLinkParams {
 impl Default for TwoLinkParams {
     /// Table 1 (m₁ is link 1's mass; the table's "mass of link 2" for m₁ is a typo).
     fn default() -> Self {
-        Self {
-            m1: 0.4,
-            m2: 1.2,
-            r1: 0.5,
-            r2: 0.85,
-            l1: 1.0,
-            l2: 1.0,
-            j1: 5.0,
-            j2: 5.0,
-            g: 9.8,
-        }
+        Self { m1: 0.4, m2: 1.2, r1: 0.5, r2: 0.85, l1: 1.0, l2: 1.0, j1: 5.0, j2: 5.0, g: 9.8 }
     }
 }
 
@@ -98,12 +83,8 @@ impl TwoLink {
     pub fn new(params: TwoLinkParams, inertia_model: InertiaModel) -> Self {
         let p = params;
         let a11 = match inertia_model {
-            InertiaModel::AsPrinted => {
-                p.m1 * p.r1 * p.r1 + p.m1 * (p.r1 * p.r1 + p.l1 * p.l1) + p.j1 + p.j2
-            }
-            InertiaModel::Textbook => {
-                p.m1 * p.r1 * p.r1 + p.m2 * (p.l1 * p.l1 + p.r2 * p.r2) + p.j1 + p.j2
-            }
+            InertiaModel::AsPrinted => p.m1 * p.r1 * p.r1 + p.m1 * (p.r1 * p.r1 + p.l1 * p.l1) + p.j1 + p.j2,
+            InertiaModel::Textbook => p.m1 * p.r1 * p.r1 + p.m2 * (p.l1 * p.l1 + p.r2 * p.r2) + p.j1 + p.j2,
         };
         Self {
             params,
@@ -134,29 +115,18 @@ impl TwoLink {
         let m12 = self.c22 + self.b * c2;
         let m = SMatrix::<f64, 2, 2>::new(self.a11 + 2.0 * self.b * c2, m12, m12, self.c22);
         let h = self.b * s2;
-        let cq = SVector::<f64, 2>::new(
-            -h * dq[0] * dq[1] - h * (dq[0] + dq[1]) * dq[1],
-            h * dq[0] * dq[0],
-        );
+        let cq = SVector::<f64, 2>::new(-h * dq[0] * dq[1] - h * (dq[0] + dq[1]) * dq[1], h * dq[0] * dq[0]);
         let g = SVector::<f64, 2>::new(c1 * self.g1 + c12 * self.g2, c12 * self.g2);
         (m, cq, g)
     }
 
     /// q̈ for generalised force f, by the closed-form 2×2 solve (M is positive definite, so det > 0).
     #[inline]
-    pub fn accel(
-        &self,
-        q: &SVector<f64, 2>,
-        dq: &SVector<f64, 2>,
-        f: &SVector<f64, 2>,
-    ) -> SVector<f64, 2> {
+    pub fn accel(&self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, f: &SVector<f64, 2>) -> SVector<f64, 2> {
         let (m, cq, g) = self.terms(q, dq);
         let r = f - cq - g;
         let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
-        SVector::<f64, 2>::new(
-            (m[(1, 1)] * r[0] - m[(0, 1)] * r[1]) / det,
-            (m[(0, 0)] * r[1] - m[(1, 0)] * r[0]) / det,
-        )
+        SVector::<f64, 2>::new((m[(1, 1)] * r[0] - m[(0, 1)] * r[1]) / det, (m[(0, 0)] * r[1] - m[(1, 0)] * r[0]) / det)
     }
 
     /// Smallest eigenvalue of M(q) over q₂ (M depends on q₂ only): used to bound ‖M⁻¹d‖.
@@ -187,12 +157,7 @@ impl Plant<2> for TwoLink {
     fn potential_energy(&self, q: &SVector<f64, 2>) -> f64 {
         self.g1 * q[0].sin() + self.g2 * (q[0] + q[1]).sin()
     }
-    fn acceleration(
-        &self,
-        q: &SVector<f64, 2>,
-        dq: &SVector<f64, 2>,
-        f: &SVector<f64, 2>,
-    ) -> Option<SVector<f64, 2>> {
+    fn acceleration(&self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, f: &SVector<f64, 2>) -> Option<SVector<f64, 2>> {
         Some(self.accel(q, dq, f))
     }
 }

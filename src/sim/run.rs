@@ -146,23 +146,14 @@ impl Trajectory {
         let [u1, u2] = self.tau;
         let [s1, s2] = self.s;
         let [d1, d2] = self.d;
-        let cols = vec![
-            self.t, q1, q2, dq1, dq2, qd1, qd2, e1, e2, u1, u2, s1, s2, d1, d2,
-        ];
+        let cols = vec![self.t, q1, q2, dq1, dq2, qd1, qd2, e1, e2, u1, u2, s1, s2, d1, d2];
         names.into_iter().zip(cols).collect()
     }
 
     fn reserve(&mut self, n: usize) {
         self.t.reserve_exact(n);
-        for col in [
-            &mut self.q,
-            &mut self.dq,
-            &mut self.q_d,
-            &mut self.q_err,
-            &mut self.tau,
-            &mut self.s,
-            &mut self.d,
-        ] {
+        for col in [&mut self.q, &mut self.dq, &mut self.q_d, &mut self.q_err, &mut self.tau, &mut self.s, &mut self.d]
+        {
             for c in col.iter_mut() {
                 c.reserve_exact(n);
             }
@@ -195,10 +186,7 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
     let h = sc.dt;
     let n_steps = sc.steps;
     let mut ctrl = sc.controller.build(sc.nominal, h, n_steps, sc.method);
-    let mut noise = sc
-        .noise
-        .as_ref()
-        .map(|n| Noise::<2>::new(n.seed, n.position_std, n.velocity_std));
+    let mut noise = sc.noise.as_ref().map(|n| Noise::<2>::new(n.seed, n.position_std, n.velocity_std));
     let plant = sc.actual;
     let mut q = SVector::<f64, 2>::from(sc.q0);
     let mut dq = SVector::<f64, 2>::from(sc.dq0);
@@ -206,16 +194,12 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
     let every = sc.output_every.max(1);
     let mut traj = Trajectory::default();
     traj.reserve(n_steps / every + 1);
-    let mut err: [Vec<f64>; 2] = [
-        Vec::with_capacity(n_steps + 1),
-        Vec::with_capacity(n_steps + 1),
-    ];
-    let mut taus: [Vec<f64>; 2] = [
-        Vec::with_capacity(n_steps + 1),
-        Vec::with_capacity(n_steps + 1),
-    ];
+    let mut err: [Vec<f64>; 2] = [Vec::with_capacity(n_steps + 1), Vec::with_capacity(n_steps + 1)];
+    let mut taus: [Vec<f64>; 2] = [Vec::with_capacity(n_steps + 1), Vec::with_capacity(n_steps + 1)];
 
     let mut last_report = Instant::now();
+    // d(tₙ), carried over from the previous step's end point.
+    let mut d_now = sc.disturbance.value(0.0);
     for n in 0..=n_steps {
         let t = n as f64 * h;
         if n % CLOCK_EVERY == 0 && last_report.elapsed() >= REPORT_PERIOD {
@@ -232,15 +216,7 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
             }
             None => (q, dq),
         };
-        let out = ctrl.step(
-            &qm,
-            &dqm,
-            &RefSample {
-                q: qd,
-                dq: dqd,
-                ddq: ddqd,
-            },
-        );
+        let out = ctrl.step(&qm, &dqm, &RefSample { q: qd, dq: dqd, ddq: ddqd });
         let mut tau = out.tau;
         if let Some(limit) = sc.torque_limit {
             for i in 0..2 {
@@ -248,10 +224,7 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
             }
         }
         if !(tau[0].is_finite() && tau[1].is_finite()) {
-            return Err(SimError::NonFinite {
-                time: t,
-                quantity: "control torque",
-            });
+            return Err(SimError::NonFinite { time: t, quantity: "control torque" });
         }
         let e = q - qd;
         for i in 0..2 {
@@ -259,7 +232,7 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
             taus[i].push(tau[i]);
         }
         if n % every == 0 {
-            let d = sc.disturbance.value(t);
+            let d = d_now;
             traj.t.push(t);
             for i in 0..2 {
                 traj.q[i].push(q[i]);
@@ -274,12 +247,12 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
         if n == n_steps {
             break;
         }
-        (q, dq) = rk4_step(&plant, &sc.disturbance, t, h, q, dq, &tau);
+        let d_mid = sc.disturbance.value(t + 0.5 * h);
+        let d_end = sc.disturbance.value((n + 1) as f64 * h);
+        (q, dq) = rk4_step(&plant, h, q, dq, &tau, &d_now, &d_mid, &d_end);
+        d_now = d_end;
         if !(q.iter().chain(dq.iter()).all(|x| x.is_finite())) {
-            return Err(SimError::NonFinite {
-                time: t + h,
-                quantity: "plant state",
-            });
+            return Err(SimError::NonFinite { time: t + h, quantity: "plant state" });
         }
     }
     observer.progress(1.0, n_steps as f64 * h);
@@ -287,46 +260,36 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
     if let ControllerConfig::Foftntsm(p) = &sc.controller {
         metrics.fixed_time_bounds = Some(fixed_time_bounds(p));
     }
-    Ok(RunOutput {
-        trajectory: traj,
-        metrics,
-    })
+    Ok(RunOutput { trajectory: traj, metrics })
 }
 
-/// One classical RK4 step of the plant with τ held and d evaluated at the stage times.
+/// One classical RK4 step of the plant with τ held; `d0`, `d_mid`, `d1` are d at t, t + h/2 and t + h.
 #[inline]
+#[allow(clippy::too_many_arguments)]
 pub fn rk4_step(
     plant: &TwoLink,
-    dist: &SumOfSinusoids<2>,
-    t: f64,
     h: f64,
     q: SVector<f64, 2>,
     dq: SVector<f64, 2>,
     tau: &SVector<f64, 2>,
+    d0: &SVector<f64, 2>,
+    d_mid: &SVector<f64, 2>,
+    d1: &SVector<f64, 2>,
 ) -> (SVector<f64, 2>, SVector<f64, 2>) {
-    let f = |t: f64, q: &SVector<f64, 2>, dq: &SVector<f64, 2>| {
-        plant.accel(q, dq, &(tau + dist.value(t)))
-    };
     let half = 0.5 * h;
-    let d_mid = dist.value(t + half);
-    let k1v = f(t, &q, &dq);
+    let f_mid = tau + d_mid;
+    let k1v = plant.accel(&q, &dq, &(tau + d0));
     let k1x = dq;
-    let q2 = q + k1x * half;
     let v2 = dq + k1v * half;
-    let k2v = plant.accel(&q2, &v2, &(tau + d_mid));
+    let k2v = plant.accel(&(q + k1x * half), &v2, &f_mid);
     let k2x = v2;
-    let q3 = q + k2x * half;
     let v3 = dq + k2v * half;
-    let k3v = plant.accel(&q3, &v3, &(tau + d_mid));
+    let k3v = plant.accel(&(q + k2x * half), &v3, &f_mid);
     let k3x = v3;
-    let q4 = q + k3x * h;
     let v4 = dq + k3v * h;
-    let k4v = f(t + h, &q4, &v4);
+    let k4v = plant.accel(&(q + k3x * h), &v4, &(tau + d1));
     let k4x = v4;
-    (
-        q + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0),
-        dq + (k1v + (k2v + k3v) * 2.0 + k4v) * (h / 6.0),
-    )
+    (q + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0), dq + (k1v + (k2v + k3v) * 2.0 + k4v) * (h / 6.0))
 }
 
 /// Total mechanical energy ½q̇ᵀMq̇ + P(q) of a plant: for the energy-balance test.

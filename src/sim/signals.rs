@@ -22,12 +22,7 @@ pub struct Sinusoid {
 
 impl Sinusoid {
     pub const fn sin(amplitude: f64, omega: f64) -> Self {
-        Self {
-            amplitude,
-            omega,
-            phase: 0.0,
-            offset: 0.0,
-        }
+        Self { amplitude, omega, phase: 0.0, offset: 0.0 }
     }
 }
 
@@ -47,16 +42,12 @@ pub struct SumOfSinusoids<const N: usize> {
 impl<const N: usize> SumOfSinusoids<N> {
     /// From per-joint lists of sinusoid terms.
     pub fn new(joints: [Vec<Sinusoid>; N]) -> Self {
-        Self {
-            joints: joints.map(|terms| terms.into_iter().map(Term::Sin).collect()),
-        }
+        Self { joints: joints.map(|terms| terms.into_iter().map(Term::Sin).collect()) }
     }
 
     /// The zero signal.
     pub fn zero() -> Self {
-        Self {
-            joints: std::array::from_fn(|_| Vec::new()),
-        }
+        Self { joints: std::array::from_fn(|_| Vec::new()) }
     }
 
     /// Value, first and second time derivative at t.
@@ -103,21 +94,14 @@ impl<const N: usize> SumOfSinusoids<N> {
 
     /// sup over t of the Euclidean norm, sampled finely over one common period or 100 s.
     pub fn sup_norm(&self) -> f64 {
-        (0..=200_000)
-            .map(|k| self.value(k as f64 * 5e-4).norm())
-            .fold(0.0, f64::max)
+        (0..=200_000).map(|k| self.value(k as f64 * 5e-4).norm()).fold(0.0, f64::max)
     }
 }
 
 /// The paper's reference q_d = [0.3 sin t + 0.2, 0.3 sin 0.5t].
 pub fn paper_reference() -> SumOfSinusoids<2> {
     SumOfSinusoids::new([
-        vec![Sinusoid {
-            amplitude: 0.3,
-            omega: 1.0,
-            phase: 0.0,
-            offset: 0.2,
-        }],
+        vec![Sinusoid { amplitude: 0.3, omega: 1.0, phase: 0.0, offset: 0.2 }],
         vec![Sinusoid::sin(0.3, 0.5)],
     ])
 }
@@ -126,17 +110,8 @@ pub fn paper_reference() -> SumOfSinusoids<2> {
 pub fn paper_disturbance() -> SumOfSinusoids<2> {
     SumOfSinusoids {
         joints: [
-            vec![
-                Term::Sin(Sinusoid::sin(2.0, 1.0)),
-                Term::Sin(Sinusoid::sin(0.5, 10.0)),
-            ],
-            vec![
-                Term::Cos {
-                    amplitude: 1.0,
-                    omega: 2.0,
-                },
-                Term::Sin(Sinusoid::sin(0.5, 10.0)),
-            ],
+            vec![Term::Sin(Sinusoid::sin(2.0, 1.0)), Term::Sin(Sinusoid::sin(0.5, 10.0))],
+            vec![Term::Cos { amplitude: 1.0, omega: 2.0 }, Term::Sin(Sinusoid::sin(0.5, 10.0))],
         ],
     }
 }
@@ -152,12 +127,7 @@ pub struct Noise<const N: usize> {
 
 impl<const N: usize> Noise<N> {
     pub fn new(seed: u64, position_std: [f64; N], velocity_std: [f64; N]) -> Self {
-        Self {
-            rng: ChaCha20Rng::seed_from_u64(seed),
-            position_std,
-            velocity_std,
-            spare: None,
-        }
+        Self { rng: ChaCha20Rng::seed_from_u64(seed), position_std, velocity_std, spare: None }
     }
 
     /// A uniform in (0, 1] with 53 random bits.

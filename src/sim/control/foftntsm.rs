@@ -121,25 +121,12 @@ impl Foftntsm {
             let first = FracOp::new(method, alpha, h, max_len);
             [first.clone(), first]
         };
-        Self {
-            d_beta: op(p.beta),
-            i_surface: op(p.beta - 1.0),
-            i_reach: op(-p.beta),
-            p,
-            plant,
-            h,
-            prev_sig: None,
-        }
+        Self { d_beta: op(p.beta), i_surface: op(p.beta - 1.0), i_reach: op(-p.beta), p, plant, h, prev_sig: None }
     }
 }
 
 impl Controller<2> for Foftntsm {
-    fn step(
-        &mut self,
-        q: &SVector<f64, 2>,
-        dq: &SVector<f64, 2>,
-        r: &RefSample<2>,
-    ) -> ControlOutput<2> {
+    fn step(&mut self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, r: &RefSample<2>) -> ControlOutput<2> {
         let p = &self.p;
         let (m, cq, g) = self.plant.terms(q, dq);
         let mut s = SVector::<f64, 2>::zeros();
@@ -157,20 +144,12 @@ impl Controller<2> for Foftntsm {
             let (ss1, ss2, _, _) = powers(s[i], p.omega1, p.omega2);
             let reach = self.i_reach[i].push(p.big_k1 * ss1 + p.big_k2 * ss2);
             // |q̄|^(ψ−1) q̄̇ = (|q̄|^ψ / |q̄|) q̄̇, 0 where q̄ = 0.
-            let paper_11 = if qb == 0.0 {
-                0.0
-            } else {
-                p.kbar1 * p.psi11 * a11 / qb.abs() * dqb
-            };
+            let paper_11 = if qb == 0.0 { 0.0 } else { p.kbar1 * p.psi11 * a11 / qb.abs() * dqb };
             let singular_11 = match (p.singular_term, self.prev_sig) {
                 (SingularTerm::StepAveraged, Some(prev)) => p.kbar1 * (s11 - prev[i]) / self.h,
                 _ => paper_11,
             };
-            let singular_22 = if qb == 0.0 {
-                0.0
-            } else {
-                p.kbar2 * p.psi22 * a22 / qb.abs() * dqb
-            };
+            let singular_22 = if qb == 0.0 { 0.0 } else { p.kbar2 * p.psi22 * a22 / qb.abs() * dqb };
             let robust = match p.robust_term {
                 RobustTerm::Constant => p.zeta,
                 RobustTerm::Sign => p.zeta * super::sign(s[i]),
@@ -179,9 +158,6 @@ impl Controller<2> for Foftntsm {
         }
         self.prev_sig = Some(sig11);
         // τ = −M[ζ + N + …] with N = −q̈_d − M⁻¹(Cq̇ + G): τ = Cq̇ + G − M v, where v holds ζ − q̈_d + ….
-        ControlOutput {
-            tau: cq + g - m * v,
-            s,
-        }
+        ControlOutput { tau: cq + g - m * v, s }
     }
 }

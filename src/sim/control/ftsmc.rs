@@ -27,14 +27,7 @@ pub struct FtsmcParams {
 
 impl Default for FtsmcParams {
     fn default() -> Self {
-        Self {
-            a: 1.0,
-            b: 0.3,
-            gamma1: 2.0,
-            gamma2: 1.5,
-            eta: 0.5,
-            zeta: 1.3,
-        }
+        Self { a: 1.0, b: 0.3, gamma1: 2.0, gamma2: 1.5, eta: 0.5, zeta: 1.3 }
     }
 }
 
@@ -50,12 +43,7 @@ impl Ftsmc {
 }
 
 impl Controller<2> for Ftsmc {
-    fn step(
-        &mut self,
-        q: &SVector<f64, 2>,
-        dq: &SVector<f64, 2>,
-        r: &RefSample<2>,
-    ) -> ControlOutput<2> {
+    fn step(&mut self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, r: &RefSample<2>) -> ControlOutput<2> {
         let p = &self.p;
         let (m, cq, g) = self.plant.terms(q, dq);
         let mut s = SVector::<f64, 2>::zeros();
@@ -64,19 +52,11 @@ impl Controller<2> for Ftsmc {
             let e = q[i] - r.q[i];
             let de = dq[i] - r.dq[i];
             s[i] = e + p.a * sig(e, p.gamma1) + p.b * sig(de, p.gamma2);
-            let slope = if e == 0.0 {
-                0.0
-            } else {
-                p.a * p.gamma1 * e.abs().powf(p.gamma1 - 1.0)
-            };
-            v[i] = -r.ddq[i]
-                + sig(de, 2.0 - p.gamma2) * (1.0 + slope) / (p.b * p.gamma2)
-                + (p.zeta + p.eta) * sign(s[i]);
+            let slope = if e == 0.0 { 0.0 } else { p.a * p.gamma1 * e.abs().powf(p.gamma1 - 1.0) };
+            v[i] =
+                -r.ddq[i] + sig(de, 2.0 - p.gamma2) * (1.0 + slope) / (p.b * p.gamma2) + (p.zeta + p.eta) * sign(s[i]);
         }
         // τ = −M[N + v'] with N = −q̈_d − M⁻¹(Cq̇ + G): τ = Cq̇ + G − M v, where v already holds −q̈_d.
-        ControlOutput {
-            tau: cq + g - m * v,
-            s,
-        }
+        ControlOutput { tau: cq + g - m * v, s }
     }
 }

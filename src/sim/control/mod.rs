@@ -31,22 +31,13 @@ pub struct ControlOutput<const N: usize> {
 
 /// A discrete-time controller called at tₙ = n·h with the measured state.
 pub trait Controller<const N: usize> {
-    fn step(
-        &mut self,
-        q: &SVector<f64, N>,
-        dq: &SVector<f64, N>,
-        reference: &RefSample<N>,
-    ) -> ControlOutput<N>;
+    fn step(&mut self, q: &SVector<f64, N>, dq: &SVector<f64, N>, reference: &RefSample<N>) -> ControlOutput<N>;
 }
 
 /// ⌈x⌋^a = |x|^a sign(x), with ⌈0⌋^a = 0.
 #[inline]
 pub fn sig(x: f64, a: f64) -> f64 {
-    if x == 0.0 {
-        0.0
-    } else {
-        x.abs().powf(a).copysign(x)
-    }
+    if x == 0.0 { 0.0 } else { x.abs().powf(a).copysign(x) }
 }
 
 /// sign(x) with sign(0) = 0.
@@ -64,13 +55,7 @@ pub enum ControllerConfig {
 
 impl ControllerConfig {
     /// Builds the controller for a run of `steps` steps of size h on the nominal plant.
-    pub fn build(
-        &self,
-        nominal: TwoLink,
-        h: f64,
-        steps: usize,
-        method: Method,
-    ) -> Box<dyn Controller<2> + Send> {
+    pub fn build(&self, nominal: TwoLink, h: f64, steps: usize, method: Method) -> Box<dyn Controller<2> + Send> {
         match self {
             Self::Foftntsm(p) => Box::new(Foftntsm::new(p.clone(), nominal, h, steps + 1, method)),
             Self::Ftsmc(p) => Box::new(Ftsmc::new(p.clone(), nominal)),
