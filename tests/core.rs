@@ -367,3 +367,51 @@ fn sim_has_no_io_dependencies() {
     }
     assert!(checked >= 8, "only {checked} files checked");
 }
+
+/// An analytic check of the whole FoFtNTSM loop. With d = 0, ζ = 0 and the nominal plant, substituting Eq. 13 into
+/// the RL surface gives exactly ṡ = −K₁⌈s⌋^ω₁ − K₂⌈s⌋^ω₂ + e(0) t^(−1−β)/Γ(−β): the paper's Eq. 16 plus the
+/// initial-value term that its step from (10) to (11) drops (d/dt D^β e = D^β ė + e(0)t^(−1−β)/Γ(−β) for RL).
+/// The simulated s must follow that scalar ODE from t = 1 s on, with an error that shrinks with h.
+#[test]
+fn sliding_variable_follows_the_closed_loop_ode() {
+    use foftsim::sim::control::{FoftntsmParams, sig};
+    let p = FoftntsmParams { zeta: 0.0, ..FoftntsmParams::default() };
+    let error_at = |dt: f64| -> f64 {
+        let mut sc = paper((6.0 / dt).round() as usize, dt);
+        sc.disturbance = SumOfSinusoids::zero();
+        sc.controller = ControllerConfig::Foftntsm(p.clone());
+        let out = run(&sc, &mut NoObserver).expect("run");
+        let mut worst = 0.0f64;
+        for j in 0..2 {
+            // e(0) from q̄(0) = q(0) − q_d(0) and q̄̇(0) = −q̇_d(0).
+            let qb = [0.1, 0.1][j];
+            let dqb = [-0.3, -0.15][j];
+            let e0 = dqb + p.kbar1 * sig(qb, p.psi11) + p.kbar2 * sig(qb, p.psi22);
+            let g = libm::tgamma(-p.beta);
+            let f = |t: f64, s: f64| {
+                -p.big_k1 * sig(s, p.omega1) - p.big_k2 * sig(s, p.omega2) + e0 * t.powf(-1.0 - p.beta) / g
+            };
+            let i0 = (1.0 / dt).round() as usize;
+            let mut s = out.trajectory.s[j][i0];
+            let sub = 1e-4;
+            let mut t = 1.0;
+            for k in 1..=5 {
+                while t < k as f64 + 1.0 - 1e-12 {
+                    let a = f(t, s);
+                    let b = f(t + sub / 2.0, s + sub / 2.0 * a);
+                    let c = f(t + sub / 2.0, s + sub / 2.0 * b);
+                    let d = f(t + sub, s + sub * c);
+                    s += sub / 6.0 * (a + 2.0 * b + 2.0 * c + d);
+                    t += sub;
+                }
+                let idx = ((k as f64 + 1.0) / dt).round() as usize;
+                worst = worst.max((out.trajectory.s[j][idx] - s).abs() / s.abs());
+            }
+        }
+        worst
+    };
+    let (e1, e2) = (error_at(1e-3), error_at(5e-4));
+    eprintln!("relative deviation of s from the closed-loop ODE: {e1:.3e} (h = 1e-3), {e2:.3e} (h = 5e-4)");
+    assert!(e1 < 5e-3, "relative deviation from the ODE at h = 1e-3: {e1}");
+    assert!(e2 < 0.7 * e1, "no convergence in h: {e1} then {e2}");
+}
