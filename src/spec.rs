@@ -105,6 +105,18 @@ pub enum SingularTerm {
     StepAveraged,
 }
 
+/// Which fractional derivative D^β e in Eq. 10 is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum FractionalDefinition {
+    /// Riemann–Liouville, as the paper defines it: D^β e behaves like e(0)t^(−β)/Γ(1−β) near t = 0, so the first
+    /// torques are large.
+    #[default]
+    RiemannLiouville,
+    /// Caputo, D^β(e − e(0)): no start-up singularity. Our option, not the paper's.
+    Caputo,
+}
+
 /// FoFtNTSM gains (paper Table 2). Symbols: s = D^β e + k₁ D^(β−1)⌈e⌋^ψ₁ + k₂ D^(β−1)⌈e⌋^ψ₂,
 /// e = q̄̇ + k̄₁⌈q̄⌋^ψ₁₁ + k̄₂⌈q̄⌋^ψ₂₂, reaching law D^(−β)(K₁⌈s⌋^ω₁ + K₂⌈s⌋^ω₂).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -143,6 +155,8 @@ pub struct FoftntsmSpec {
     pub robust_term: RobustTerm,
     /// How |q̄|^(ψ₁₁−1) q̄̇ is evaluated. Default `paper`.
     pub singular_term: SingularTerm,
+    /// The derivative D^β e of Eq. 10: `riemann_liouville` (default, the paper's) or `caputo`.
+    pub fractional_definition: FractionalDefinition,
 }
 
 impl Default for FoftntsmSpec {
@@ -164,6 +178,7 @@ impl Default for FoftntsmSpec {
             zeta: 1.3,
             robust_term: RobustTerm::Constant,
             singular_term: SingularTerm::Paper,
+            fractional_definition: FractionalDefinition::RiemannLiouville,
         }
     }
 }
@@ -724,6 +739,10 @@ impl ExperimentSpec {
                     singular_term: match g.singular_term {
                         SingularTerm::Paper => sim::control::SingularTerm::Paper,
                         SingularTerm::StepAveraged => sim::control::SingularTerm::StepAveraged,
+                    },
+                    definition: match g.fractional_definition {
+                        FractionalDefinition::RiemannLiouville => sim::control::Definition::RiemannLiouville,
+                        FractionalDefinition::Caputo => sim::control::Definition::Caputo,
                     },
                 })
             }

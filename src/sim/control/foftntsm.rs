@@ -16,6 +16,7 @@
 //!   [`RobustTerm::Sign`] adds ζ·sign(s).
 //! * |q̄|^(ψ₁₁−1) is 0 where q̄ = 0 exactly ([`SingularTerm::Paper`], default); [`SingularTerm::StepAveraged`] uses
 //!   the bounded slope k̄₁(⌈q̄ₙ⌋^ψ₁₁ − ⌈q̄ₙ₋₁⌋^ψ₁₁)/h (the paper's term at the first step).
+//! * [`Definition::Caputo`] (our option, labelled as such) uses D^β(e − e(0)) instead of the RL D^β e.
 //! * RL operators start at t = 0 with zero pre-history, so D^β e behaves like e(0)t^(−β)/Γ(1−β) near 0 and the first
 //!   torques are large. It is not smoothed away; validation requires ω₂·β < 1 so that I^β⌈s⌋^ω₂ stays finite.
 
@@ -45,7 +46,17 @@ pub enum SingularTerm {
     StepAveraged,
 }
 
-/// Table 2 gains plus ζ and the two interpretation switches.
+/// Which fractional derivative D^β e in Eq. 10 is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Definition {
+    /// Riemann–Liouville, as the paper defines (Definition 1): D^β e ~ e(0)t^(−β)/Γ(1−β) near t = 0.
+    #[default]
+    RiemannLiouville,
+    /// Caputo: D^β(e − e(0)), which removes the start-up singularity. Labelled as our option, not the paper's.
+    Caputo,
+}
+
+/// Table 2 gains plus ζ and the interpretation switches.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FoftntsmParams {
     pub k1: f64,
@@ -65,6 +76,7 @@ pub struct FoftntsmParams {
     pub zeta: f64,
     pub robust_term: RobustTerm,
     pub singular_term: SingularTerm,
+    pub definition: Definition,
 }
 
 impl Default for FoftntsmParams {
@@ -86,6 +98,7 @@ impl Default for FoftntsmParams {
             zeta: 1.3,
             robust_term: RobustTerm::Constant,
             singular_term: SingularTerm::Paper,
+            definition: Definition::RiemannLiouville,
         }
     }
 }
@@ -113,6 +126,8 @@ pub struct Foftntsm {
     i_reach: [FracOp; 2],
     /// ⌈q̄ₙ₋₁⌋^ψ₁₁ for the step-averaged singular term.
     prev_sig: Option<[f64; 2]>,
+    /// e(0), subtracted before D^β for the Caputo definition.
+    e0: Option<[f64; 2]>,
 }
 
 impl Foftntsm {
@@ -121,7 +136,16 @@ impl Foftntsm {
             let first = FracOp::new(method, alpha, h, max_len);
             [first.clone(), first]
         };
-        Self { d_beta: op(p.beta), i_surface: op(p.beta - 1.0), i_reach: op(-p.beta), p, plant, h, prev_sig: None }
+        Self {
+            d_beta: op(p.beta),
+            i_surface: op(p.beta - 1.0),
+            i_reach: op(-p.beta),
+            p,
+            plant,
+            h,
+            prev_sig: None,
+            e0: None,
+        }
     }
 }
 
@@ -132,6 +156,15 @@ impl Controller<2> for Foftntsm {
         let mut s = SVector::<f64, 2>::zeros();
         let mut v = SVector::<f64, 2>::zeros();
         let mut sig11 = [0.0; 2];
+        if self.e0.is_none() && p.definition == Definition::Caputo {
+            // Caputo needs e(0) before the first push: compute it from this first measurement.
+            let mut e0 = [0.0; 2];
+            for i in 0..2 {
+                let (qb, dqb) = (q[i] - r.q[i], dq[i] - r.dq[i]);
+                e0[i] = dqb + p.kbar1 * super::sig(qb, p.psi11) + p.kbar2 * super::sig(qb, p.psi22);
+            }
+            self.e0 = Some(e0);
+        }
         for i in 0..2 {
             let qb = q[i] - r.q[i];
             let dqb = dq[i] - r.dq[i];
@@ -140,7 +173,12 @@ impl Controller<2> for Foftntsm {
             let e = dqb + p.kbar1 * s11 + p.kbar2 * s22;
             let (se1, se2, _, _) = powers(e, p.psi1, p.psi2);
             let surface = p.k1 * se1 + p.k2 * se2;
-            s[i] = self.d_beta[i].push(e) + self.i_surface[i].push(surface);
+            let e_for_derivative = match (p.definition, self.e0) {
+                (Definition::RiemannLiouville, _) => e,
+                (Definition::Caputo, Some(e0)) => e - e0[i],
+                (Definition::Caputo, None) => 0.0,
+            };
+            s[i] = self.d_beta[i].push(e_for_derivative) + self.i_surface[i].push(surface);
             let (ss1, ss2, _, _) = powers(s[i], p.omega1, p.omega2);
             let reach = self.i_reach[i].push(p.big_k1 * ss1 + p.big_k2 * ss2);
             // |q̄|^(ψ−1) q̄̇ = (|q̄|^ψ / |q̄|) q̄̇, 0 where q̄ = 0.

@@ -6,7 +6,7 @@ use nalgebra::SVector;
 pub mod foftntsm;
 pub mod ftsmc;
 
-pub use foftntsm::{Foftntsm, FoftntsmParams, RobustTerm, SingularTerm};
+pub use foftntsm::{Definition, Foftntsm, FoftntsmParams, RobustTerm, SingularTerm};
 pub use ftsmc::{Ftsmc, FtsmcParams};
 
 use super::fractional::Method;
