@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use foftsim::sim::control::{ControllerConfig, FtsmcParams};
 use foftsim::sim::fractional::Method;
 use foftsim::sim::run::{NoObserver, Scenario, rk4_step};
+use foftsim::sim::signals::Sampler;
 use foftsim::sim::{self};
 use nalgebra::SVector;
 
@@ -52,10 +53,13 @@ fn main() {
         let (mut q, mut dq) = (SVector::<f64, 2>::new(0.3, 0.1), SVector::<f64, 2>::zeros());
         let tau = SVector::<f64, 2>::new(30.0, 10.0);
         let h = 1e-3;
-        let mut d0 = base.disturbance.value(0.0);
-        for n in 0..20_000 {
-            let d_mid = base.disturbance.value((n as f64 + 0.5) * h);
-            let d1 = base.disturbance.value((n + 1) as f64 * h);
+        let mut dist = Sampler::new(&base.disturbance, 0.5 * h);
+        let mut d0 = dist.value();
+        for _ in 0..20_000 {
+            dist.advance();
+            let d_mid = dist.value();
+            dist.advance();
+            let d1 = dist.value();
             (q, dq) = rk4_step(&base.actual, h, q, dq, &tau, &d0, &d_mid, &d1);
             d0 = d1;
         }

@@ -50,29 +50,34 @@ pub fn gl_weights(alpha: f64, len: usize) -> Vec<f64> {
     w
 }
 
-/// Dot product with several independent accumulators so that the compiler can vectorise it.
+/// Dot product with eight independent accumulators, in two groups of four lanes that map onto SIMD registers.
 #[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     debug_assert_eq!(a.len(), b.len());
-    let mut acc = [0.0f64; 8];
+    let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
     let ca = a.chunks_exact(8);
     let cb = b.chunks_exact(8);
-    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
     for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
+        for k in 0..4 {
+            lo[k] += x[k] * y[k];
+        }
+        for k in 0..4 {
+            hi[k] += x[k + 4] * y[k + 4];
         }
     }
-    let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+    reduce(lo, hi) + tail
 }
 
-/// Advances every mode by one step with inflow `x` and returns their sum. Written once, compiled twice: as is and
-/// with AVX enabled (selected at run time). No FMA contraction happens in either, and both perform the same IEEE
-/// operations in the same order, so the two give bit-identical results.
+/// (lo + hi) summed pairwise.
+#[inline(always)]
+fn reduce(lo: [f64; 4], hi: [f64; 4]) -> f64 {
+    let s = [lo[0] + hi[0], lo[1] + hi[1], lo[2] + hi[2], lo[3] + hi[3]];
+    (s[0] + s[2]) + (s[1] + s[3])
+}
+
+/// Advances every mode by one step with inflow `x` and returns their sum. The AVX version below performs the same
+/// IEEE operations (no FMA) on the same lanes in the same order, so the two give bit-identical results (tested).
 #[inline(always)]
 fn update_and_sum(modes: &mut [f64], decay: &[f64], inflow: &[f64], x: f64) -> f64 {
     for ((v, a), b) in modes.iter_mut().zip(decay).zip(inflow) {
@@ -81,16 +86,75 @@ fn update_and_sum(modes: &mut [f64], decay: &[f64], inflow: &[f64], x: f64) -> f
     sum(modes)
 }
 
+/// AVX version of [`update_and_sum`]: the same IEEE operations on the same lanes, in the same order.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
 fn update_and_sum_avx(modes: &mut [f64], decay: &[f64], inflow: &[f64], x: f64) -> f64 {
-    update_and_sum(modes, decay, inflow, x)
+    use std::arch::x86_64::*;
+    let n = modes.len().min(decay.len()).min(inflow.len());
+    let n8 = n / 8 * 8;
+    let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let xv = _mm256_set1_pd(x);
+    let mut i = 0;
+    while i < n8 {
+        // SAFETY: i + 8 ≤ n8 ≤ the length of each slice, so every 4-lane load and store is in bounds.
+        unsafe {
+            let v0 = _mm256_add_pd(
+                _mm256_mul_pd(_mm256_loadu_pd(decay.as_ptr().add(i)), _mm256_loadu_pd(modes.as_ptr().add(i))),
+                _mm256_mul_pd(_mm256_loadu_pd(inflow.as_ptr().add(i)), xv),
+            );
+            let v1 = _mm256_add_pd(
+                _mm256_mul_pd(_mm256_loadu_pd(decay.as_ptr().add(i + 4)), _mm256_loadu_pd(modes.as_ptr().add(i + 4))),
+                _mm256_mul_pd(_mm256_loadu_pd(inflow.as_ptr().add(i + 4)), xv),
+            );
+            _mm256_storeu_pd(modes.as_mut_ptr().add(i), v0);
+            _mm256_storeu_pd(modes.as_mut_ptr().add(i + 4), v1);
+            lo = _mm256_add_pd(lo, v0);
+            hi = _mm256_add_pd(hi, v1);
+        }
+        i += 8;
+    }
+    for k in n8..n {
+        modes[k] = decay[k] * modes[k] + inflow[k] * x;
+    }
+    let rest: f64 = modes[n8..n].iter().sum();
+    reduce(lanes(lo), lanes(hi)) + rest
+}
+
+/// AVX version of [`dot`]: the same IEEE operations on the same lanes, in the same order.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn dot_avx(a: &[f64], b: &[f64]) -> f64 {
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len());
+    let n8 = n / 8 * 8;
+    let (mut lo, mut hi) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+    let mut i = 0;
+    while i < n8 {
+        // SAFETY: i + 8 ≤ n8 ≤ both lengths, so every 4-lane load is in bounds.
+        unsafe {
+            lo = _mm256_add_pd(
+                lo,
+                _mm256_mul_pd(_mm256_loadu_pd(a.as_ptr().add(i)), _mm256_loadu_pd(b.as_ptr().add(i))),
+            );
+            hi = _mm256_add_pd(
+                hi,
+                _mm256_mul_pd(_mm256_loadu_pd(a.as_ptr().add(i + 4)), _mm256_loadu_pd(b.as_ptr().add(i + 4))),
+            );
+        }
+        i += 8;
+    }
+    let tail: f64 = a[n8..n].iter().zip(&b[n8..n]).map(|(x, y)| x * y).sum();
+    reduce(lanes(lo), lanes(hi)) + tail
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-fn dot_avx(a: &[f64], b: &[f64]) -> f64 {
-    dot(a, b)
+fn lanes(v: std::arch::x86_64::__m256d) -> [f64; 4] {
+    let mut out = [0.0f64; 4];
+    // SAFETY: `out` has room for exactly four f64.
+    unsafe { std::arch::x86_64::_mm256_storeu_pd(out.as_mut_ptr(), v) };
+    out
 }
 
 /// Whether the AVX versions may run on this CPU (std caches the detection).
@@ -130,18 +194,21 @@ fn update_and_sum_dispatch(avx: bool, modes: &mut [f64], decay: &[f64], inflow: 
     update_and_sum(modes, decay, inflow, x)
 }
 
-/// Sum with several independent accumulators (vectorisable, fixed association order).
+/// Sum with eight independent accumulators (vectorisable, fixed association order).
 #[inline(always)]
 fn sum(a: &[f64]) -> f64 {
-    let mut acc = [0.0f64; 8];
+    let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
     let chunks = a.chunks_exact(8);
     let rest: f64 = chunks.remainder().iter().sum();
     for x in chunks {
-        for k in 0..8 {
-            acc[k] += x[k];
+        for k in 0..4 {
+            lo[k] += x[k];
+        }
+        for k in 0..4 {
+            hi[k] += x[k + 4];
         }
     }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + rest
+    reduce(lo, hi) + rest
 }
 
 /// Full-memory GL: keeps every sample. Weights are stored reversed so the sum is one contiguous dot product.

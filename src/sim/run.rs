@@ -14,7 +14,7 @@ use super::control::{ControllerConfig, FoftntsmParams, RefSample};
 use super::fractional::Method;
 use super::metrics::{self, FixedTimeBounds, Metrics, MetricsConfig};
 use super::plant::{Plant, TwoLink};
-use super::signals::{Noise, SumOfSinusoids};
+use super::signals::{Noise, Sampler, SumOfSinusoids};
 
 /// What an observer tells the loop after a progress report.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -198,8 +198,11 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
     let mut taus: [Vec<f64>; 2] = [Vec::with_capacity(n_steps + 1), Vec::with_capacity(n_steps + 1)];
 
     let mut last_report = Instant::now();
+    // q_d on the step grid and d on the half-step grid (RK4 stage times), without a sine call per sample.
+    let mut reference = Sampler::new(&sc.reference, h);
+    let mut dist = Sampler::new(&sc.disturbance, 0.5 * h);
     // d(tₙ), carried over from the previous step's end point.
-    let mut d_now = sc.disturbance.value(0.0);
+    let mut d_now = dist.value();
     for n in 0..=n_steps {
         let t = n as f64 * h;
         if n % CLOCK_EVERY == 0 && last_report.elapsed() >= REPORT_PERIOD {
@@ -208,7 +211,8 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
                 return Err(SimError::Cancelled { time: t });
             }
         }
-        let (qd, dqd, ddqd) = sc.reference.eval(t);
+        let (qd, dqd, ddqd) = reference.eval();
+        reference.advance();
         let (qm, dqm) = match noise.as_mut() {
             Some(noise_gen) => {
                 let (nq, ndq) = noise_gen.sample();
@@ -247,8 +251,10 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
         if n == n_steps {
             break;
         }
-        let d_mid = sc.disturbance.value(t + 0.5 * h);
-        let d_end = sc.disturbance.value((n + 1) as f64 * h);
+        dist.advance();
+        let d_mid = dist.value();
+        dist.advance();
+        let d_end = dist.value();
         (q, dq) = rk4_step(&plant, h, q, dq, &tau, &d_now, &d_mid, &d_end);
         d_now = d_end;
         if !(q.iter().chain(dq.iter()).all(|x| x.is_finite())) {

@@ -98,6 +98,109 @@ impl<const N: usize> SumOfSinusoids<N> {
     }
 }
 
+/// One term of a sampled signal: amplitude·(sin or cos)(ωt + φ) + offset, with (sin, cos) of ωt from phasor `idx`.
+#[derive(Debug, Clone, Copy)]
+struct SampledTerm {
+    idx: usize,
+    amplitude: f64,
+    omega: f64,
+    cos_phase: f64,
+    sin_phase: f64,
+    offset: f64,
+    cosine: bool,
+}
+
+/// Evaluates a [`SumOfSinusoids`] on a uniform grid t_k = k·Δ, k = 0, 1, 2, … in order, without a sine call per
+/// term and sample: each distinct frequency keeps (sin ωt_k, cos ωt_k) and advances by the exact rotation of ωΔ,
+/// re-anchored with direct `sin_cos` every [`Sampler::REANCHOR`] samples so that round-off cannot accumulate (the
+/// values agree with direct evaluation to about 1e-13 over 100 s, the round-off of t itself; tested).
+#[derive(Debug, Clone)]
+pub struct Sampler<const N: usize> {
+    terms: [Vec<SampledTerm>; N],
+    omegas: Vec<f64>,
+    rotation: Vec<(f64, f64)>,
+    phasors: Vec<(f64, f64)>,
+    k: u64,
+    dt: f64,
+}
+
+impl<const N: usize> Sampler<N> {
+    /// Samples between direct re-evaluations.
+    pub const REANCHOR: u64 = 64;
+
+    /// A sampler of `signal` on the grid k·dt, positioned at k = 0.
+    pub fn new(signal: &SumOfSinusoids<N>, dt: f64) -> Self {
+        let mut omegas: Vec<f64> = Vec::new();
+        let terms = std::array::from_fn(|i| {
+            signal.joints[i]
+                .iter()
+                .map(|term| {
+                    let (amp, omega, phase, offset, cosine) = match *term {
+                        Term::Sin(s) => (s.amplitude, s.omega, s.phase, s.offset, false),
+                        Term::Cos { amplitude, omega } => (amplitude, omega, 0.0, 0.0, true),
+                    };
+                    let idx = omegas.iter().position(|&w| w == omega).unwrap_or_else(|| {
+                        omegas.push(omega);
+                        omegas.len() - 1
+                    });
+                    let (sin_phase, cos_phase) = phase.sin_cos();
+                    SampledTerm { idx, amplitude: amp, omega, cos_phase, sin_phase, offset, cosine }
+                })
+                .collect()
+        });
+        let rotation = omegas.iter().map(|w| (w * dt).sin_cos()).collect();
+        let mut sampler = Self { terms, phasors: vec![(0.0, 1.0); omegas.len()], omegas, rotation, k: 0, dt };
+        sampler.anchor();
+        sampler
+    }
+
+    fn anchor(&mut self) {
+        let t = self.k as f64 * self.dt;
+        for (p, w) in self.phasors.iter_mut().zip(&self.omegas) {
+            *p = (w * t).sin_cos();
+        }
+    }
+
+    /// Moves to the next grid point.
+    #[inline]
+    pub fn advance(&mut self) {
+        self.k += 1;
+        if self.k.is_multiple_of(Self::REANCHOR) {
+            self.anchor();
+            return;
+        }
+        for (p, r) in self.phasors.iter_mut().zip(&self.rotation) {
+            let (s, c) = *p;
+            *p = (s * r.1 + c * r.0, c * r.1 - s * r.0);
+        }
+    }
+
+    /// Value, first and second derivative at the current grid point.
+    #[inline]
+    pub fn eval(&self) -> (SVector<f64, N>, SVector<f64, N>, SVector<f64, N>) {
+        let mut v = SVector::<f64, N>::zeros();
+        let mut dv = SVector::<f64, N>::zeros();
+        let mut ddv = SVector::<f64, N>::zeros();
+        for (i, terms) in self.terms.iter().enumerate() {
+            for &SampledTerm { idx, amplitude: amp, omega, cos_phase: cp, sin_phase: sp, offset, cosine } in terms {
+                let (s, c) = self.phasors[idx];
+                // sin(ωt + φ) = S cos φ + C sin φ and its derivative ω(C cos φ − S sin φ); cos ωt = C, −ωS.
+                let (val, der) = if cosine { (c, -s) } else { (s * cp + c * sp, c * cp - s * sp) };
+                v[i] += offset + amp * val;
+                dv[i] += amp * omega * der;
+                ddv[i] -= amp * omega * omega * val;
+            }
+        }
+        (v, dv, ddv)
+    }
+
+    /// Value at the current grid point.
+    #[inline]
+    pub fn value(&self) -> SVector<f64, N> {
+        self.eval().0
+    }
+}
+
 /// The paper's reference q_d = [0.3 sin t + 0.2, 0.3 sin 0.5t].
 pub fn paper_reference() -> SumOfSinusoids<2> {
     SumOfSinusoids::new([
@@ -181,6 +284,21 @@ mod tests {
         assert_eq!(v, SVector::<f64, 2>::new(0.2, 0.0));
         let d = paper_disturbance().value(0.0);
         assert_eq!(d, SVector::<f64, 2>::new(0.0, 1.0));
+    }
+
+    #[test]
+    fn sampler_matches_direct_evaluation() {
+        for (signal, dt) in [(paper_reference(), 1e-3), (paper_disturbance(), 5e-4), (paper_disturbance(), 5e-6)] {
+            let mut s = Sampler::new(&signal, dt);
+            let mut worst = 0.0f64;
+            for k in 0..200_000u64 {
+                let (v, dv, ddv) = s.eval();
+                let (v2, dv2, ddv2) = signal.eval(k as f64 * dt);
+                worst = worst.max((v - v2).norm()).max((dv - dv2).norm() / 10.0).max((ddv - ddv2).norm() / 100.0);
+                s.advance();
+            }
+            assert!(worst < 1e-12, "worst deviation {worst:e} at dt = {dt}");
+        }
     }
 
     #[test]
