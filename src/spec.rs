@@ -160,25 +160,74 @@ pub struct FoftntsmSpec {
 }
 
 impl Default for FoftntsmSpec {
+    /// The core's defaults (Table 2, ζ = 1.3), so that they are written down once.
     fn default() -> Self {
+        Self::from(&sim::control::FoftntsmParams::default())
+    }
+}
+
+impl From<&sim::control::FoftntsmParams> for FoftntsmSpec {
+    fn from(p: &sim::control::FoftntsmParams) -> Self {
         Self {
-            k1: 28.0,
-            k2: 5.0,
-            kbar1: 5.0,
-            kbar2: 6.0,
-            psi1: 0.7,
-            psi2: 1.01,
-            psi11: 0.8,
-            psi22: 1.01,
-            beta: 0.9,
-            big_k1: 0.1,
-            big_k2: 0.1,
-            omega1: 0.9,
-            omega2: 1.01,
-            zeta: 1.3,
-            robust_term: RobustTerm::Constant,
-            singular_term: SingularTerm::Paper,
-            fractional_definition: FractionalDefinition::RiemannLiouville,
+            k1: p.k1,
+            k2: p.k2,
+            kbar1: p.kbar1,
+            kbar2: p.kbar2,
+            psi1: p.psi1,
+            psi2: p.psi2,
+            psi11: p.psi11,
+            psi22: p.psi22,
+            beta: p.beta,
+            big_k1: p.big_k1,
+            big_k2: p.big_k2,
+            omega1: p.omega1,
+            omega2: p.omega2,
+            zeta: p.zeta,
+            robust_term: match p.robust_term {
+                sim::control::RobustTerm::Constant => RobustTerm::Constant,
+                sim::control::RobustTerm::Sign => RobustTerm::Sign,
+            },
+            singular_term: match p.singular_term {
+                sim::control::SingularTerm::Paper => SingularTerm::Paper,
+                sim::control::SingularTerm::StepAveraged => SingularTerm::StepAveraged,
+            },
+            fractional_definition: match p.definition {
+                sim::control::Definition::RiemannLiouville => FractionalDefinition::RiemannLiouville,
+                sim::control::Definition::Caputo => FractionalDefinition::Caputo,
+            },
+        }
+    }
+}
+
+impl From<&FoftntsmSpec> for sim::control::FoftntsmParams {
+    fn from(g: &FoftntsmSpec) -> Self {
+        Self {
+            k1: g.k1,
+            k2: g.k2,
+            kbar1: g.kbar1,
+            kbar2: g.kbar2,
+            psi1: g.psi1,
+            psi2: g.psi2,
+            psi11: g.psi11,
+            psi22: g.psi22,
+            beta: g.beta,
+            big_k1: g.big_k1,
+            big_k2: g.big_k2,
+            omega1: g.omega1,
+            omega2: g.omega2,
+            zeta: g.zeta,
+            robust_term: match g.robust_term {
+                RobustTerm::Constant => sim::control::RobustTerm::Constant,
+                RobustTerm::Sign => sim::control::RobustTerm::Sign,
+            },
+            singular_term: match g.singular_term {
+                SingularTerm::Paper => sim::control::SingularTerm::Paper,
+                SingularTerm::StepAveraged => sim::control::SingularTerm::StepAveraged,
+            },
+            definition: match g.fractional_definition {
+                FractionalDefinition::RiemannLiouville => sim::control::Definition::RiemannLiouville,
+                FractionalDefinition::Caputo => sim::control::Definition::Caputo,
+            },
         }
     }
 }
@@ -203,8 +252,16 @@ pub struct FtsmcSpec {
 }
 
 impl Default for FtsmcSpec {
+    /// The core's defaults, written down once.
     fn default() -> Self {
-        Self { a: 1.0, b: 0.3, gamma1: 2.0, gamma2: 1.5, eta: 0.5, zeta: 1.3 }
+        let p = sim::control::FtsmcParams::default();
+        Self { a: p.a, b: p.b, gamma1: p.gamma1, gamma2: p.gamma2, eta: p.eta, zeta: p.zeta }
+    }
+}
+
+impl From<&FtsmcSpec> for sim::control::FtsmcParams {
+    fn from(g: &FtsmcSpec) -> Self {
+        Self { a: g.a, b: g.b, gamma1: g.gamma1, gamma2: g.gamma2, eta: g.eta, zeta: g.zeta }
     }
 }
 
@@ -244,8 +301,10 @@ pub struct PlantParams {
 }
 
 impl Default for PlantParams {
+    /// Table 1, from the core's defaults.
     fn default() -> Self {
-        Self { m1: 0.4, m2: 1.2, r1: 0.5, r2: 0.85, l1: 1.0, l2: 1.0, j1: 5.0, j2: 5.0, g: 9.8 }
+        let p = sim::plant::TwoLinkParams::default();
+        Self { m1: p.m1, m2: p.m2, r1: p.r1, r2: p.r2, l1: p.l1, l2: p.l2, j1: p.j1, j2: p.j2, g: p.g }
     }
 }
 
@@ -717,34 +776,7 @@ impl ExperimentSpec {
                         ),
                     );
                 }
-                sim::control::ControllerConfig::Foftntsm(sim::control::FoftntsmParams {
-                    k1: g.k1,
-                    k2: g.k2,
-                    kbar1: g.kbar1,
-                    kbar2: g.kbar2,
-                    psi1: g.psi1,
-                    psi2: g.psi2,
-                    psi11: g.psi11,
-                    psi22: g.psi22,
-                    beta: g.beta,
-                    big_k1: g.big_k1,
-                    big_k2: g.big_k2,
-                    omega1: g.omega1,
-                    omega2: g.omega2,
-                    zeta: g.zeta,
-                    robust_term: match g.robust_term {
-                        RobustTerm::Constant => sim::control::RobustTerm::Constant,
-                        RobustTerm::Sign => sim::control::RobustTerm::Sign,
-                    },
-                    singular_term: match g.singular_term {
-                        SingularTerm::Paper => sim::control::SingularTerm::Paper,
-                        SingularTerm::StepAveraged => sim::control::SingularTerm::StepAveraged,
-                    },
-                    definition: match g.fractional_definition {
-                        FractionalDefinition::RiemannLiouville => sim::control::Definition::RiemannLiouville,
-                        FractionalDefinition::Caputo => sim::control::Definition::Caputo,
-                    },
-                })
+                sim::control::ControllerConfig::Foftntsm(g.into())
             }
             ControllerSpec::Ftsmc(g) => {
                 let p = "/controller";
@@ -761,14 +793,7 @@ impl ExperimentSpec {
                 }
                 c.range(&format!("{p}/eta"), g.eta, 0.0, false, 1e6, false);
                 c.range(&format!("{p}/zeta"), g.zeta, 0.0, false, 1e6, false);
-                sim::control::ControllerConfig::Ftsmc(sim::control::FtsmcParams {
-                    a: g.a,
-                    b: g.b,
-                    gamma1: g.gamma1,
-                    gamma2: g.gamma2,
-                    eta: g.eta,
-                    zeta: g.zeta,
-                })
+                sim::control::ControllerConfig::Ftsmc(g.into())
             }
         };
 
