@@ -105,7 +105,7 @@ fn closed_loop_converges_in_the_step_size() {
     let fine = at(1.25e-4);
     let err = |dt: f64| at(dt).iter().zip(&fine).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
     let (e1, e2) = (err(1e-3), err(5e-4));
-    assert!(e1 < 1e-3, "q(h = 1e-3) differs from the fine run by {e1}");
+    assert!(e1 < 1e-5, "q(h = 1e-3) differs from the fine run by {e1}");
     assert!(e2 < e1, "no convergence: {e1} then {e2}");
 }
 
