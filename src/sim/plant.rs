@@ -109,8 +109,9 @@ impl TwoLink {
         q: &SVector<f64, 2>,
         dq: &SVector<f64, 2>,
     ) -> (SMatrix<f64, 2, 2>, SVector<f64, 2>, SVector<f64, 2>) {
-        let (s1, c1) = q[0].sin_cos();
-        let (s2, c2) = q[1].sin_cos();
+        // libm (pure Rust) rather than the platform libm: faster here, and the same bits on every machine.
+        let (s1, c1) = libm::sincos(q[0]);
+        let (s2, c2) = libm::sincos(q[1]);
         let c12 = c1 * c2 - s1 * s2;
         let m12 = self.c22 + self.b * c2;
         let m = SMatrix::<f64, 2, 2>::new(self.a11 + 2.0 * self.b * c2, m12, m12, self.c22);

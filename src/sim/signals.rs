@@ -148,7 +148,7 @@ impl<const N: usize> Sampler<N> {
                 })
                 .collect()
         });
-        let rotation = omegas.iter().map(|w| (w * dt).sin_cos()).collect();
+        let rotation = omegas.iter().map(|w| libm::sincos(w * dt)).collect();
         let mut sampler = Self { terms, phasors: vec![(0.0, 1.0); omegas.len()], omegas, rotation, k: 0, dt };
         sampler.anchor();
         sampler
@@ -157,7 +157,7 @@ impl<const N: usize> Sampler<N> {
     fn anchor(&mut self) {
         let t = self.k as f64 * self.dt;
         for (p, w) in self.phasors.iter_mut().zip(&self.omegas) {
-            *p = (w * t).sin_cos();
+            *p = libm::sincos(w * t);
         }
     }
 
@@ -197,7 +197,14 @@ impl<const N: usize> Sampler<N> {
     /// Value at the current grid point.
     #[inline]
     pub fn value(&self) -> SVector<f64, N> {
-        self.eval().0
+        let mut v = SVector::<f64, N>::zeros();
+        for (i, terms) in self.terms.iter().enumerate() {
+            for t in terms {
+                let (s, c) = self.phasors[t.idx];
+                v[i] += t.offset + t.amplitude * if t.cosine { c } else { s * t.cos_phase + c * t.sin_phase };
+            }
+        }
+        v
     }
 }
 
@@ -293,6 +300,7 @@ mod tests {
             let mut worst = 0.0f64;
             for k in 0..200_000u64 {
                 let (v, dv, ddv) = s.eval();
+                assert_eq!(v, s.value());
                 let (v2, dv2, ddv2) = signal.eval(k as f64 * dt);
                 worst = worst.max((v - v2).norm()).max((dv - dv2).norm() / 10.0).max((ddv - ddv2).norm() / 100.0);
                 s.advance();
