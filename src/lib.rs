@@ -2,8 +2,14 @@
 //!
 //! Data flows one way: [`spec`] (JSON experiment spec) → [`sim`] (numerical core, no I/O) → [`result`] (wire types).
 
+/// HTTP handlers, wire types, problem+json errors and the OpenAPI document.
+pub mod api;
 /// `foftsim simulate`.
 pub mod cli;
+/// Command line and environment configuration of the binary.
+pub mod config;
+/// The job system: bounded queue, workers on blocking threads, progress, cancellation, recovery.
+pub mod jobs;
 /// Wire types of results (metrics, trajectory) and CSV output.
 pub mod result;
 /// One call from a spec to a result, used by the CLI and the service workers.
@@ -12,3 +18,9 @@ pub mod runner;
 pub mod sim;
 /// The JSON experiment spec: defaults, validation, conversion into core types.
 pub mod spec;
+/// Building, running and stopping the service.
+pub mod startup;
+/// The embedded SQLite database: experiments, trajectories, migrations.
+pub mod store;
+/// Logging setup through `tracing`.
+pub mod telemetry;

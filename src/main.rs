@@ -1,40 +1,32 @@
-//! The `foftsim` binary: a thin shell over the library.
+//! The `foftsim` binary: `foftsim [serve]` runs the HTTP service, `foftsim simulate` runs one spec.
 
-use clap::{Parser, Subcommand};
+use std::process::ExitCode;
 
-#[derive(Parser)]
-#[command(
-    name = "foftsim",
-    version,
-    about = "Fractional fixed-time sliding-mode control simulations"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Option<Command>,
-}
+use anyhow::Context;
+use clap::Parser;
+use foftsim::config::{Cli, Command, Config};
+use foftsim::startup::Application;
+use foftsim::telemetry;
 
-#[derive(Subcommand)]
-enum Command {
-    /// Run one experiment spec (JSON file, or - for stdin) and print the result.
-    Simulate {
-        /// Path of the JSON spec, or `-` for standard input.
-        spec: String,
-        /// Output format: json (spec, metrics, trajectory) or csv (trajectory).
-        #[arg(long, default_value = "json")]
-        format: String,
-    },
-}
-
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    let command = cli.command.unwrap_or(Command::Simulate {
-        spec: "-".into(),
-        format: "json".into(),
-    });
-    match command {
-        Command::Simulate { spec, format } => {
-            let code = foftsim::cli::simulate(&foftsim::cli::SimulateArgs { spec, format })?;
-            std::process::exit(code);
+fn main() -> anyhow::Result<ExitCode> {
+    match Cli::parse().into_command() {
+        Command::Simulate(cmd) => {
+            let code = foftsim::cli::simulate(&cmd.into())?;
+            Ok(ExitCode::from(u8::try_from(code).unwrap_or(1)))
+        }
+        Command::Serve(args) => {
+            telemetry::init_subscriber(telemetry::DEFAULT_FILTER);
+            let cfg = Config::from(args);
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .thread_name("foftsim-async")
+                .build()
+                .context("starting the async runtime")?;
+            runtime.block_on(async {
+                let app = Application::build(cfg).await?;
+                app.run_until_stopped().await
+            })?;
+            Ok(ExitCode::SUCCESS)
         }
     }
 }

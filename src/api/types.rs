@@ -1,0 +1,191 @@
+//! Wire types of the experiments API (Serialize + ToSchema). The spec and result shapes come from
+//! [`crate::spec`] and [`crate::result`]; these wrap them with status, timestamps and links.
+
+use chrono::{DateTime, Utc};
+use serde::{Deserialize, Serialize};
+use serde_json::value::RawValue;
+use utoipa::{IntoParams, ToSchema};
+use uuid::Uuid;
+
+use crate::store::{ExperimentRow, Status, StoreError};
+
+/// An experiment: its spec, where it is in its life, and its result once finished.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct Experiment {
+    /// Identifier (UUIDv7: ids sort by creation time).
+    pub id: Uuid,
+    /// The spec's `name`, if it has one.
+    #[schema(required = true)]
+    pub name: Option<String>,
+    pub status: Status,
+    /// Fraction of the time steps done, in [0, 1]; 1 once succeeded.
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub progress: f64,
+    /// The normalised spec: the submitted spec with every default filled in.
+    #[schema(value_type = crate::spec::ExperimentSpec)]
+    pub spec: Box<RawValue>,
+    /// The metrics, once `succeeded`; otherwise null.
+    #[schema(value_type = Option<crate::result::Metrics>, required = true)]
+    pub metrics: Option<Box<RawValue>>,
+    /// Why it has no result, once `failed` or `cancelled`; otherwise null.
+    #[schema(required = true)]
+    pub error: Option<ExperimentError>,
+    /// When it was accepted (RFC 3339, UTC).
+    pub created_at: DateTime<Utc>,
+    /// When a worker started it; null while queued.
+    #[schema(required = true)]
+    pub started_at: Option<DateTime<Utc>>,
+    /// When it reached its final status; null before.
+    #[schema(required = true)]
+    pub finished_at: Option<DateTime<Utc>>,
+    pub links: Links,
+}
+
+/// Why an experiment has no result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ExperimentError {
+    /// What happened, e.g. `q became non-finite at t = 3.2 s`, `cancelled by request`, or `interrupted: …`.
+    pub message: String,
+    /// The simulated time in s at which the run stopped, when known.
+    #[schema(required = true)]
+    pub sim_time: Option<f64>,
+}
+
+/// Related resources, as paths relative to the service root.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Links {
+    /// This experiment: `GET`, `DELETE`.
+    #[serde(rename = "self")]
+    pub self_: String,
+    /// Its trajectory: `GET` (JSON or CSV, optionally decimated).
+    pub trajectory: String,
+    /// Its Server-Sent Events stream: `GET`.
+    pub events: String,
+    /// Cancels it: `POST`.
+    pub cancel: String,
+}
+
+impl Links {
+    pub fn for_id(id: Uuid) -> Self {
+        Self {
+            self_: format!("/experiments/{id}"),
+            trajectory: format!("/experiments/{id}/trajectory"),
+            events: format!("/experiments/{id}/events"),
+            cancel: format!("/experiments/{id}/cancel"),
+        }
+    }
+}
+
+impl TryFrom<ExperimentRow> for Experiment {
+    type Error = StoreError;
+
+    fn try_from(row: ExperimentRow) -> Result<Self, Self::Error> {
+        let raw =
+            |s: String| RawValue::from_string(s).map_err(|e| StoreError::Corrupt(e.to_string()));
+        let error = match row.status {
+            Status::Failed | Status::Cancelled => Some(ExperimentError {
+                message: row.error_message.unwrap_or_else(|| row.status.to_string()),
+                sim_time: row.error_sim_time,
+            }),
+            _ => None,
+        };
+        Ok(Self {
+            id: row.id,
+            name: row.name,
+            status: row.status,
+            progress: row.progress.clamp(0.0, 1.0),
+            spec: raw(row.spec)?,
+            metrics: row.metrics.map(raw).transpose()?,
+            error,
+            created_at: row.created_at,
+            started_at: row.started_at,
+            finished_at: row.finished_at,
+            links: Links::for_id(row.id),
+        })
+    }
+}
+
+/// A page of experiments, newest first.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct ExperimentList {
+    pub items: Vec<Experiment>,
+    /// Pass as `cursor` to get the next page; null on the last page.
+    #[schema(required = true)]
+    pub next_cursor: Option<String>,
+}
+
+/// Data of an SSE `progress` event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct ProgressEvent {
+    pub id: Uuid,
+    pub status: Status,
+    /// Fraction of the time steps done, in [0, 1].
+    pub progress: f64,
+}
+
+/// Controller types, for filtering.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerType {
+    Foftntsm,
+    Ftsmc,
+}
+
+impl ControllerType {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Foftntsm => "foftntsm",
+            Self::Ftsmc => "ftsmc",
+        }
+    }
+}
+
+/// Query of `GET /experiments`.
+#[derive(Debug, Clone, Default, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ListQuery {
+    /// Only experiments with this status.
+    pub status: Option<Status>,
+    /// Only experiments with this controller type.
+    pub controller: Option<ControllerType>,
+    /// Page size, 1 to 100. Default 20.
+    #[param(minimum = 1, maximum = 100)]
+    pub limit: Option<u32>,
+    /// The `next_cursor` of the previous page.
+    pub cursor: Option<String>,
+}
+
+/// Output format of a trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TrajectoryFormat {
+    /// The `Trajectory` object: `t` and per-joint arrays.
+    #[default]
+    Json,
+    /// CSV with the header row `t,q1,q2,dq1,dq2,q_d1,q_d2,q_err1,q_err2,tau1,tau2,s1,s2,d1,d2`.
+    Csv,
+}
+
+/// Query of `GET /experiments/{id}/trajectory`.
+#[derive(Debug, Clone, Default, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct TrajectoryQuery {
+    /// At most this many rows (≥ 2). The rows are split into `max_points / 2` buckets of consecutive samples and
+    /// each bucket keeps, for every column, its minimum and its maximum in time order, so peaks and chattering
+    /// stay visible. Absent, or not less than the number of rows: full resolution.
+    #[param(minimum = 2)]
+    pub max_points: Option<u32>,
+    /// `json` (default) or `csv`.
+    pub format: Option<TrajectoryFormat>,
+}
+
+/// Body of `/healthz` and `/readyz`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Health {
+    /// `ok`.
+    pub status: String,
+    /// Experiments waiting for a worker.
+    pub queued: usize,
+    /// Capacity of the queue.
+    pub queue_capacity: usize,
+}

@@ -1,0 +1,217 @@
+//! Command line and environment configuration (clap derive with `env` fallbacks).
+//!
+//! `foftsim` with no subcommand, or `foftsim serve`, runs the HTTP service; `foftsim simulate` runs one spec
+//! from a file or standard input and prints the result (see [`crate::cli`]).
+
+use std::net::SocketAddr;
+use std::time::Duration;
+
+use clap::{Args, Parser, Subcommand};
+
+use crate::spec::Limits;
+
+/// Top-level command line.
+#[derive(Debug, Parser)]
+#[command(
+    name = "foftsim",
+    version,
+    about,
+    args_conflicts_with_subcommands = true
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// Options of `serve`, accepted without the subcommand too.
+    #[command(flatten)]
+    pub serve: ServeArgs,
+}
+
+impl Cli {
+    /// The command to run; no subcommand means `serve`.
+    pub fn into_command(self) -> Command {
+        self.command.unwrap_or(Command::Serve(self.serve))
+    }
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the HTTP service (the default).
+    Serve(ServeArgs),
+    /// Run one experiment spec and print its result.
+    Simulate(SimulateCmd),
+}
+
+/// `foftsim simulate SPEC.json|- [--format json|csv]`.
+#[derive(Debug, Clone, Args)]
+pub struct SimulateCmd {
+    /// Path of a JSON experiment spec, or `-` for standard input.
+    pub spec: String,
+    /// Output format: `json` (spec, metrics, trajectory) or `csv` (the trajectory columns).
+    #[arg(long, default_value = "json", value_parser = ["json", "csv"])]
+    pub format: String,
+}
+
+impl From<SimulateCmd> for crate::cli::SimulateArgs {
+    fn from(c: SimulateCmd) -> Self {
+        Self {
+            spec: c.spec,
+            format: c.format,
+        }
+    }
+}
+
+/// Options of the HTTP service. Every option has an environment variable fallback.
+#[derive(Debug, Clone, Args)]
+pub struct ServeArgs {
+    /// Address to listen on. Port 0 picks a free port (it is logged).
+    #[arg(long, env = "FOFTSIM_BIND", default_value = "127.0.0.1:8080")]
+    pub bind: SocketAddr,
+    /// Database URL. Only SQLite (`sqlite://PATH` or `sqlite::memory:`) is built in; the file is created and
+    /// migrated on start.
+    #[arg(long, env = "FOFTSIM_DATABASE", default_value = "sqlite://foftsim.db")]
+    pub database: String,
+    /// Number of simulation workers (blocking threads). Default: the number of cores.
+    #[arg(long, env = "FOFTSIM_WORKERS")]
+    pub workers: Option<usize>,
+    /// Most experiments waiting in the queue; a submission beyond it gets 503 with Retry-After.
+    #[arg(long, env = "FOFTSIM_QUEUE_CAPACITY", default_value_t = 1024)]
+    pub queue_capacity: usize,
+    /// Most time steps (duration / dt) in one experiment.
+    #[arg(long, env = "FOFTSIM_MAX_STEPS", default_value_t = Limits::default().max_steps)]
+    pub max_steps: u64,
+    /// Most time steps of an experiment with `fractional_method: exact` (its cost grows with the square).
+    #[arg(long, env = "FOFTSIM_MAX_EXACT_STEPS", default_value_t = Limits::default().max_exact_steps)]
+    pub max_exact_steps: u64,
+    /// Most trajectory rows kept by one experiment.
+    #[arg(long, env = "FOFTSIM_MAX_OUTPUT_POINTS", default_value_t = Limits::default().max_output_points)]
+    pub max_output_points: u64,
+    /// Largest request body in bytes; larger bodies get 413.
+    #[arg(long, env = "FOFTSIM_BODY_LIMIT", default_value_t = 1024 * 1024)]
+    pub body_limit: usize,
+    /// Bearer token required by every mutating route (POST, DELETE). Reads stay open. Unset: no token needed.
+    #[arg(long, env = "FOFTSIM_API_TOKEN", hide_env_values = true)]
+    pub api_token: Option<String>,
+    /// Origin allowed by CORS (repeat or comma-separate for several; `*` for any). Unset: CORS off.
+    #[arg(long, env = "FOFTSIM_CORS_ORIGIN", value_delimiter = ',')]
+    pub cors_origin: Vec<String>,
+    /// Seconds that running experiments may take to finish after SIGINT/SIGTERM before they are put back in
+    /// the queue for the next start.
+    #[arg(long, env = "FOFTSIM_SHUTDOWN_GRACE", default_value_t = 10.0)]
+    pub shutdown_grace: f64,
+    /// Milliseconds between progress writes to the database for one running experiment (live progress for
+    /// SSE and GET is updated more often, in memory).
+    #[arg(long, env = "FOFTSIM_PROGRESS_INTERVAL_MS", default_value_t = 500)]
+    pub progress_interval_ms: u64,
+    /// How often an experiment that was interrupted by a crash is run again before it is marked `failed`
+    /// with reason `interrupted`.
+    #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3)]
+    pub max_attempts: u32,
+}
+
+/// The resolved configuration of the service.
+#[derive(Debug, Clone)]
+pub struct Config {
+    pub bind: SocketAddr,
+    pub database: String,
+    pub workers: usize,
+    pub queue_capacity: usize,
+    pub limits: Limits,
+    pub body_limit: usize,
+    pub api_token: Option<String>,
+    pub cors_origins: Vec<String>,
+    pub shutdown_grace: Duration,
+    pub progress_interval: Duration,
+    pub max_attempts: u32,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            database: "sqlite://foftsim.db".into(),
+            workers: default_workers(),
+            queue_capacity: 1024,
+            limits: Limits::default(),
+            body_limit: 1024 * 1024,
+            api_token: None,
+            cors_origins: Vec::new(),
+            shutdown_grace: Duration::from_secs(10),
+            progress_interval: Duration::from_millis(500),
+            max_attempts: 3,
+        }
+    }
+}
+
+/// The number of cores, or 1 when it cannot be told.
+pub fn default_workers() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+impl From<ServeArgs> for Config {
+    fn from(a: ServeArgs) -> Self {
+        Self {
+            bind: a.bind,
+            database: a.database,
+            workers: a.workers.unwrap_or_else(default_workers),
+            queue_capacity: a.queue_capacity.max(1),
+            limits: Limits {
+                max_steps: a.max_steps,
+                max_exact_steps: a.max_exact_steps,
+                max_output_points: a.max_output_points,
+            },
+            body_limit: a.body_limit,
+            api_token: a.api_token.filter(|t| !t.is_empty()),
+            cors_origins: a
+                .cors_origin
+                .into_iter()
+                .map(|o| o.trim().to_owned())
+                .filter(|o| !o.is_empty())
+                .collect(),
+            shutdown_grace: Duration::from_secs_f64(a.shutdown_grace.max(0.0)),
+            progress_interval: Duration::from_millis(a.progress_interval_ms.max(10)),
+            max_attempts: a.max_attempts.max(1),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn no_subcommand_means_serve_with_defaults() {
+        let cli = Cli::try_parse_from(["foftsim"]).expect("parses");
+        let Command::Serve(args) = cli.into_command() else {
+            panic!("expected serve")
+        };
+        let cfg = Config::from(args);
+        assert_eq!(cfg.bind.to_string(), "127.0.0.1:8080");
+        assert_eq!(cfg.database, "sqlite://foftsim.db");
+        assert_eq!(cfg.body_limit, 1024 * 1024);
+        assert!(cfg.api_token.is_none());
+    }
+
+    #[test]
+    fn flags_work_without_the_serve_subcommand() {
+        let cli = Cli::try_parse_from(["foftsim", "--bind", "127.0.0.1:0", "--workers", "3"])
+            .expect("parses");
+        let Command::Serve(args) = cli.into_command() else {
+            panic!("expected serve")
+        };
+        assert_eq!(args.workers, Some(3));
+        assert_eq!(args.bind.port(), 0);
+    }
+
+    #[test]
+    fn simulate_takes_a_path_and_a_format() {
+        let cli =
+            Cli::try_parse_from(["foftsim", "simulate", "-", "--format", "csv"]).expect("parses");
+        let Command::Simulate(cmd) = cli.into_command() else {
+            panic!("expected simulate")
+        };
+        assert_eq!(cmd.spec, "-");
+        assert_eq!(cmd.format, "csv");
+        assert!(Cli::try_parse_from(["foftsim", "simulate", "x.json", "--format", "xml"]).is_err());
+    }
+}

@@ -1,0 +1,461 @@
+//! Jobs: the queue, the workers, progress and cancellation. Simulations run off the async threads.
+//!
+//! Life of an experiment: a submission reserves a place in the bounded [`queue::Queue`], inserts the row
+//! (`queued`) and pushes its id. A worker (one of N async tasks, N = cores by default) pops the id, claims the row
+//! (`queued → running`, a conditional update that loses against a cancel), and runs the simulation on tokio's
+//! blocking pool, so at most N simulations run at once and none on the async threads. The simulation calls back
+//! at least every 10 ms ([`JobObserver`]): the callback publishes live progress in memory (every 50 ms), writes
+//! progress to the database at a bounded rate (`progress_interval`), and stops the run when the experiment was
+//! cancelled or the grace period of a shutdown has passed. The result (metrics and compressed trajectory) is
+//! encoded on the blocking thread and committed in one transaction with the status.
+//!
+//! Restart: on start-up [`Jobs::recover`] puts experiments found `running` back in the queue (they were
+//! interrupted), up to `max_attempts` starts, after which they are marked `failed` with `interrupted`.
+//! Shutdown: workers stop taking jobs, running ones get `shutdown_grace` to finish, then are stopped and put back
+//! to `queued` for the next start.
+
+pub mod live;
+pub mod queue;
+
+use std::panic::AssertUnwindSafe;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+use tokio::task::JoinHandle;
+use tokio_util::sync::CancellationToken;
+use uuid::Uuid;
+
+use crate::runner::{self, RunError};
+use crate::sim::{Flow, Observer, SimError};
+use crate::spec::{self, Limits};
+use crate::store::codec::{self, EncodedTrajectory};
+use crate::store::{self as db, Status, Store, StoreError};
+
+pub use live::{Entry, Live, Registry};
+pub use queue::{Permit, Queue};
+
+/// How often live progress (memory) is refreshed while a simulation runs.
+pub const LIVE_INTERVAL: Duration = Duration::from_millis(50);
+
+/// Settings of the job system.
+#[derive(Debug, Clone)]
+pub struct JobsConfig {
+    pub limits: Limits,
+    pub queue_capacity: usize,
+    /// Minimum time between progress writes to the database, per experiment.
+    pub progress_interval: Duration,
+    pub max_attempts: u32,
+}
+
+/// What [`Jobs::try_execute_job`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExecutionOutcome {
+    /// Took one experiment from the queue and ran it (or skipped it: it was cancelled); carries its id.
+    Completed(Uuid),
+    EmptyQueue,
+}
+
+/// The job system; cheap to clone.
+#[derive(Debug, Clone)]
+pub struct Jobs {
+    inner: Arc<Inner>,
+}
+
+#[derive(Debug)]
+struct Inner {
+    store: Store,
+    cfg: JobsConfig,
+    queue: Arc<Queue>,
+    registry: Registry,
+    /// Cancelled at shutdown: workers take no more jobs and submissions are refused.
+    stopping: CancellationToken,
+    /// Cancelled when the grace period is over: running simulations stop and go back to the queue.
+    abort: CancellationToken,
+    /// Exponential moving average of the wall time of one run, in µs (for Retry-After).
+    avg_run_micros: AtomicU64,
+    workers: std::sync::Mutex<Vec<JoinHandle<()>>>,
+    worker_count: AtomicU64,
+}
+
+/// How a run on the blocking pool ended.
+enum Done {
+    Succeeded {
+        metrics_json: String,
+        trajectory: EncodedTrajectory,
+    },
+    Failed {
+        message: String,
+        sim_time: Option<f64>,
+    },
+    Cancelled {
+        sim_time: f64,
+    },
+    /// Stopped by shutdown: goes back to the queue.
+    Interrupted,
+}
+
+impl Jobs {
+    pub fn new(store: Store, cfg: JobsConfig) -> Self {
+        let queue = Queue::new(cfg.queue_capacity.max(1));
+        Self {
+            inner: Arc::new(Inner {
+                store,
+                cfg,
+                queue,
+                registry: Registry::default(),
+                stopping: CancellationToken::new(),
+                abort: CancellationToken::new(),
+                avg_run_micros: AtomicU64::new(0),
+                workers: std::sync::Mutex::new(Vec::new()),
+                worker_count: AtomicU64::new(0),
+            }),
+        }
+    }
+
+    pub fn limits(&self) -> &Limits {
+        &self.inner.cfg.limits
+    }
+
+    /// Experiments waiting for a worker.
+    pub fn queue_len(&self) -> usize {
+        self.inner.queue.len()
+    }
+
+    pub fn queue_capacity(&self) -> usize {
+        self.inner.queue.capacity()
+    }
+
+    /// Reserves a place in the queue; `None` when the queue is full or the service is stopping.
+    pub fn try_reserve(&self) -> Option<Permit> {
+        if self.inner.stopping.is_cancelled() {
+            return None;
+        }
+        self.inner.queue.try_reserve()
+    }
+
+    /// Queues an inserted experiment in a reserved place.
+    pub fn enqueue(&self, permit: Permit, id: Uuid) {
+        self.inner.registry.entry(id);
+        permit.push(id);
+    }
+
+    /// Seconds after which a refused submission may find room: about one run per worker.
+    pub fn retry_after_secs(&self) -> u64 {
+        let avg = Duration::from_micros(self.inner.avg_run_micros.load(Ordering::Relaxed));
+        let workers = self.inner.worker_count.load(Ordering::Relaxed).max(1);
+        let secs = (avg.as_secs_f64() / workers as f64).ceil() as u64;
+        secs.clamp(1, 60)
+    }
+
+    /// Live state of a queued or running experiment.
+    pub fn live(&self, id: Uuid) -> Option<Live> {
+        self.inner.registry.get(id).map(|e| e.current())
+    }
+
+    /// Watches a queued or running experiment.
+    pub fn subscribe(&self, id: Uuid) -> Option<tokio::sync::watch::Receiver<Live>> {
+        self.inner.registry.subscribe(id)
+    }
+
+    /// Called after the store has marked `id` cancelled: drops it from the queue, or stops its simulation (the
+    /// simulation polls the flag at least every 10 ms), and tells watchers.
+    pub fn cancelled(&self, id: Uuid) {
+        self.inner.queue.remove(id);
+        if let Some(entry) = self.inner.registry.get(id) {
+            entry.request_cancel();
+        }
+        self.inner.registry.finish(id, Status::Cancelled);
+    }
+
+    /// Start-up recovery: see [`Store::recover`]. Queues what is to run, oldest first.
+    pub async fn recover(&self) -> Result<db::experiments::Recovery, StoreError> {
+        let rec = self
+            .inner
+            .store
+            .recover(self.inner.cfg.max_attempts, db::now())
+            .await?;
+        for id in &rec.queued {
+            self.inner.registry.entry(*id);
+            self.inner.queue.push_unchecked(*id);
+        }
+        Ok(rec)
+    }
+
+    /// Starts `n` workers on the current runtime.
+    pub fn spawn_workers(&self, n: usize) {
+        let mut workers = self.inner.workers.lock().unwrap_or_else(|p| p.into_inner());
+        for k in 0..n {
+            let jobs = self.clone();
+            workers.push(tokio::spawn(async move { jobs.worker_loop(k).await }));
+        }
+        self.inner
+            .worker_count
+            .fetch_add(n as u64, Ordering::Relaxed);
+    }
+
+    async fn worker_loop(self, k: usize) {
+        tracing::debug!(worker = k, "worker started");
+        loop {
+            let id = tokio::select! {
+                biased;
+                () = self.inner.stopping.cancelled() => break,
+                id = self.inner.queue.pop_wait() => id,
+            };
+            if let Err(e) = self.execute(id).await {
+                tracing::error!(experiment_id = %id, error = %e, "job failed in the store");
+            }
+        }
+        tracing::debug!(worker = k, "worker stopped");
+    }
+
+    /// Runs one queued experiment on this task, if there is one. Lets tests drain the queue without sleeping.
+    pub async fn try_execute_job(&self) -> Result<ExecutionOutcome, StoreError> {
+        let Some(id) = self.inner.queue.pop() else {
+            return Ok(ExecutionOutcome::EmptyQueue);
+        };
+        self.execute(id).await?;
+        Ok(ExecutionOutcome::Completed(id))
+    }
+
+    /// Claims, runs and stores one experiment.
+    #[tracing::instrument(skip_all, fields(experiment_id = %id))]
+    async fn execute(&self, id: Uuid) -> Result<(), StoreError> {
+        let inner = &self.inner;
+        let entry = inner.registry.entry(id);
+        let Some(spec_text) = inner.store.claim(id, db::now()).await? else {
+            // Cancelled (or deleted) while it waited.
+            inner.registry.forget(id);
+            return Ok(());
+        };
+        // A cancel that won the race between claim and now is still seen: the flag is checked first thing.
+        entry.publish(Live {
+            status: Status::Running,
+            progress: 0.0,
+            sim_time: 0.0,
+        });
+        tracing::info!("experiment started");
+        let started = Instant::now();
+
+        let observer = JobObserver {
+            id,
+            entry: Arc::clone(&entry),
+            abort: inner.abort.clone(),
+            interrupted: false,
+            store: inner.store.clone(),
+            runtime: tokio::runtime::Handle::current(),
+            last_live: started,
+            last_db: started,
+            db_every: inner.cfg.progress_interval,
+            db_write_in_flight: Arc::new(AtomicBool::new(false)),
+        };
+        let limits = inner.cfg.limits;
+        let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, observer))
+            .await
+            .unwrap_or_else(|e| Done::Failed {
+                message: format!("internal error: {e}"),
+                sim_time: None,
+            });
+
+        let elapsed = started.elapsed();
+        let now = db::now();
+        let final_status = match done {
+            Done::Succeeded {
+                metrics_json,
+                trajectory,
+            } => {
+                if inner
+                    .store
+                    .finish_succeeded(id, &metrics_json, &trajectory, now)
+                    .await?
+                {
+                    tracing::info!(
+                        elapsed_ms = elapsed.as_millis() as u64,
+                        "experiment succeeded"
+                    );
+                    Some(Status::Succeeded)
+                } else {
+                    // Cancelled between the last progress callback and the commit: the cancel stands.
+                    Some(Status::Cancelled)
+                }
+            }
+            Done::Failed { message, sim_time } => {
+                tracing::info!(%message, "experiment failed");
+                inner
+                    .store
+                    .finish_failed(id, &message, sim_time, now)
+                    .await?;
+                Some(Status::Failed)
+            }
+            Done::Cancelled { sim_time } => {
+                tracing::info!(sim_time, "experiment cancelled");
+                inner.store.set_cancel_time(id, sim_time).await?;
+                Some(Status::Cancelled)
+            }
+            Done::Interrupted => {
+                tracing::info!("experiment interrupted by shutdown; back in the queue");
+                inner.store.requeue(id).await?;
+                None
+            }
+        };
+        self.record_run_time(elapsed);
+        match final_status {
+            Some(status) => inner.registry.finish(id, status),
+            None => inner.registry.forget(id),
+        }
+        Ok(())
+    }
+
+    fn record_run_time(&self, elapsed: Duration) {
+        let us = elapsed.as_micros().min(u128::from(u64::MAX)) as u64;
+        let old = self.inner.avg_run_micros.load(Ordering::Relaxed);
+        let new = if old == 0 { us } else { (old * 7 + us) / 8 };
+        self.inner.avg_run_micros.store(new, Ordering::Relaxed);
+    }
+
+    /// First step of a shutdown: refuse submissions, let workers take no more jobs.
+    pub fn begin_shutdown(&self) {
+        self.inner.stopping.cancel();
+    }
+
+    /// A token cancelled when shutdown begins (SSE streams end on it).
+    pub fn stopping(&self) -> CancellationToken {
+        self.inner.stopping.clone()
+    }
+
+    /// Waits up to `grace` for running simulations, then stops the rest and puts them back in the queue.
+    pub async fn shutdown(&self, grace: Duration) {
+        self.begin_shutdown();
+        let workers: Vec<JoinHandle<()>> =
+            std::mem::take(&mut *self.inner.workers.lock().unwrap_or_else(|p| p.into_inner()));
+        let mut all = futures_util::future::join_all(workers);
+        if tokio::time::timeout(grace, &mut all).await.is_err() {
+            tracing::warn!(
+                grace_s = grace.as_secs_f64(),
+                "grace period over; putting running experiments back"
+            );
+            self.inner.abort.cancel();
+            all.await;
+        }
+    }
+}
+
+/// Runs the simulation and encodes its result, on a blocking thread. Never panics.
+fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver) -> Done {
+    let spec = match spec::parse_json(spec_text) {
+        Ok(spec) => spec,
+        Err(e) => {
+            return Done::Failed {
+                message: format!("the stored spec no longer parses: {e}"),
+                sim_time: None,
+            };
+        }
+    };
+    let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        runner::run_spec(&spec, limits, &mut observer)
+    }));
+    match run {
+        Ok(Ok(outcome)) => {
+            let metrics_json = match serde_json::to_string(&outcome.metrics) {
+                Ok(m) => m,
+                Err(e) => {
+                    return Done::Failed {
+                        message: format!("internal error: metrics: {e}"),
+                        sim_time: None,
+                    };
+                }
+            };
+            match codec::encode(&outcome.columns) {
+                Ok(trajectory) => Done::Succeeded {
+                    metrics_json,
+                    trajectory,
+                },
+                Err(e) => Done::Failed {
+                    message: format!("internal error: encoding: {e}"),
+                    sim_time: None,
+                },
+            }
+        }
+        Ok(Err(RunError::Sim(SimError::Cancelled { time }))) => {
+            if observer.interrupted {
+                Done::Interrupted
+            } else {
+                Done::Cancelled { sim_time: time }
+            }
+        }
+        Ok(Err(RunError::Sim(e))) => Done::Failed {
+            message: e.to_string(),
+            sim_time: Some(e.time()),
+        },
+        // Validated at submission; the limits may have changed since (a restart with other flags).
+        Ok(Err(e @ RunError::Invalid(_))) => Done::Failed {
+            message: e.to_string(),
+            sim_time: None,
+        },
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown".into());
+            tracing::error!(panic = %what, "simulation panicked");
+            Done::Failed {
+                message: "internal error: the simulation panicked".into(),
+                sim_time: None,
+            }
+        }
+    }
+}
+
+/// The observer a worker gives the simulation: live progress, bounded-rate database progress, cancellation.
+struct JobObserver {
+    id: Uuid,
+    entry: Arc<Entry>,
+    abort: CancellationToken,
+    interrupted: bool,
+    store: Store,
+    runtime: tokio::runtime::Handle,
+    last_live: Instant,
+    last_db: Instant,
+    db_every: Duration,
+    db_write_in_flight: Arc<AtomicBool>,
+}
+
+impl Observer for JobObserver {
+    fn progress(&mut self, fraction: f64, sim_time: f64) -> Flow {
+        if self.entry.cancel_requested() {
+            return Flow::Stop;
+        }
+        if self.abort.is_cancelled() {
+            self.interrupted = true;
+            return Flow::Stop;
+        }
+        let now = Instant::now();
+        if now.duration_since(self.last_live) >= LIVE_INTERVAL {
+            self.last_live = now;
+            self.entry.publish(Live {
+                status: Status::Running,
+                progress: fraction.clamp(0.0, 1.0),
+                sim_time,
+            });
+        }
+        // At most one progress write in flight per experiment, and at most one per interval.
+        if now.duration_since(self.last_db) >= self.db_every
+            && !self.db_write_in_flight.swap(true, Ordering::AcqRel)
+        {
+            self.last_db = now;
+            let (store, id, flag) = (
+                self.store.clone(),
+                self.id,
+                Arc::clone(&self.db_write_in_flight),
+            );
+            self.runtime.spawn(async move {
+                if let Err(e) = store.set_progress(id, fraction).await {
+                    tracing::warn!(experiment_id = %id, error = %e, "progress write failed");
+                }
+                flag.store(false, Ordering::Release);
+            });
+        }
+        Flow::Continue
+    }
+}

@@ -1,0 +1,478 @@
+//! The `experiments` table: one row per submitted experiment, from `queued` to a final status.
+//!
+//! Status changes are conditional updates (`… WHERE status = 'running'`), so that a cancel and a worker that
+//! finishes at the same moment cannot both win: whichever commits first decides, and the other sees zero rows.
+
+use serde::{Deserialize, Serialize};
+use sqlx::Row;
+use sqlx::sqlite::SqliteRow;
+use utoipa::ToSchema;
+use uuid::Uuid;
+
+use super::codec::EncodedTrajectory;
+use super::{Store, StoreError, fmt_time, parse_time};
+
+/// Where an experiment is in its life.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// Accepted and waiting for a worker.
+    Queued,
+    /// A worker is simulating it.
+    Running,
+    /// Finished; metrics and trajectory are available.
+    Succeeded,
+    /// Finished without a result; `error` says why and at which simulated time.
+    Failed,
+    /// Stopped by a cancel request.
+    Cancelled,
+}
+
+impl Status {
+    pub const ALL: [Status; 5] = [
+        Self::Queued,
+        Self::Running,
+        Self::Succeeded,
+        Self::Failed,
+        Self::Cancelled,
+    ];
+
+    /// The name stored in the database and shown in JSON.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Queued => "queued",
+            Self::Running => "running",
+            Self::Succeeded => "succeeded",
+            Self::Failed => "failed",
+            Self::Cancelled => "cancelled",
+        }
+    }
+
+    /// Whether the experiment will not change any more.
+    pub fn is_final(self) -> bool {
+        matches!(self, Self::Succeeded | Self::Failed | Self::Cancelled)
+    }
+}
+
+impl std::str::FromStr for Status {
+    type Err = StoreError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::ALL
+            .into_iter()
+            .find(|st| st.as_str() == s)
+            .ok_or_else(|| StoreError::Corrupt(format!("unknown status {s:?}")))
+    }
+}
+
+impl std::fmt::Display for Status {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// One row of `experiments`, as read.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentRow {
+    pub id: Uuid,
+    pub name: Option<String>,
+    pub controller: String,
+    pub status: Status,
+    pub progress: f64,
+    /// The normalised spec as JSON text.
+    pub spec: String,
+    /// Metrics as JSON text, once succeeded.
+    pub metrics: Option<String>,
+    pub error_message: Option<String>,
+    pub error_sim_time: Option<f64>,
+    pub attempts: i64,
+    pub created_at: chrono::DateTime<chrono::Utc>,
+    pub started_at: Option<chrono::DateTime<chrono::Utc>>,
+    pub finished_at: Option<chrono::DateTime<chrono::Utc>>,
+}
+
+/// What a submission inserts.
+#[derive(Debug, Clone)]
+pub struct NewExperiment {
+    pub id: Uuid,
+    pub name: Option<String>,
+    pub controller: String,
+    pub spec: String,
+    pub idempotency_key: Option<String>,
+    pub request_hash: Option<String>,
+    pub created_at: chrono::DateTime<chrono::Utc>,
+}
+
+/// Filters of the list.
+#[derive(Debug, Clone, Default)]
+pub struct ListFilter {
+    pub status: Option<Status>,
+    pub controller: Option<String>,
+    /// Only ids below this one (the cursor of the previous page).
+    pub before: Option<Uuid>,
+    pub limit: u32,
+}
+
+/// The outcome of a cancel request.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CancelOutcome {
+    /// The experiment was queued or running and now is cancelled; carries its status before.
+    Cancelled {
+        was: Status,
+    },
+    /// It had already finished with this status.
+    AlreadyFinal(Status),
+    NotFound,
+}
+
+/// The outcome of a delete request.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DeleteOutcome {
+    Deleted,
+    /// It is still queued or running.
+    NotFinal(Status),
+    NotFound,
+}
+
+/// What start-up recovery did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Recovery {
+    /// Experiments to run, oldest first: those `queued`, and those found `running` (interrupted) and put back.
+    pub queued: Vec<Uuid>,
+    /// How many of them had been found `running`.
+    pub requeued_running: u64,
+    /// Experiments found `running` that had used up their attempts and are now `failed` (`interrupted`).
+    pub failed_interrupted: u64,
+}
+
+const COLUMNS: &str = "id, name, controller, status, progress, spec, metrics, error_message, error_sim_time, \
+                       attempts, created_at, started_at, finished_at";
+
+fn row_to_experiment(row: &SqliteRow) -> Result<ExperimentRow, StoreError> {
+    let id: String = row.try_get("id")?;
+    let status: String = row.try_get("status")?;
+    let started: Option<String> = row.try_get("started_at")?;
+    let finished: Option<String> = row.try_get("finished_at")?;
+    Ok(ExperimentRow {
+        id: Uuid::parse_str(&id).map_err(|e| StoreError::Corrupt(format!("id {id:?}: {e}")))?,
+        name: row.try_get("name")?,
+        controller: row.try_get("controller")?,
+        status: status.parse()?,
+        progress: row.try_get("progress")?,
+        spec: row.try_get("spec")?,
+        metrics: row.try_get("metrics")?,
+        error_message: row.try_get("error_message")?,
+        error_sim_time: row.try_get("error_sim_time")?,
+        attempts: row.try_get("attempts")?,
+        created_at: parse_time(&row.try_get::<String, _>("created_at")?)?,
+        started_at: started.as_deref().map(parse_time).transpose()?,
+        finished_at: finished.as_deref().map(parse_time).transpose()?,
+    })
+}
+
+fn is_unique_violation(err: &sqlx::Error) -> bool {
+    matches!(err, sqlx::Error::Database(db) if db.is_unique_violation())
+}
+
+impl Store {
+    /// Inserts a new `queued` experiment. [`StoreError::Duplicate`] if its idempotency key is taken.
+    pub async fn insert_experiment(
+        &self,
+        new: &NewExperiment,
+    ) -> Result<ExperimentRow, StoreError> {
+        let sql = format!(
+            "INSERT INTO experiments (id, name, controller, status, progress, spec, idempotency_key, request_hash, \
+             attempts, created_at) VALUES (?, ?, ?, 'queued', 0, ?, ?, ?, 0, ?) RETURNING {COLUMNS}"
+        );
+        let res = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(new.id.to_string())
+            .bind(&new.name)
+            .bind(&new.controller)
+            .bind(&new.spec)
+            .bind(&new.idempotency_key)
+            .bind(&new.request_hash)
+            .bind(fmt_time(new.created_at))
+            .fetch_one(&self.pool)
+            .await;
+        match res {
+            Ok(row) => row_to_experiment(&row),
+            Err(e) if is_unique_violation(&e) => Err(StoreError::Duplicate),
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    /// One experiment by id.
+    pub async fn get_experiment(&self, id: Uuid) -> Result<Option<ExperimentRow>, StoreError> {
+        let sql = format!("SELECT {COLUMNS} FROM experiments WHERE id = ?");
+        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(id.to_string())
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(row_to_experiment).transpose()
+    }
+
+    /// The experiment submitted with this idempotency key, with the hash of its request.
+    pub async fn find_by_idempotency_key(
+        &self,
+        key: &str,
+    ) -> Result<Option<(ExperimentRow, Option<String>)>, StoreError> {
+        let sql =
+            format!("SELECT {COLUMNS}, request_hash FROM experiments WHERE idempotency_key = ?");
+        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(key)
+            .fetch_optional(&self.pool)
+            .await?;
+        match row {
+            Some(row) => Ok(Some((
+                row_to_experiment(&row)?,
+                row.try_get("request_hash")?,
+            ))),
+            None => Ok(None),
+        }
+    }
+
+    /// Newest first, at most `filter.limit` rows.
+    pub async fn list_experiments(
+        &self,
+        filter: &ListFilter,
+    ) -> Result<Vec<ExperimentRow>, StoreError> {
+        let sql = format!(
+            "SELECT {COLUMNS} FROM experiments \
+             WHERE (? IS NULL OR status = ?) AND (? IS NULL OR controller = ?) AND (? IS NULL OR id < ?) \
+             ORDER BY id DESC LIMIT ?"
+        );
+        let status = filter.status.map(Status::as_str);
+        let before = filter.before.map(|u| u.to_string());
+        let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
+            .bind(status)
+            .bind(status)
+            .bind(&filter.controller)
+            .bind(&filter.controller)
+            .bind(&before)
+            .bind(&before)
+            .bind(i64::from(filter.limit))
+            .fetch_all(&self.pool)
+            .await?;
+        rows.iter().map(row_to_experiment).collect()
+    }
+
+    /// Moves a `queued` experiment to `running` and returns its spec, or `None` if it is no longer queued
+    /// (cancelled or deleted meanwhile).
+    pub async fn claim(
+        &self,
+        id: Uuid,
+        now: chrono::DateTime<chrono::Utc>,
+    ) -> Result<Option<String>, StoreError> {
+        let spec: Option<String> = sqlx::query_scalar(
+            "UPDATE experiments SET status = 'running', progress = 0, started_at = ?, attempts = attempts + 1 \
+             WHERE id = ? AND status = 'queued' RETURNING spec",
+        )
+        .bind(fmt_time(now))
+        .bind(id.to_string())
+        .fetch_optional(&self.pool)
+        .await?;
+        Ok(spec)
+    }
+
+    /// Records the progress of a running experiment.
+    pub async fn set_progress(&self, id: Uuid, progress: f64) -> Result<(), StoreError> {
+        sqlx::query("UPDATE experiments SET progress = ? WHERE id = ? AND status = 'running'")
+            .bind(progress.clamp(0.0, 1.0))
+            .bind(id.to_string())
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Stores the result of a running experiment and marks it `succeeded`, in one transaction, so a crash
+    /// leaves either no trace of the result or all of it. `false` if it was no longer running (cancelled).
+    pub async fn finish_succeeded(
+        &self,
+        id: Uuid,
+        metrics_json: &str,
+        trajectory: &EncodedTrajectory,
+        now: chrono::DateTime<chrono::Utc>,
+    ) -> Result<bool, StoreError> {
+        let mut tx = self.begin_write().await?;
+        let done = sqlx::query(
+            "UPDATE experiments SET status = 'succeeded', progress = 1, metrics = ?, finished_at = ?, \
+             error_message = NULL, error_sim_time = NULL WHERE id = ? AND status = 'running'",
+        )
+        .bind(metrics_json)
+        .bind(fmt_time(now))
+        .bind(id.to_string())
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if done == 0 {
+            tx.rollback().await?;
+            return Ok(false);
+        }
+        let names = serde_json::to_string(&trajectory.column_names)
+            .map_err(|e| StoreError::Corrupt(e.to_string()))?;
+        sqlx::query(
+            "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data) \
+             VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(id.to_string())
+        .bind(&trajectory.encoding)
+        .bind(i64::try_from(trajectory.row_count).unwrap_or(i64::MAX))
+        .bind(names)
+        .bind(i64::try_from(trajectory.raw_bytes).unwrap_or(i64::MAX))
+        .bind(&trajectory.data)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Marks a running experiment `failed`. `false` if it was no longer running.
+    pub async fn finish_failed(
+        &self,
+        id: Uuid,
+        message: &str,
+        sim_time: Option<f64>,
+        now: chrono::DateTime<chrono::Utc>,
+    ) -> Result<bool, StoreError> {
+        let done = sqlx::query(
+            "UPDATE experiments SET status = 'failed', error_message = ?, error_sim_time = ?, finished_at = ? \
+             WHERE id = ? AND status = 'running'",
+        )
+        .bind(message)
+        .bind(sim_time.filter(|t| t.is_finite()))
+        .bind(fmt_time(now))
+        .bind(id.to_string())
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(done == 1)
+    }
+
+    /// Cancels a queued or running experiment.
+    pub async fn cancel(
+        &self,
+        id: Uuid,
+        now: chrono::DateTime<chrono::Utc>,
+    ) -> Result<CancelOutcome, StoreError> {
+        let mut tx = self.begin_write().await?;
+        let status: Option<String> =
+            sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
+                .bind(id.to_string())
+                .fetch_optional(&mut *tx)
+                .await?;
+        let Some(status) = status else {
+            tx.rollback().await?;
+            return Ok(CancelOutcome::NotFound);
+        };
+        let status: Status = status.parse()?;
+        if status.is_final() {
+            tx.rollback().await?;
+            return Ok(CancelOutcome::AlreadyFinal(status));
+        }
+        sqlx::query(
+            "UPDATE experiments SET status = 'cancelled', error_message = 'cancelled by request', \
+             finished_at = ? WHERE id = ?",
+        )
+        .bind(fmt_time(now))
+        .bind(id.to_string())
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(CancelOutcome::Cancelled { was: status })
+    }
+
+    /// Records the simulated time at which a cancelled run actually stopped.
+    pub async fn set_cancel_time(&self, id: Uuid, sim_time: f64) -> Result<(), StoreError> {
+        sqlx::query(
+            "UPDATE experiments SET error_sim_time = ? WHERE id = ? AND status = 'cancelled'",
+        )
+        .bind(Some(sim_time).filter(|t| t.is_finite()))
+        .bind(id.to_string())
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// Puts a running experiment back in the queue (shutdown past the grace period). The attempt is not
+    /// counted: it was not the experiment's fault.
+    pub async fn requeue(&self, id: Uuid) -> Result<bool, StoreError> {
+        let done = sqlx::query(
+            "UPDATE experiments SET status = 'queued', progress = 0, started_at = NULL, \
+             attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END WHERE id = ? AND status = 'running'",
+        )
+        .bind(id.to_string())
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(done == 1)
+    }
+
+    /// Start-up recovery after a stop of any kind: every experiment found `running` was interrupted. It is put
+    /// back in the queue, unless it has been started `max_attempts` times already (it may be what crashes the
+    /// process), in which case it becomes `failed` with the message `interrupted …`. Returns what to queue.
+    pub async fn recover(
+        &self,
+        max_attempts: u32,
+        now: chrono::DateTime<chrono::Utc>,
+    ) -> Result<Recovery, StoreError> {
+        let mut tx = self.begin_write().await?;
+        let failed = sqlx::query(
+            "UPDATE experiments SET status = 'failed', finished_at = ?, error_sim_time = NULL, \
+             error_message = 'interrupted: the service stopped while this experiment was running, ' || \
+             CAST(attempts AS TEXT) || ' times' WHERE status = 'running' AND attempts >= ?",
+        )
+        .bind(fmt_time(now))
+        .bind(i64::from(max_attempts))
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        let requeued = sqlx::query(
+            "UPDATE experiments SET status = 'queued', progress = 0, started_at = NULL WHERE status = 'running'",
+        )
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        let ids: Vec<String> =
+            sqlx::query_scalar("SELECT id FROM experiments WHERE status = 'queued' ORDER BY id")
+                .fetch_all(&mut *tx)
+                .await?;
+        tx.commit().await?;
+        let queued = ids
+            .iter()
+            .map(|s| Uuid::parse_str(s).map_err(|e| StoreError::Corrupt(format!("id {s:?}: {e}"))))
+            .collect::<Result<_, _>>()?;
+        Ok(Recovery {
+            queued,
+            requeued_running: requeued,
+            failed_interrupted: failed,
+        })
+    }
+
+    /// Deletes a finished experiment and its trajectory.
+    pub async fn delete_experiment(&self, id: Uuid) -> Result<DeleteOutcome, StoreError> {
+        let mut tx = self.begin_write().await?;
+        let status: Option<String> =
+            sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
+                .bind(id.to_string())
+                .fetch_optional(&mut *tx)
+                .await?;
+        let Some(status) = status else {
+            tx.rollback().await?;
+            return Ok(DeleteOutcome::NotFound);
+        };
+        let status: Status = status.parse()?;
+        if !status.is_final() {
+            tx.rollback().await?;
+            return Ok(DeleteOutcome::NotFinal(status));
+        }
+        sqlx::query("DELETE FROM trajectories WHERE experiment_id = ?")
+            .bind(id.to_string())
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query("DELETE FROM experiments WHERE id = ?")
+            .bind(id.to_string())
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(DeleteOutcome::Deleted)
+    }
+}
