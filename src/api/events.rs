@@ -20,7 +20,7 @@ use super::AppState;
 use super::error::{ApiError, Problem};
 use super::experiments::load;
 use super::extract::ApiPath;
-use super::types::{Experiment, ProgressEvent};
+use super::types::{Experiment, ProgressEvent, ServerSentEventDoc};
 use crate::jobs::Live;
 
 pub fn router() -> OpenApiRouter<AppState> {
@@ -46,7 +46,8 @@ type EventStream =
     params(("id" = Uuid, Path, description = "Experiment id.")),
     responses(
         (status = 200, description = "An event stream: `progress` events (data: ProgressEvent), then one `status` \
-            event (data: Experiment).", content_type = "text/event-stream", body = String),
+            event (data: Experiment). The schema describes one event.", content_type = "text/event-stream",
+            body = ServerSentEventDoc),
         (status = 400, description = "The id is not a UUID.", body = Problem,
             content_type = "application/problem+json"),
         (status = 404, description = "No experiment has this id.", body = Problem,

@@ -12,7 +12,7 @@ use uuid::Uuid;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
-use super::types::{Experiment, ExperimentList, ListQuery};
+use super::types::{Experiment, ExperimentList, ListQuery, SubmitHeaders};
 use crate::spec::{self, ExperimentSpec};
 use crate::store::experiments::{CancelOutcome, DeleteOutcome};
 use crate::store::{self as db, ListFilter, NewExperiment, Status, StoreError};
@@ -83,11 +83,12 @@ pub fn parse_spec(body: &[u8], limits: &spec::Limits) -> Result<ExperimentSpec, 
     let text = std::str::from_utf8(body).map_err(|e| {
         ApiError::bad_request("malformed-json", format!("the body is not UTF-8: {e}"))
     })?;
-    if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(text) {
-        return Err(ApiError::bad_request(
-            "malformed-json",
-            format!("the body is not valid JSON: {e}"),
-        ));
+    let value: serde_json::Value = serde_json::from_str(text).map_err(|e| {
+        ApiError::bad_request("malformed-json", format!("the body is not valid JSON: {e}"))
+    })?;
+    let shape = super::schema::check_spec_shape(&value);
+    if !shape.is_empty() {
+        return Err(ApiError::InvalidSpec(shape));
     }
     let spec = spec::parse_json(text).map_err(|e| ApiError::InvalidSpec(vec![e]))?;
     spec.validate(limits).map_err(ApiError::InvalidSpec)?;
@@ -107,10 +108,7 @@ pub fn parse_spec(body: &[u8], limits: &spec::Limits) -> Result<ExperimentSpec, 
     path = "/experiments",
     tag = "experiments",
     operation_id = "submit_experiment",
-    params(
-        ("Idempotency-Key" = Option<String>, Header,
-            description = "Optional key (1 to 255 visible ASCII characters) that makes retries safe."),
-    ),
+    params(SubmitHeaders),
     request_body(
         content = ExperimentSpec,
         content_type = "application/json",
@@ -247,14 +245,7 @@ async fn list_experiments(
             format!("limit must be in [1, {MAX_LIMIT}]; got {limit}"),
         ));
     }
-    let before = q
-        .cursor
-        .as_deref()
-        .map(|c| {
-            Uuid::parse_str(c)
-                .map_err(|_| ApiError::bad_request("invalid-query", "cursor is not one we issued"))
-        })
-        .transpose()?;
+    let before = q.cursor;
     let filter = ListFilter {
         status: q.status,
         controller: q.controller.map(|c| c.as_str().to_owned()),

@@ -6,11 +6,13 @@
 
 pub mod auth;
 pub mod decimate;
+mod doc;
 pub mod error;
 pub mod events;
 pub mod experiments;
 pub mod extract;
 pub mod health;
+pub mod schema;
 pub mod trajectory;
 pub mod types;
 
@@ -69,6 +71,7 @@ pub struct Settings {
         (name = "experiments", description = "Submit, list, follow, cancel and delete experiments; read results."),
         (name = "health", description = "Liveness and readiness."),
     ),
+    components(schemas(types::ControllerType, types::TrajectoryFormat, types::ProgressEvent)),
     modifiers(&BearerAuth),
 )]
 struct ApiDoc;
@@ -103,7 +106,7 @@ pub fn openapi_router() -> OpenApiRouter<AppState> {
 
 /// The OpenAPI document (what `GET /openapi.json` serves and `gen-openapi` writes).
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    openapi_router().split_for_parts().1
+    doc::finish(openapi_router().split_for_parts().1)
 }
 
 /// The document as committed in `openapi/openapi.json`: pretty JSON with a final newline.
@@ -123,7 +126,8 @@ async fn method_not_allowed() -> ApiError {
 
 /// The complete application: routes, docs, and the layers (request id, trace, CORS, body limit, token guard).
 pub fn router(state: AppState) -> Router {
-    let (routes, doc) = openapi_router().split_for_parts();
+    let (routes, _) = openapi_router().split_for_parts();
+    let doc = openapi();
     let settings = Arc::clone(&state.settings);
     let x_request_id = HeaderName::from_static("x-request-id");
 

@@ -11,7 +11,7 @@ use uuid::Uuid;
 use super::error::{ApiError, Problem};
 use super::experiments::not_found;
 use super::extract::{ApiPath, ApiQuery};
-use super::types::{TrajectoryFormat, TrajectoryQuery};
+use super::types::{MAX_POINTS_LIMIT, TrajectoryFormat, TrajectoryQuery};
 use super::{AppState, decimate};
 use crate::result::{self, Trajectory};
 use crate::store::Status;
@@ -51,11 +51,11 @@ async fn get_trajectory(
     ApiQuery(q): ApiQuery<TrajectoryQuery>,
 ) -> Result<Response, ApiError> {
     if let Some(m) = q.max_points
-        && m < 2
+        && !(2..=MAX_POINTS_LIMIT).contains(&m)
     {
         return Err(ApiError::bad_request(
             "invalid-query",
-            format!("max_points must be at least 2; got {m}"),
+            format!("max_points must be in [2, {MAX_POINTS_LIMIT}]; got {m}"),
         ));
     }
     let row = st

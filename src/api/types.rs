@@ -152,7 +152,7 @@ pub struct ListQuery {
     #[param(minimum = 1, maximum = 100)]
     pub limit: Option<u32>,
     /// The `next_cursor` of the previous page.
-    pub cursor: Option<String>,
+    pub cursor: Option<Uuid>,
 }
 
 /// Output format of a trajectory.
@@ -173,7 +173,7 @@ pub struct TrajectoryQuery {
     /// At most this many rows (≥ 2). The rows are split into `max_points / 2` buckets of consecutive samples and
     /// each bucket keeps, for every column, its minimum and its maximum in time order, so peaks and chattering
     /// stay visible. Absent, or not less than the number of rows: full resolution.
-    #[param(minimum = 2)]
+    #[param(minimum = 2, maximum = 10_000_000)]
     pub max_points: Option<u32>,
     /// `json` (default) or `csv`.
     pub format: Option<TrajectoryFormat>,
@@ -188,4 +188,43 @@ pub struct Health {
     pub queued: usize,
     /// Capacity of the queue.
     pub queue_capacity: usize,
+}
+
+/// Largest `max_points` accepted.
+pub const MAX_POINTS_LIMIT: u32 = 10_000_000;
+
+/// Headers of `POST /experiments`.
+#[derive(Debug, Clone, Default, Deserialize, IntoParams)]
+#[into_params(parameter_in = Header)]
+pub struct SubmitHeaders {
+    /// Optional key that makes retries safe: a repeated submission with the same key and the same spec returns
+    /// the first experiment (status 200) instead of creating another. 1 to 255 visible ASCII characters.
+    #[serde(rename = "Idempotency-Key")]
+    #[param(
+        nullable = false,
+        min_length = 1,
+        max_length = 255,
+        pattern = "^[!-~]{1,255}$"
+    )]
+    pub idempotency_key: Option<String>,
+}
+
+/// Names of the events of `GET /experiments/{id}/events`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum EventName {
+    /// Sent while queued or running; `data` is a `ProgressEvent`.
+    Progress,
+    /// Sent once at the end; `data` is the final `Experiment`.
+    Status,
+}
+
+/// One Server-Sent Event as it appears on the stream (`event:` and `data:` lines).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+#[schema(as = ServerSentEvent)]
+pub struct ServerSentEventDoc {
+    pub event: EventName,
+    /// One line of JSON: a `ProgressEvent` for `progress`, an `Experiment` for `status`.
+    #[schema(content_media_type = "application/json")]
+    pub data: String,
 }

@@ -1,0 +1,80 @@
+"""Uses the client generated from openapi/openapi.json: submit an experiment, wait for it, read its results.
+
+Run by scripts/test-api-external.sh with the generated package on PYTHONPATH:
+    python client_smoke.py BASE_URL TOKEN
+"""
+
+import sys
+import time
+
+from foftsim_client import AuthenticatedClient, Client
+from foftsim_client.api.experiments import (
+    get_experiment,
+    get_trajectory,
+    list_experiments,
+    submit_experiment,
+)
+from foftsim_client.models import (
+    ControllerSpecFtsmc,
+    ControllerSpecFtsmcType,
+    ExperimentSpec,
+    MetricsSpec,
+    SolverSpec,
+    Status,
+    Trajectory,
+)
+
+
+def main() -> int:
+    base, token = sys.argv[1], sys.argv[2]
+    client = AuthenticatedClient(base_url=base, token=token, raise_on_unexpected_status=True)
+    anonymous = Client(base_url=base, raise_on_unexpected_status=True)
+
+    # Mutating without the token is refused (reads stay open).
+    spec = ExperimentSpec(
+        name="client smoke",
+        controller=ControllerSpecFtsmc(type_=ControllerSpecFtsmcType.FTSMC),
+        solver=SolverSpec(duration=1.0),
+        metrics=MetricsSpec(transient_time=0.5),
+    )
+    refused = submit_experiment.sync_detailed(client=anonymous, body=spec)
+    assert refused.status_code == 401, refused.status_code
+
+    created = submit_experiment.sync_detailed(client=client, body=spec)
+    assert created.status_code == 202, (created.status_code, created.content)
+    exp = created.parsed
+    assert exp is not None and exp.status in (Status.QUEUED, Status.RUNNING), exp
+    assert created.headers["location"] == f"/experiments/{exp.id}"
+
+    deadline = time.monotonic() + 60
+    while True:
+        exp = get_experiment.sync(client=anonymous, id=exp.id)
+        if exp.status not in (Status.QUEUED, Status.RUNNING):
+            break
+        assert time.monotonic() < deadline, "experiment did not finish within 60 s"
+        time.sleep(0.05)
+    assert exp.status == Status.SUCCEEDED, exp
+    metrics = exp.metrics
+    assert metrics is not None and metrics.steps == 1000, metrics
+    assert len(metrics.iae) == 2 and all(v >= 0 for v in metrics.iae), metrics.iae
+    assert exp.spec.controller.type_ == ControllerSpecFtsmcType.FTSMC
+
+    traj = get_trajectory.sync(client=anonymous, id=exp.id)
+    assert isinstance(traj, Trajectory), type(traj)
+    assert len(traj.t) == 1001 and len(traj.q) == 2 and len(traj.tau[0]) == 1001
+    small = get_trajectory.sync(client=anonymous, id=exp.id, max_points=100)
+    assert isinstance(small, Trajectory) and len(small.t) == 100
+    assert max(small.tau[0]) == max(traj.tau[0]) and min(small.tau[0]) == min(traj.tau[0])
+
+    page = list_experiments.sync(client=anonymous, status=Status.SUCCEEDED, limit=100)
+    assert any(item.id == exp.id for item in page.items)
+
+    print(
+        f"client smoke: experiment {exp.id} succeeded; IAE = {metrics.iae}; "
+        f"{len(traj.t)} samples, {len(small.t)} after decimation"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

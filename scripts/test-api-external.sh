@@ -1,0 +1,93 @@
+#!/usr/bin/env bash
+# External API tests: schemathesis against the running service's /openapi.json (every check), then a Python
+# client generated from the committed openapi/openapi.json submits an experiment, waits and reads its results.
+#
+# Needs cargo and python3 (3.11+, with venv and pip); installs schemathesis and openapi-python-client into a venv
+# under ${XDG_CACHE_HOME:-~/.cache}/foftsim (reused across runs). Exits non-zero on any failure.
+#
+# Environment: SCHEMATHESIS_MAX_EXAMPLES (default 40 per operation and phase), CARGO_TARGET_DIR (honoured).
+set -euo pipefail
+
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+SCHEMATHESIS_VERSION="4.32.5"
+OPENAPI_PYTHON_CLIENT_VERSION="0.29.1"
+MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-40}"
+CACHE="${XDG_CACHE_HOME:-$HOME/.cache}/foftsim"
+VENV="$CACHE/apitest-venv-st${SCHEMATHESIS_VERSION}-opc${OPENAPI_PYTHON_CLIENT_VERSION}"
+WORK="$(mktemp -d "${TMPDIR:-/tmp}/foftsim-api-external.XXXXXX")"
+TOKEN="external-test-token"
+SERVER_PID=""
+
+cleanup() {
+    if [[ -n "$SERVER_PID" ]] && kill -0 "$SERVER_PID" 2>/dev/null; then
+        kill -TERM "$SERVER_PID" 2>/dev/null || true
+        wait "$SERVER_PID" 2>/dev/null || true
+    fi
+    rm -rf "$WORK"
+}
+trap cleanup EXIT
+
+log() { printf '== %s\n' "$*"; }
+
+log "building the release binary"
+(cd "$ROOT" && cargo build --release --quiet --bin foftsim)
+TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
+BIN="$TARGET_DIR/release/foftsim"
+
+log "preparing the Python tools in $VENV"
+if [[ ! -x "$VENV/bin/schemathesis" || ! -x "$VENV/bin/openapi-python-client" ]]; then
+    rm -rf "$VENV"
+    mkdir -p "$CACHE"
+    python3 -m venv "$VENV"
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+        "schemathesis==$SCHEMATHESIS_VERSION" "openapi-python-client==$OPENAPI_PYTHON_CLIENT_VERSION"
+fi
+
+PORT="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
+BASE="http://127.0.0.1:$PORT"
+log "starting the service on $BASE (database in $WORK)"
+# Small step limits keep the specs that schemathesis generates cheap to run.
+RUST_LOG=warn "$BIN" serve --bind "127.0.0.1:$PORT" --database "sqlite://$WORK/api.db" \
+    --api-token "$TOKEN" --workers 2 --queue-capacity 256 \
+    --max-steps 20000 --max-exact-steps 2000 --max-output-points 20001 \
+    > "$WORK/server.log" 2>&1 &
+SERVER_PID=$!
+for _ in $(seq 1 100); do
+    if python3 -c "import urllib.request, sys; urllib.request.urlopen('$BASE/readyz', timeout=1)" 2>/dev/null; then
+        break
+    fi
+    if ! kill -0 "$SERVER_PID" 2>/dev/null; then
+        cat "$WORK/server.log" >&2
+        echo "the service exited during start-up" >&2
+        exit 1
+    fi
+    sleep 0.1
+done
+
+log "schemathesis: every check, $MAX_EXAMPLES examples per operation and phase"
+(cd "$ROOT/scripts/api-external" && "$VENV/bin/schemathesis" --config-file schemathesis.toml run "$BASE/openapi.json" \
+    --checks all \
+    --max-examples "$MAX_EXAMPLES" \
+    --header "Authorization: Bearer $TOKEN" \
+    --request-timeout 30 \
+    --seed 20261214 \
+    --report junit --report-dir "$WORK/schemathesis-report")
+
+log "generating a Python client from the committed openapi/openapi.json"
+cat > "$WORK/opc.yaml" <<'YAML'
+project_name_override: foftsim_client
+package_name_override: foftsim_client
+post_hooks: []
+YAML
+"$VENV/bin/openapi-python-client" generate --path "$ROOT/openapi/openapi.json" --meta none \
+    --config "$WORK/opc.yaml" --output-path "$WORK/client/foftsim_client" --fail-on-warning
+
+log "using the generated client"
+PYTHONPATH="$WORK/client" "$VENV/bin/python" "$ROOT/scripts/api-external/client_smoke.py" "$BASE" "$TOKEN"
+
+if grep -q "panicked" "$WORK/server.log"; then
+    cat "$WORK/server.log" >&2
+    echo "the service panicked" >&2
+    exit 1
+fi
+log "external API tests passed"
