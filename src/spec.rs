@@ -511,8 +511,44 @@ pub fn parse_json(text: &str) -> Result<ExperimentSpec, FieldError> {
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|err| {
         let pointer = path_to_pointer(err.path());
-        FieldError { pointer, message: err.into_inner().to_string() }
+        let error = FieldError { pointer, message: err.into_inner().to_string() };
+        refine_tagged_error(text, error)
     })
+}
+
+/// serde buffers an internally tagged enum (`controller`, `reference`, `disturbance`) before it picks the variant,
+/// so an error inside one is reported at the enum itself. Parse that object again as its variant's own type to
+/// name the field: `/controller` becomes `/controller/beta`.
+fn refine_tagged_error(text: &str, error: FieldError) -> FieldError {
+    fn variant<T: serde::de::DeserializeOwned>(mut obj: serde_json::Value, base: &str) -> Option<FieldError> {
+        if let Some(map) = obj.as_object_mut() {
+            map.remove("type");
+        }
+        serde_path_to_error::deserialize::<_, T>(obj).err().map(|err| FieldError {
+            pointer: format!("{base}{}", path_to_pointer(err.path())),
+            message: err.into_inner().to_string(),
+        })
+    }
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Joints {
+        #[allow(dead_code)]
+        joints: Vec<Vec<Sinusoid>>,
+    }
+    let base = error.pointer.clone();
+    if !matches!(base.as_str(), "/controller" | "/reference" | "/disturbance") {
+        return error;
+    }
+    let Ok(root) = serde_json::from_str::<serde_json::Value>(text) else { return error };
+    let Some(obj) = root.get(&base[1..]).cloned() else { return error };
+    let kind = obj.get("type").and_then(|t| t.as_str()).unwrap_or_default().to_string();
+    let refined = match (base.as_str(), kind.as_str()) {
+        ("/controller", "foftntsm") => variant::<FoftntsmSpec>(obj, &base),
+        ("/controller", "ftsmc") => variant::<FtsmcSpec>(obj, &base),
+        ("/reference" | "/disturbance", "sinusoids") => variant::<Joints>(obj, &base),
+        _ => None,
+    };
+    refined.unwrap_or(error)
 }
 
 fn path_to_pointer(path: &serde_path_to_error::Path) -> String {

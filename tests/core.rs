@@ -226,10 +226,23 @@ fn empty_spec_is_the_papers_scenario_one() {
 #[test]
 fn unknown_fields_are_rejected_with_their_pointer() {
     let e = spec::parse_json(r#"{"controller": {"type": "foftntsm", "k9": 1}}"#).expect_err("unknown field");
-    assert_eq!(e.pointer, "/controller");
+    assert_eq!(e.pointer, "/controller/k9");
     assert!(e.message.contains("k9"), "{}", e.message);
     let e = spec::parse_json(r#"{"solver": {"dt": "fast"}}"#).expect_err("wrong type");
     assert_eq!(e.pointer, "/solver/dt");
+    // Inside the internally tagged controller, the pointer still names the field.
+    let e = spec::parse_json(r#"{"controller": {"type": "foftntsm", "beta": "x"}}"#).expect_err("wrong type");
+    assert_eq!(e.pointer, "/controller/beta", "{}", e.message);
+    let e =
+        spec::parse_json(r#"{"controller": {"type": "ftsmc", "k1": 3}}"#).expect_err("gain of the other controller");
+    assert_eq!(e.pointer, "/controller/k1", "{}", e.message);
+    assert!(e.message.contains("k1"), "{}", e.message);
+    let e = spec::parse_json(r#"{"reference": {"type": "sinusoids", "joints": [[{"amplitude": "big"}], []]}}"#)
+        .expect_err("wrong type in a sinusoid");
+    assert_eq!(e.pointer, "/reference/joints/0/0/amplitude", "{}", e.message);
+    let e = spec::parse_json(r#"{"controller": {"type": "pid"}}"#).expect_err("unknown controller");
+    assert_eq!(e.pointer, "/controller/type");
+    assert!(e.message.contains("foftntsm"), "{}", e.message);
     let e = spec::parse_json(r#"{"bogus": 1}"#).expect_err("unknown top-level field");
     assert!(e.message.contains("bogus"));
 }
