@@ -1,0 +1,238 @@
+// The dashboard in a real browser: headless Chromium from Debian's package, driven by playwright-core.
+//
+// Run through scripts/test-browser.sh, which builds and starts the real service and sets FOFTSIM_URL.
+// For work on the page alone, FOFTSIM_MOCK=1 starts the contract mock (mock-server.mjs) instead.
+//
+// It does what a person would do (apply a preset, shorten the run, compare both controllers, wait, look) and checks
+// what they would see: the progress bars at 100 %, drawn charts, the metrics the API reports, a field error next to
+// its field, and a console free of errors. Screenshots go to artifacts/ (and docs/screenshot-comparison.png).
+
+import { after, before, test } from 'node:test';
+import assert from 'node:assert/strict';
+import { copyFile, mkdir, mkdtemp, rm } from 'node:fs/promises';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+import { fmt } from '../../web/js/format.js';
+
+const ROOT = fileURLToPath(new URL('../../', import.meta.url));
+const ARTIFACTS = join(ROOT, 'artifacts');
+const DOCS_SHOT = join(ROOT, 'docs', 'screenshot-comparison.png');
+const EXECUTABLE = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const DURATION = '2';
+
+let base = process.env.FOFTSIM_URL;
+let mock = null;
+let context;
+let page;
+let userDataDir;
+const consoleErrors = [];
+const foreignRequests = [];
+let expected422 = 0;
+
+before(async () => {
+  if (!base) {
+    if (!process.env.FOFTSIM_MOCK) throw new Error('FOFTSIM_URL is not set: run scripts/test-browser.sh (or set FOFTSIM_MOCK=1)');
+    const { createMock } = await import('./mock-server.mjs');
+    mock = createMock();
+    await new Promise((r) => mock.listen(0, '127.0.0.1', r));
+    base = `http://127.0.0.1:${mock.address().port}`;
+  }
+  base = base.replace(/\/$/, '');
+  await mkdir(ARTIFACTS, { recursive: true });
+  userDataDir = await mkdtemp(join(tmpdir(), 'foftsim-chromium-'));
+  context = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: EXECUTABLE,
+    headless: true,
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
+      '--disable-sync', '--no-first-run', '--disable-quic'],
+    viewport: { width: 1440, height: 960 },
+    deviceScaleFactor: 1,
+    acceptDownloads: true,
+  });
+  page = context.pages()[0] ?? await context.newPage();
+  const origin = new URL(base).origin;
+  page.on('console', (msg) => {
+    if (msg.type() !== 'error') return;
+    const text = msg.text();
+    // The one error a person causes on purpose below: the service answers 422 to β = 1.5, and Chromium logs every
+    // non-2xx response as "Failed to load resource". Anything else fails the test.
+    if (expected422 > 0 && /status of 422/.test(text)) { expected422 -= 1; return; }
+    consoleErrors.push(`${text} (${msg.location()?.url ?? ''})`);
+  });
+  page.on('pageerror', (err) => consoleErrors.push(`uncaught: ${err.message}`));
+  page.on('request', (req) => {
+    const u = req.url();
+    if (!u.startsWith('data:') && !u.startsWith('blob:') && new URL(u).origin !== origin) foreignRequests.push(u);
+  });
+});
+
+after(async () => {
+  await context?.close();
+  if (userDataDir) await rm(userDataDir, { recursive: true, force: true });
+  await new Promise((r) => (mock ? mock.close(r) : r()));
+});
+
+async function api(path) {
+  const res = await fetch(`${base}${path}`, { headers: { accept: 'application/json' } });
+  assert.equal(res.status, 200, `GET ${path}`);
+  return res.json();
+}
+
+/** Counts, per colour, the pixels of a chart's canvas that are drawn in that colour (series lines). */
+async function chartPixels() {
+  return page.$$eval('#charts .chart-card', (cards) => cards.map((card) => {
+    const canvas = card.querySelector('canvas');
+    const ctx = canvas.getContext('2d');
+    const { data } = ctx.getImageData(0, 0, canvas.width, canvas.height);
+    const colors = [...JSON.parse(card.dataset.colors), '#343a40'].map((hex) => [1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16)));
+    const counts = colors.map(() => 0);
+    let drawn = 0;
+    for (let p = 0; p < data.length; p += 4) {
+      if (data[p + 3] < 200) continue;
+      drawn += 1;
+      colors.forEach(([r, g, b], k) => {
+        if (Math.abs(data[p] - r) + Math.abs(data[p + 1] - g) + Math.abs(data[p + 2] - b) < 40) counts[k] += 1;
+      });
+    }
+    return { quantity: card.dataset.quantity, joint: card.dataset.joint, drawn, counts, width: canvas.width, height: canvas.height };
+  }));
+}
+
+test('the page loads with the paper defaults and labelled fields', async () => {
+  await page.goto(`${base}/`);
+  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  assert.equal(await page.getByLabel('k₁ sliding-surface gain').inputValue(), '28');
+  assert.equal(await page.getByLabel('β fractional order').inputValue(), '0.9');
+  assert.equal(await page.getByLabel('T simulated time').inputValue(), '20');
+  assert.ok(await page.getByRole('button', { name: 'Paper Scenario 1' }).isVisible());
+  assert.ok(await page.getByRole('button', { name: 'Paper Scenario 2 (noise)' }).isVisible());
+});
+
+let ids = [];
+
+test('comparison preset: both runs reach 100 %, charts draw, metrics match the API', { timeout: 150_000 }, async () => {
+  await page.getByRole('button', { name: 'Paper Scenario 1' }).click();
+  await page.getByLabel('T simulated time').fill(DURATION);
+  await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
+
+  // Wait through the page: two runs, each ending in a terminal status shown by its row.
+  await page.locator('#runs-list .run').nth(1).waitFor({ timeout: 15_000 });
+  await page.waitForFunction(() => {
+    const runs = [...document.querySelectorAll('#runs-list .run')];
+    return runs.length >= 2 && runs.every((r) => ['succeeded', 'failed', 'cancelled'].includes(r.dataset.status));
+  }, null, { timeout: 120_000, polling: 200 });
+  const runs = await page.$$eval('#runs-list .run', (els) => els.map((el) => ({
+    id: el.dataset.id, status: el.dataset.status, controller: el.dataset.controller,
+    value: el.querySelector('progress').value, max: el.querySelector('progress').max, text: el.querySelector('.pct').textContent,
+  })));
+  assert.deepEqual(runs.map((r) => r.status), ['succeeded', 'succeeded'], JSON.stringify(runs));
+  assert.deepEqual(runs.map((r) => r.controller).sort(), ['foftntsm', 'ftsmc']);
+  for (const r of runs) {
+    assert.equal(r.value, r.max, `progress bar of ${r.controller} full`);
+    assert.equal(r.text.trim(), '100 %');
+  }
+  ids = runs.map((r) => r.id);
+
+  // The permalink names both experiments.
+  await page.waitForFunction((n) => document.location.hash.startsWith('#/compare/') && document.location.hash.split(',').length === n, 2);
+
+  // Charts: 4 quantities × 2 joints, each with series drawn in the experiments' colours.
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 30_000 });
+  await page.locator('#charts .chart-card').nth(7).waitFor();
+  const pixels = await chartPixels();
+  assert.equal(pixels.length, 8);
+  const perColour = [0, 0];
+  for (const c of pixels) {
+    const series = c.counts.reduce((a, b) => a + b, 0);
+    assert.ok(series > 100, `chart ${c.quantity} joint ${c.joint} has drawn series (${JSON.stringify(c)})`);
+    perColour[0] += c.counts[0];
+    perColour[1] += c.counts[1];
+  }
+  assert.ok(perColour[0] > 500 && perColour[1] > 500, `both experiments' colours appear: ${perColour}`);
+
+  // The metrics table shows the API's numbers.
+  const metricKeys = ['iae', 'itae', 'rms_error_after_transient', 'settling_time', 'control_tv_rate', 'control_hf_rms', 'max_abs_torque'];
+  for (const id of ids) {
+    const exp = await api(`/experiments/${id}`);
+    assert.equal(exp.status, 'succeeded');
+    for (const key of metricKeys) {
+      for (let j = 0; j < exp.metrics[key].length; j++) {
+        const cell = page.locator(`#metrics td[data-metric="${key}"][data-joint="${j}"][data-exp-id="${id}"]`);
+        const shown = (await cell.textContent()).trim();
+        const want = exp.metrics[key][j];
+        assert.equal(shown, want === null && key === 'settling_time' ? 'never' : fmt(want), `${key}[${j}] of ${id}`);
+        if (typeof want === 'number' && want !== 0) assert.ok(Math.abs(Number(shown) - want) <= Math.abs(want) * 1e-3, `${key}[${j}] ≈ API`);
+      }
+    }
+    const b = exp.metrics.fixed_time_bounds;
+    for (const key of ['t1', 't2', 't3', 'total']) {
+      const shown = (await page.locator(`#metrics td[data-metric="bound_${key}"][data-exp-id="${id}"]`).textContent()).trim();
+      assert.equal(shown, b ? fmt(b[key]) : '—', `bound ${key} of ${id}`);
+    }
+  }
+
+  // The history lists both, newest first.
+  await page.waitForFunction((want) => want.every((id) => document.querySelector(`#history-body tr[data-id="${id}"]`)), ids, { timeout: 10_000 });
+
+  await page.screenshot({ path: join(ARTIFACTS, 'comparison-full.png'), fullPage: true });
+  await page.locator('.charts-panel').screenshot({ path: join(ARTIFACTS, 'comparison-charts.png') });
+  await page.locator('.metrics-panel').screenshot({ path: join(ARTIFACTS, 'comparison-metrics.png') });
+  await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
+  await page.screenshot({ path: join(ARTIFACTS, 'comparison-view.png') });
+  await mkdir(join(ROOT, 'docs'), { recursive: true });
+  await copyFile(join(ARTIFACTS, 'comparison-view.png'), DOCS_SHOT);
+});
+
+test('zooming in refetches finer data and keeps the charts in sync', { timeout: 30_000 }, async () => {
+  const before = await page.$$eval('#charts .chart-card', () => 0);
+  void before;
+  await page.getByRole('button', { name: 'Zoom in' }).click();
+  await page.getByRole('button', { name: 'Zoom in' }).click();
+  await page.getByRole('button', { name: 'Zoom in' }).click();
+  await page.waitForFunction(() => /full resolution/.test(document.querySelector('#resolution').textContent) &&
+    !/Loading/.test(document.querySelector('#resolution').textContent), null, { timeout: 20_000 });
+  const pixels = await chartPixels();
+  for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 50, `zoomed chart ${c.quantity}/${c.joint} drawn`);
+  await page.locator('.charts-panel').screenshot({ path: join(ARTIFACTS, 'zoomed-charts.png') });
+  await page.getByRole('button', { name: 'Reset zoom' }).click();
+});
+
+test('an invalid field shows the service error next to it', { timeout: 30_000 }, async () => {
+  const beta = page.getByLabel('β fractional order');
+  await beta.fill('1.5');
+  expected422 = 1;
+  await page.getByRole('button', { name: 'Run', exact: true }).click();
+  const field = page.locator('.field', { has: beta });
+  const error = field.locator('.error');
+  await error.waitFor({ state: 'visible', timeout: 10_000 });
+  const text = (await error.textContent()).trim();
+  assert.ok(text.length > 3, `error text next to β: "${text}"`);
+  assert.equal(await beta.getAttribute('aria-invalid'), 'true');
+  const described = await beta.getAttribute('aria-describedby');
+  assert.ok(described.includes(await error.getAttribute('id')), 'the error describes the input');
+  await page.locator('.group-foftntsm').screenshot({ path: join(ARTIFACTS, 'invalid-beta.png') });
+  await beta.fill('0.9');
+  assert.equal(await error.isVisible(), false, 'typing clears the error');
+});
+
+test('a permalink opens the experiment; the page reads well on a phone', { timeout: 30_000 }, async () => {
+  await page.goto(`${base}/#/experiments/${ids[0]}`);
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '1', null, { timeout: 15_000 });
+  assert.equal(await page.locator('#overlay-list .overlay-item').count(), 1);
+  await page.setViewportSize({ width: 390, height: 844 });
+  await page.waitForTimeout(300);
+  const overflow = await page.evaluate(() => document.documentElement.scrollWidth - document.documentElement.clientWidth);
+  assert.ok(overflow <= 1, `no horizontal scrolling on a phone (overflow ${overflow}px)`);
+  await page.screenshot({ path: join(ARTIFACTS, 'phone-top.png') });
+  await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
+  await page.screenshot({ path: join(ARTIFACTS, 'phone-charts.png') });
+  await page.setViewportSize({ width: 1440, height: 960 });
+});
+
+test('no console errors and no request left the origin', () => {
+  assert.deepEqual(consoleErrors, []);
+  assert.deepEqual(foreignRequests, []);
+  assert.equal(expected422, 0, 'the 422 for β = 1.5 was seen');
+});

@@ -1,0 +1,109 @@
+// The JSON API of the service (ARCHITECTURE.md, "HTTP contract"). Same origin only: every URL here is relative.
+
+export class ApiError extends Error {
+  constructor(status, problem, fallback) {
+    super(problem?.detail || problem?.title || fallback || `HTTP ${status}`);
+    this.status = status;
+    this.problem = problem;
+    /** Field errors of a 422: [{pointer, message}]. */
+    this.errors = Array.isArray(problem?.errors) ? problem.errors : [];
+  }
+}
+
+async function request(method, url, body) {
+  const init = { method, headers: { accept: 'application/json, application/problem+json' } };
+  if (body !== undefined) {
+    init.headers['content-type'] = 'application/json';
+    init.body = JSON.stringify(body);
+  }
+  let res;
+  try {
+    res = await fetch(url, init);
+  } catch (err) {
+    throw new ApiError(0, null, `The service did not answer (${err.message}).`);
+  }
+  const type = res.headers.get('content-type') || '';
+  if (!res.ok) {
+    let problem = null;
+    if (type.includes('json')) {
+      try { problem = await res.json(); } catch { /* an empty or broken body: keep the status only */ }
+    }
+    throw new ApiError(res.status, problem, `${res.status} ${res.statusText}`);
+  }
+  if (res.status === 204 || res.headers.get('content-length') === '0') return null;
+  if (type.includes('json')) return res.json();
+  return res.text();
+}
+
+const enc = encodeURIComponent;
+export const experimentUrl = (id) => `/experiments/${enc(id)}`;
+export const TERMINAL = new Set(['succeeded', 'failed', 'cancelled']);
+
+export const api = {
+  create: (spec) => request('POST', '/experiments', spec),
+  get: (id) => request('GET', experimentUrl(id)),
+  list({ status, controller, limit = 50, cursor } = {}) {
+    const p = new URLSearchParams();
+    if (status) p.set('status', status);
+    if (controller) p.set('controller', controller);
+    if (limit) p.set('limit', String(limit));
+    if (cursor) p.set('cursor', cursor);
+    return request('GET', `/experiments?${p}`);
+  },
+  /** The trajectory; `maxPoints` null or undefined means full resolution. */
+  trajectory(id, maxPoints) {
+    const p = new URLSearchParams({ format: 'json' });
+    if (maxPoints) p.set('max_points', String(Math.round(maxPoints)));
+    return request('GET', `${experimentUrl(id)}/trajectory?${p}`);
+  },
+  trajectoryCsvUrl: (id) => `${experimentUrl(id)}/trajectory?format=csv`,
+  cancel: (id) => request('POST', `${experimentUrl(id)}/cancel`),
+  remove: (id) => request('DELETE', experimentUrl(id)),
+};
+
+/**
+ * Follows an experiment until it ends: `progress` events from the SSE stream, then the final Experiment.
+ * If the stream breaks before the final `status` event, falls back to polling. Returns a function that stops.
+ */
+export function watch(exp, { onProgress, onDone, onError }) {
+  let stopped = false;
+  let timer = null;
+  let es = null;
+  const url = exp.links?.events || `${experimentUrl(exp.id)}/events`;
+  const finish = (final) => {
+    if (stopped) return;
+    stopped = true;
+    es?.close();
+    clearTimeout(timer);
+    onDone(final);
+  };
+  const poll = async () => {
+    if (stopped) return;
+    try {
+      const cur = await api.get(exp.id);
+      if (TERMINAL.has(cur.status)) return finish(cur);
+      onProgress({ id: cur.id, status: cur.status, progress: cur.progress });
+    } catch (err) {
+      if (err.status === 404) { stopped = true; onError?.(err); return; }
+    }
+    timer = setTimeout(poll, 700);
+  };
+  es = new EventSource(url);
+  es.addEventListener('progress', (ev) => {
+    try { onProgress(JSON.parse(ev.data)); } catch { /* ignore a malformed frame */ }
+  });
+  es.addEventListener('status', (ev) => {
+    let final = null;
+    try { final = JSON.parse(ev.data); } catch { /* fall through to polling */ }
+    es.close();
+    if (final && TERMINAL.has(final.status)) finish(final);
+    else if (!stopped) poll();
+  });
+  es.onerror = () => {
+    // The stream ended or broke before the final event: ask the resource itself instead of reconnecting.
+    if (stopped) return;
+    es.close();
+    poll();
+  };
+  return () => { stopped = true; es?.close(); clearTimeout(timer); };
+}

@@ -1,0 +1,413 @@
+// The dashboard: compose → run/compare → watch progress (SSE) → charts and metrics of the overlaid experiments;
+// history with filters; permalinks /#/experiments/{id}; export. Talks only to the JSON API of the same origin.
+
+import { api, ApiError, TERMINAL, watch } from './api.js';
+import { ChartGrid } from './charts.js';
+import { EXPORTS, exportExperiment } from './export.js';
+import { controllerLabel, expName, fmt, fmtTime, h, shortId } from './format.js';
+import { renderMetrics } from './metrics.js';
+import { PRESETS, SpecForm } from './spec-form.js';
+
+/** Cool colours for FoFtNTSM, warm ones for FTSMC: the controller shows at a glance, each experiment stays distinct. */
+const PALETTE = {
+  foftntsm: ['#1c64d6', '#0c8599', '#7048e8', '#2b8a3e', '#364fc7', '#5c940d'],
+  ftsmc: ['#e8590c', '#c92a2a', '#d6336c', '#9c6644', '#f59f00', '#a61e4d'],
+};
+const DASHES = [undefined, [10, 4], [3, 3], [12, 4, 3, 4]];
+
+const $ = (sel) => document.querySelector(sel);
+
+const state = {
+  /** Overlaid experiments, in order: {id, exp, color, dash, traj, res, rows, loading} */
+  overlay: [],
+  /** Runs of this page session: id → {exp, stop, el} */
+  runs: new Map(),
+  history: { items: [], next: null },
+  hashSelf: false,
+};
+
+const form = new SpecForm($('#form-fields'));
+const charts = new ChartGrid($('#charts'), { onXRange: debounce(onXRange, 250) });
+
+// ------------------------------------------------------------------ helpers
+
+function debounce(fn, ms) {
+  let t = null;
+  return (...args) => { clearTimeout(t); t = setTimeout(() => fn(...args), ms); };
+}
+
+function say(message, kind = 'info') {
+  const el = $('#toast');
+  el.className = `toast ${kind}`;
+  el.textContent = message;
+  el.hidden = false;
+  clearTimeout(say.timer);
+  say.timer = setTimeout(() => { el.hidden = true; }, kind === 'error' ? 9000 : 4000);
+}
+
+function ctlOf(exp) {
+  return exp?.spec?.controller?.type ?? 'foftntsm';
+}
+
+function pickColor(ctl) {
+  const fam = PALETTE[ctl] ?? PALETTE.foftntsm;
+  const used = new Set(state.overlay.map((o) => `${o.color}|${o.dash ?? ''}`));
+  for (const dash of DASHES) {
+    for (const color of fam) if (!used.has(`${color}|${dash ?? ''}`)) return { color, dash };
+  }
+  return { color: fam[state.overlay.length % fam.length], dash: DASHES[1] };
+}
+
+function totalRows(exp) {
+  const every = exp.spec?.output?.every ?? 1;
+  if (exp.metrics?.steps) return Math.floor(exp.metrics.steps / every) + 1;
+  const s = exp.spec?.solver ?? {};
+  return Math.floor((s.duration ?? 20) / (s.dt ?? 1e-3) / every) + 1;
+}
+
+function basePoints() {
+  return Math.round(charts.plotWidth() * (window.devicePixelRatio || 1));
+}
+
+// ------------------------------------------------------------------ compose, run, compare
+
+for (const [key, preset] of Object.entries(PRESETS)) {
+  const btn = h('button', { type: 'button', class: 'preset', dataset: { preset: key }, onclick: () => {
+    form.apply({ ...preset.spec, name: preset.label });
+    say(`Preset “${preset.label}” applied.`);
+  } }, preset.label);
+  $('#presets').append(btn);
+}
+$('#reset-btn').addEventListener('click', () => { form.apply({}); say('Form reset to the paper’s defaults.'); });
+
+$('#spec-form').addEventListener('submit', async (ev) => {
+  ev.preventDefault();
+  await submit([form.input('/controller/type').value], false);
+});
+$('#compare-btn').addEventListener('click', () => submit(['foftntsm', 'ftsmc'], true));
+
+async function submit(types, compare) {
+  form.clearErrors();
+  const specs = [];
+  const localErrors = [];
+  for (const type of types) {
+    const r = form.read(type);
+    if (r.errors) localErrors.push(...r.errors.map((e) => ({ ...e, ctl: e.ctl ?? type })));
+    else specs.push(r.spec);
+  }
+  if (localErrors.length) {
+    form.showErrors(localErrors, { title: 'Please fix these fields:' });
+    return;
+  }
+  if (compare) {
+    const base = specs[0].name || 'Comparison';
+    for (const s of specs) s.name = `${base} · ${controllerLabel(s.controller.type)}`;
+  }
+  const buttons = [$('#run-btn'), $('#compare-btn')];
+  buttons.forEach((b) => { b.disabled = true; });
+  try {
+    const results = await Promise.allSettled(specs.map((s) => api.create(s)));
+    const errors = [];
+    const created = [];
+    results.forEach((r, i) => {
+      if (r.status === 'fulfilled') created.push(r.value);
+      else if (r.reason instanceof ApiError && r.reason.errors.length) {
+        errors.push(...r.reason.errors.map((e) => ({ ...e, ctl: specs[i].controller.type })));
+      } else {
+        errors.push({ pointer: '', message: r.reason?.message ?? String(r.reason), ctl: specs[i].controller.type });
+      }
+    });
+    if (errors.length) {
+      const n = form.showErrors(errors, {
+        title: created.length ? `Only ${created.length} of ${specs.length} experiments were submitted; the service rejected:` : 'The service rejected the spec:',
+      });
+      say(`${n} problem${n === 1 ? '' : 's'} in the spec — see the marked fields.`, 'error');
+    }
+    if (compare && created.length) setOverlay([]);
+    for (const exp of created) {
+      addToOverlay(exp);
+      trackRun(exp);
+    }
+    if (created.length) {
+      say(`Submitted ${created.map((e) => `“${expName(e)}”`).join(' and ')}.`);
+      refreshHistory();
+    }
+  } finally {
+    buttons.forEach((b) => { b.disabled = false; });
+  }
+}
+
+// ------------------------------------------------------------------ runs and progress (SSE)
+
+function trackRun(exp) {
+  if (state.runs.has(exp.id)) return;
+  const bar = h('progress', { max: '100', value: String(Math.round((exp.progress ?? 0) * 100)), 'aria-label': `Progress of ${expName(exp)}` });
+  const pct = h('span', { class: 'pct', 'aria-hidden': 'true' }, `${Math.round((exp.progress ?? 0) * 100)} %`);
+  const status = h('span', { class: `badge status-${exp.status}` }, exp.status);
+  const cancel = h('button', { type: 'button', class: 'small danger cancel', 'aria-label': `Cancel ${expName(exp)}`,
+    onclick: async () => {
+      cancel.disabled = true;
+      try { await api.cancel(exp.id); say(`Cancelling “${expName(exp)}”…`); } catch (err) { say(`Cancel failed: ${err.message}`, 'error'); cancel.disabled = false; }
+    } }, 'Cancel');
+  const color = state.overlay.find((o) => o.id === exp.id)?.color ?? '#adb5bd';
+  const el = h('li', { class: 'run', dataset: { id: exp.id, status: exp.status, controller: ctlOf(exp) } },
+    h('span', { class: 'swatch', style: { background: color }, 'aria-hidden': 'true' }),
+    h('a', { class: 'run-name', href: `#/experiments/${exp.id}` }, expName(exp)),
+    h('span', { class: 'ctl' }, controllerLabel(ctlOf(exp))), status,
+    h('span', { class: 'bar' }, bar, pct), cancel);
+  $('#runs-list').append(el);
+  $('#runs-empty').hidden = true;
+  const run = { exp, el, stop: null };
+  state.runs.set(exp.id, run);
+  const update = (status_, progress) => {
+    const p = Math.max(0, Math.min(100, Math.round(progress * 100)));
+    bar.value = p;
+    bar.setAttribute('aria-valuetext', `${p} %`);
+    pct.textContent = `${p} %`;
+    status.textContent = status_;
+    status.className = `badge status-${status_}`;
+    el.dataset.status = status_;
+  };
+  if (TERMINAL.has(exp.status)) { finishRun(run, exp, update); return; }
+  run.stop = watch(exp, {
+    onProgress: (ev) => update(ev.status ?? 'running', ev.progress ?? 0),
+    onDone: (final) => finishRun(run, final, update),
+    onError: (err) => { update('deleted', 0); say(`Lost “${expName(exp)}”: ${err.message}`, 'error'); },
+  });
+}
+
+function finishRun(run, final, update) {
+  run.exp = final;
+  update(final.status, final.status === 'succeeded' ? 1 : final.progress ?? 0);
+  run.el.querySelector('.cancel').hidden = true;
+  if (final.status === 'failed') {
+    run.el.append(h('p', { class: 'run-error' }, `Failed${final.error?.sim_time != null ? ` at t = ${fmt(final.error.sim_time)} s` : ''}: ${final.error?.message ?? 'unknown error'}`));
+  }
+  const item = state.overlay.find((o) => o.id === final.id);
+  if (item) {
+    item.exp = final;
+    if (final.status === 'succeeded') loadTrajectory(item);
+    else renderOverlay();
+  }
+  refreshHistory();
+}
+
+$('#runs-clear').addEventListener('click', () => {
+  for (const [id, run] of state.runs) {
+    if (TERMINAL.has(run.el.dataset.status) || run.el.dataset.status === 'deleted') { run.el.remove(); state.runs.delete(id); }
+  }
+  $('#runs-empty').hidden = state.runs.size > 0;
+});
+
+// ------------------------------------------------------------------ overlay, charts, metrics
+
+function addToOverlay(exp) {
+  if (state.overlay.some((o) => o.id === exp.id)) return;
+  const { color, dash } = pickColor(ctlOf(exp));
+  const item = { id: exp.id, exp, color, dash, traj: null, res: undefined, rows: totalRows(exp), loading: false };
+  state.overlay.push(item);
+  if (exp.status === 'succeeded') loadTrajectory(item);
+  else if (!TERMINAL.has(exp.status)) trackRun(exp);
+  renderOverlay();
+  updateHash();
+}
+
+function setOverlay(items) {
+  state.overlay = items;
+  renderOverlay();
+  updateHash();
+}
+
+function removeFromOverlay(id) {
+  setOverlay(state.overlay.filter((o) => o.id !== id));
+}
+
+/** Fetches the trajectory at `maxPoints` (null: full resolution), then redraws. */
+async function loadTrajectory(item, maxPoints = basePoints(), { keepZoom = false } = {}) {
+  item.rows = totalRows(item.exp);
+  const want = maxPoints && maxPoints < item.rows ? maxPoints : null;
+  item.loading = true;
+  renderResolution();
+  try {
+    const traj = await api.trajectory(item.id, want);
+    if (!state.overlay.includes(item)) return;
+    item.traj = traj;
+    item.res = want;
+  } catch (err) {
+    say(`Could not load the trajectory of “${expName(item.exp)}”: ${err.message}`, 'error');
+  } finally {
+    item.loading = false;
+  }
+  renderOverlay({ keepZoom });
+}
+
+function onXRange(min, max, extent) {
+  if (!extent) return;
+  const frac = Math.max(1e-9, (max - min) / (extent[1] - extent[0]));
+  const base = basePoints();
+  for (const item of state.overlay) {
+    if (!item.traj || item.loading || item.res === null) continue;
+    const needed = base / frac;
+    const level = needed >= item.rows * 0.5 ? null : base * 2 ** Math.ceil(Math.log2(1 / frac));
+    if (level === null || level > item.res) loadTrajectory(item, level ?? Infinity, { keepZoom: true });
+  }
+}
+
+function renderResolution() {
+  const el = $('#resolution');
+  const withTraj = state.overlay.filter((o) => o.traj);
+  if (!withTraj.length) { el.textContent = ''; return; }
+  const loading = state.overlay.some((o) => o.loading);
+  const parts = withTraj.map((o) => `${expName(o.exp)}: ${o.traj.t.length.toLocaleString('en')} of ${o.rows.toLocaleString('en')} points${o.res === null ? ' (full resolution)' : ' (min/max kept)'}`);
+  el.textContent = `${loading ? 'Loading finer data… ' : ''}${parts.join(' · ')}`;
+}
+
+/** Labels for legends and table headers: the names, without a prefix that all of them share ("Scenario 1 · "). */
+function shortLabels(items) {
+  const names = items.map((o) => expName(o.exp));
+  if (names.length < 2) return names;
+  const heads = names.map((n) => (n.includes(' · ') ? n.slice(0, n.lastIndexOf(' · ')) : null));
+  const tails = names.map((n) => n.slice(n.lastIndexOf(' · ') + 3));
+  if (heads.every((x) => x !== null && x === heads[0]) && new Set(tails).size === tails.length) return tails;
+  return names;
+}
+
+function renderOverlay({ keepZoom = false } = {}) {
+  const list = $('#overlay-list');
+  list.replaceChildren(...state.overlay.map((o) => {
+    const e = o.exp;
+    const menu = h('details', { class: 'menu' }, h('summary', { class: 'button small' }, 'Export'),
+      h('div', { class: 'menu-items', role: 'group', 'aria-label': `Export ${expName(e)}` }, EXPORTS.map(([what, label]) =>
+        h('button', { type: 'button', class: 'small', disabled: !e.metrics && what.startsWith('metrics') || (e.status !== 'succeeded' && what !== 'spec.json' && what !== 'spec.csv'),
+          onclick: async () => {
+            try { await exportExperiment(e, what); } catch (err) { say(`Export failed: ${err.message}`, 'error'); }
+            menu.open = false;
+          } }, label))));
+    return h('li', { class: 'overlay-item', dataset: { id: o.id, status: e.status } },
+      h('span', { class: 'swatch', style: { background: o.color }, 'aria-hidden': 'true' }, o.dash ? h('span', { class: 'dash' }) : null),
+      h('div', { class: 'ov-main' },
+        h('a', { href: `#/experiments/${o.id}`, class: 'ov-name' }, expName(e)),
+        h('span', { class: 'ov-meta' }, `${controllerLabel(ctlOf(e))} · `, h('span', { class: `badge status-${e.status}` }, e.status),
+          ` · ${e.spec?.noise ? 'noise' : 'no noise'} · T = ${fmt(e.spec?.solver?.duration)} s · h = ${fmt(e.spec?.solver?.dt)} s · id ${shortId(o.id)}`),
+        e.error ? h('span', { class: 'run-error' }, e.error.message) : null),
+      h('div', { class: 'ov-actions' }, menu,
+        h('button', { type: 'button', class: 'small', onclick: () => { form.apply(e.spec ?? {}); say(`Loaded the spec of “${expName(e)}” into the form.`); $('#compose-h').scrollIntoView({ behavior: 'smooth' }); } }, 'Edit a copy'),
+        h('button', { type: 'button', class: 'small', 'aria-label': `Remove ${expName(e)} from the charts`, onclick: () => removeFromOverlay(o.id) }, 'Remove')));
+  }));
+  $('#overlay-empty').hidden = state.overlay.length > 0;
+  $('#overlay-clear').hidden = state.overlay.length === 0;
+  const labels = new Map(shortLabels(state.overlay).map((l, i) => [state.overlay[i].id, l]));
+  const chartItems = state.overlay.filter((o) => o.traj && o.exp.status === 'succeeded').map((o) => ({
+    id: o.id, label: labels.get(o.id), color: o.color, dash: o.dash, traj: o.traj, refKey: JSON.stringify(o.exp.spec?.reference ?? null),
+  }));
+  charts.setItems(chartItems, { keepZoom });
+  $('#charts').dataset.ready = String(chartItems.length);
+  renderMetrics($('#metrics'), state.overlay.map((o) => ({ id: o.id, label: labels.get(o.id), fullName: expName(o.exp), color: o.color, exp: o.exp })));
+  renderResolution();
+  for (const [id, run] of state.runs) {
+    const o = state.overlay.find((x) => x.id === id);
+    const sw = run.el.querySelector('.swatch');
+    if (sw) sw.style.background = o ? o.color : '#adb5bd';
+  }
+}
+
+$('#overlay-clear').addEventListener('click', () => setOverlay([]));
+$('#log-err').addEventListener('change', (e) => charts.setLog(e.target.checked));
+$('#zoom-in').addEventListener('click', () => charts.zoom(0.5));
+$('#zoom-out').addEventListener('click', () => charts.zoom(2));
+$('#pan-left').addEventListener('click', () => charts.pan(-0.25));
+$('#pan-right').addEventListener('click', () => charts.pan(0.25));
+$('#zoom-reset').addEventListener('click', () => charts.reset());
+
+// ------------------------------------------------------------------ history
+
+async function refreshHistory({ append = false } = {}) {
+  const status = $('#filter-status').value;
+  const controller = $('#filter-controller').value;
+  try {
+    const page = await api.list({ status, controller, limit: 25, cursor: append ? state.history.next : undefined });
+    state.history.items = append ? [...state.history.items, ...page.items] : page.items;
+    state.history.next = page.next_cursor;
+    renderHistory();
+  } catch (err) {
+    $('#history-status').textContent = `Could not load the history: ${err.message}`;
+  }
+}
+const refreshHistorySoon = debounce(() => refreshHistory(), 300);
+
+function renderHistory() {
+  const rows = state.history.items.map((e) => {
+    const m = e.metrics;
+    const onChart = state.overlay.some((o) => o.id === e.id);
+    return h('tr', { dataset: { id: e.id, status: e.status } },
+      h('td', {}, h('time', { datetime: e.created_at }, fmtTime(e.created_at))),
+      h('td', {}, h('a', { href: `#/experiments/${e.id}` }, expName(e))),
+      h('td', {}, controllerLabel(ctlOf(e))),
+      h('td', {}, h('span', { class: `badge status-${e.status}` }, e.status),
+        e.status === 'running' ? ` ${Math.round((e.progress ?? 0) * 100)} %` : ''),
+      h('td', { class: 'num' }, m ? `${fmt(m.iae?.[0])} / ${fmt(m.iae?.[1])}` : '—'),
+      h('td', { class: 'num' }, m ? `${fmt(m.rms_error_after_transient?.[0])} / ${fmt(m.rms_error_after_transient?.[1])}` : '—'),
+      h('td', { class: 'num' }, m ? fmt(Math.max(...(m.max_abs_torque ?? [NaN]))) : '—'),
+      h('td', { class: 'actions' }, h('div', { class: 'row-actions' },
+        h('a', { class: 'button small', href: `#/experiments/${e.id}`, 'aria-label': `Open ${expName(e)}` }, 'Open'),
+        h('button', { type: 'button', class: 'small', disabled: onChart, 'aria-label': `Overlay ${expName(e)} on the charts`,
+          onclick: () => { addToOverlay(e); renderHistory(); } }, onChart ? 'On charts' : 'Overlay'),
+        h('button', { type: 'button', class: 'small danger', 'aria-label': `Delete ${expName(e)}`, onclick: () => deleteExperiment(e) }, 'Delete'))));
+  });
+  $('#history-body').replaceChildren(...rows);
+  $('#history-status').textContent = rows.length ? '' : 'No experiments match the filters.';
+  $('#history-more').hidden = !state.history.next;
+}
+
+async function deleteExperiment(e) {
+  if (!window.confirm(`Delete “${expName(e)}” and its trajectory? This cannot be undone.`)) return;
+  try {
+    await api.remove(e.id);
+    say(`Deleted “${expName(e)}”.`);
+    state.runs.get(e.id)?.stop?.();
+    removeFromOverlay(e.id);
+  } catch (err) {
+    say(`Delete failed: ${err.message}`, 'error');
+  }
+  refreshHistory();
+}
+
+$('#filter-status').addEventListener('change', () => refreshHistory());
+$('#filter-controller').addEventListener('change', () => refreshHistory());
+$('#history-refresh').addEventListener('click', () => refreshHistory());
+$('#history-more').addEventListener('click', () => refreshHistory({ append: true }));
+
+// ------------------------------------------------------------------ permalinks
+
+function updateHash() {
+  const ids = state.overlay.map((o) => o.id);
+  const hash = ids.length === 0 ? '' : ids.length === 1 ? `#/experiments/${ids[0]}` : `#/compare/${ids.join(',')}`;
+  if (location.hash !== hash) history.replaceState(null, '', `${location.pathname}${location.search}${hash}`);
+  document.title = ids.length ? `${state.overlay.map((o) => expName(o.exp)).join(' vs ')} — foftsim` : 'foftsim dashboard';
+}
+
+async function route() {
+  const m = location.hash.match(/^#\/(experiments|compare)\/(.+)$/);
+  if (!m) return;
+  const ids = m[2].split(',').map(decodeURIComponent).filter(Boolean);
+  if (ids.length === state.overlay.length && ids.every((id, i) => state.overlay[i].id === id)) return;
+  const found = [];
+  for (const id of ids) {
+    try { found.push(await api.get(id)); } catch (err) { say(`Experiment ${id}: ${err.status === 404 ? 'not found' : err.message}`, 'error'); }
+  }
+  state.overlay = [];
+  for (const exp of found) addToOverlay(exp);
+  renderOverlay();
+  updateHash();
+  $('#results-h').scrollIntoView({ block: 'start' });
+}
+window.addEventListener('hashchange', route);
+
+// ------------------------------------------------------------------ start
+
+renderOverlay();
+refreshHistory();
+route();
+setInterval(() => {
+  if (state.history.items.some((e) => !TERMINAL.has(e.status))) refreshHistorySoon();
+}, 3000);

@@ -1,0 +1,523 @@
+// The compose form: every field of the experiment spec (src/spec.rs), grouped, labelled with symbol, unit and
+// allowed range, pre-filled with the paper's defaults. Reads back into an ExperimentSpec and shows the API's 422
+// field errors next to the field whose JSON pointer they name.
+
+import { h } from './format.js';
+
+const num = (key, sym, desc, unit, range, def, extra = {}) => ({ kind: 'num', key, sym, desc, unit, range, def, ...extra });
+const int = (key, sym, desc, unit, range, def, extra = {}) => ({ kind: 'int', key, sym, desc, unit, range, def, ...extra });
+const sel = (key, sym, desc, options, def) => ({ kind: 'select', key, sym, desc, options, def });
+
+/** FoFtNTSM gains, paper Table 2 (Eqs. 10 and 13). */
+const FOFTNTSM = [
+  num('k1', 'k₁', 'sliding-surface gain', '', '> 0', 28),
+  num('k2', 'k₂', 'sliding-surface gain', '', '> 0', 5),
+  num('kbar1', 'k̄₁', 'error-manifold gain', '', '> 0', 5),
+  num('kbar2', 'k̄₂', 'error-manifold gain', '', '> 0', 6),
+  num('psi1', 'ψ₁', 'surface exponent', '', '(0, 1)', 0.7),
+  num('psi2', 'ψ₂', 'surface exponent', '', '> 1', 1.01),
+  num('psi11', 'ψ₁₁', 'manifold exponent', '', '(0, 1)', 0.8),
+  num('psi22', 'ψ₂₂', 'manifold exponent', '', '> 1', 1.01),
+  num('beta', 'β', 'fractional order', '', '(0, 1), ω₂·β < 1', 0.9),
+  num('big_k1', 'K₁', 'reaching-law gain', '', '> 0', 0.1),
+  num('big_k2', 'K₂', 'reaching-law gain', '', '> 0', 0.1),
+  num('omega1', 'ω₁', 'reaching-law exponent', '', '(0, 1)', 0.9),
+  num('omega2', 'ω₂', 'reaching-law exponent', '', '> 1, ω₂·β < 1', 1.01),
+  num('zeta', 'ζ', 'disturbance bound ‖M⁻¹d‖', 'rad/s²', '≥ 0', 1.3),
+  sel('robust_term', 'ζ term', 'how ζ enters Eq. 13', [
+    ['constant', 'ζ·[1, …, 1] (as printed)'], ['sign', 'ζ·sign(s)']], 'constant'),
+  sel('singular_term', '|q̄|^(ψ₁₁−1) q̄̇', 'singular term of Eq. 13', [
+    ['paper', '0 only at q̄ = 0 (paper)'], ['step_averaged', 'step-averaged slope (bounded)']], 'paper'),
+];
+
+/** FTSMC comparator gains: s = q̄ + a⌈q̄⌋^γ₁ + b⌈q̄̇⌋^γ₂. */
+const FTSMC = [
+  num('a', 'a', 'surface gain', '', '> 0', 1),
+  num('b', 'b', 'surface gain', '', '> 0', 0.3),
+  num('gamma1', 'γ₁', 'surface exponent', '', '> γ₂', 2),
+  num('gamma2', 'γ₂', 'surface exponent', '', '(1, 2)', 1.5),
+  num('eta', 'η', 'margin above ζ', 'rad/s²', '≥ 0', 0.5),
+  num('zeta', 'ζ', 'disturbance bound', 'rad/s²', '≥ 0', 1.3),
+];
+
+/** Plant parameters, paper Table 1. */
+const PLANT = [
+  ['m1', 'm₁', 'mass of link 1', 'kg', '> 0', 0.4],
+  ['m2', 'm₂', 'mass of link 2', 'kg', '> 0', 1.2],
+  ['r1', 'r₁', 'centroid distance of link 1', 'm', '> 0', 0.5],
+  ['r2', 'r₂', 'centroid distance of link 2', 'm', '> 0', 0.85],
+  ['l1', 'l₁', 'length of link 1', 'm', '> 0', 1],
+  ['l2', 'l₂', 'length of link 2 (not in the printed model)', 'm', '> 0', 1],
+  ['j1', 'J₁', 'moment of inertia 1', 'kg·m²', '> 0', 5],
+  ['j2', 'J₂', 'moment of inertia 2', 'kg·m²', '> 0', 5],
+  ['g', 'g', 'gravitational acceleration', 'm/s²', '≥ 0', 9.8],
+];
+
+/** The paper's reference and disturbance written as sums of sinusoids, to start the editor from. */
+const PAPER_REFERENCE = [
+  [{ amplitude: 0.3, omega: 1, phase: 0, offset: 0.2 }],
+  [{ amplitude: 0.3, omega: 0.5, phase: 0, offset: 0 }],
+];
+const PAPER_DISTURBANCE = [
+  [{ amplitude: 2, omega: 1, phase: 0, offset: 0 }, { amplitude: 0.5, omega: 10, phase: 0, offset: 0 }],
+  [{ amplitude: 1, omega: 2, phase: Math.PI / 2, offset: 0 }, { amplitude: 0.5, omega: 10, phase: 0, offset: 0 }],
+];
+
+export const PRESETS = {
+  scenario1: { label: 'Paper Scenario 1', spec: {} },
+  scenario2: {
+    label: 'Paper Scenario 2 (noise)',
+    spec: { noise: { position_std: [1e-3, 1e-3], velocity_std: [1e-2, 1e-2], seed: 1 } },
+  },
+};
+
+let uid = 0;
+
+/** The compose form. `root` is an empty element; the form's buttons are wired by the caller. */
+export class SpecForm {
+  constructor(root) {
+    this.root = root;
+    /** pointer (or "ctl:pointer" for controller gains) → {field, input, error, group} */
+    this.fields = new Map();
+    this.build();
+    this.apply({});
+  }
+
+  // ---------------------------------------------------------------- building
+
+  build() {
+    const r = this.root;
+    r.replaceChildren();
+
+    r.append(this.group('experiment', 'Experiment', null, true, [
+      this.textField('/name', 'Name', 'label shown in lists and charts', 'at most 200 characters', ''),
+      this.selectField('/controller/type', 'Controller', 'used by “Run”', [
+        ['foftntsm', 'FoFtNTSM (paper, Eqs. 10 and 13)'], ['ftsmc', 'FTSMC (comparator)']], 'foftntsm'),
+    ]));
+
+    r.append(this.group('foftntsm', 'FoFtNTSM gains', 'Paper Table 2. s = D^β e + k₁D^(β−1)⌈e⌋^ψ₁ + k₂D^(β−1)⌈e⌋^ψ₂, ' +
+      'e = q̄̇ + k̄₁⌈q̄⌋^ψ₁₁ + k̄₂⌈q̄⌋^ψ₂₂; reaching law D^(−β)(K₁⌈s⌋^ω₁ + K₂⌈s⌋^ω₂).', true,
+    FOFTNTSM.map((d) => this.descField(d, `/controller/${d.key}`, 'foftntsm'))));
+
+    r.append(this.group('ftsmc', 'FTSMC gains (comparator)', 'Non-singular fast terminal SMC, our choice of form ' +
+      '(the paper cites ref. 48 only): s = q̄ + a⌈q̄⌋^γ₁ + b⌈q̄̇⌋^γ₂ with a (ζ + η)·sign(s) reaching term.', false,
+    FTSMC.map((d) => this.descField(d, `/controller/${d.key}`, 'ftsmc'))));
+
+    r.append(this.plantGroup());
+
+    r.append(this.group('initial', 'Initial state', 'Paper Table 2: q(0) = [0.3, 0.1] rad, q̇(0) = 0.', false, [
+      this.descField(num('q0', 'q₁(0)', 'joint 1 position', 'rad', 'any', 0.3), '/initial_state/q/0'),
+      this.descField(num('q1', 'q₂(0)', 'joint 2 position', 'rad', 'any', 0.1), '/initial_state/q/1'),
+      this.descField(num('dq0', 'q̇₁(0)', 'joint 1 velocity', 'rad/s', 'any', 0), '/initial_state/dq/0'),
+      this.descField(num('dq1', 'q̇₂(0)', 'joint 2 velocity', 'rad/s', 'any', 0), '/initial_state/dq/1'),
+    ]));
+
+    r.append(this.signalGroup('reference', 'Reference q_d(t)', 'rad', [
+      ['paper', 'Paper: [0.3 sin t + 0.2, 0.3 sin 0.5t] rad'], ['sinusoids', 'Sum of sinusoids per joint']],
+    PAPER_REFERENCE));
+
+    r.append(this.signalGroup('disturbance', 'Disturbance d(t)', 'N·m', [
+      ['paper', 'Paper: [2 sin t + 0.5 sin 10t, cos 2t + 0.5 sin 10t] N·m'], ['none', 'None'],
+      ['sinusoids', 'Sum of sinusoids per joint']], PAPER_DISTURBANCE));
+
+    r.append(this.noiseGroup());
+
+    r.append(this.group('solver', 'Solver', 'Zero-order-hold control with an RK4 plant step.', true, [
+      this.descField(num('dt', 'h', 'control period and RK4 step', 's', '[1e-5, 1e-2]', 1e-3), '/solver/dt'),
+      this.descField(num('duration', 'T', 'simulated time', 's', '(0, 600]', 20), '/solver/duration'),
+      this.selectField('/solver/fractional_method', 'D^α method', 'fractional operators', [
+        ['fast', 'fast: recent lags + sum of exponentials, O(1)/step'], ['exact', 'exact: full-memory Grünwald–Letnikov, O(n)/step']], 'fast'),
+    ]));
+
+    r.append(this.group('output', 'Output and metrics', null, false, [
+      this.descField(int('every', 'every', 'keep every n-th step', 'steps', '≥ 1', 1), '/output/every'),
+      this.descField(num('transient_time', 't_tr', 'start of the steady-state window', 's', '≥ 0, < T', 5), '/metrics/transient_time'),
+      this.descField(num('settling_tolerance', 'ε', 'settling-time tolerance', 'rad', '> 0', 1e-3), '/metrics/settling_tolerance'),
+      this.descField(num('hf_window', 'w_hf', 'moving-average width for HF rms of τ', 's', '> 0', 0.02), '/metrics/hf_window'),
+    ]));
+
+    const ctl = this.input('/controller/type');
+    ctl.addEventListener('change', () => this.syncControllerGroups());
+  }
+
+  group(key, title, note, open, children) {
+    return h('details', { class: `group group-${key}`, open, dataset: { group: key } },
+      h('summary', {}, h('span', { class: 'group-title' }, title)),
+      note ? h('p', { class: 'group-note' }, note) : null,
+      h('div', { class: 'fields' }, children));
+  }
+
+  /** One labelled input. `ctl` tags controller gains so that errors of a comparison find the right one. */
+  descField(d, pointer, ctl) {
+    if (d.kind === 'select') return this.selectField(pointer, d.sym, d.desc, d.options, d.def, ctl);
+    const id = `f${++uid}`;
+    const input = h('input', {
+      id, name: pointer, type: 'text', inputmode: d.kind === 'int' ? 'numeric' : 'decimal', autocomplete: 'off',
+      spellcheck: 'false', 'aria-describedby': `${id}-hint ${id}-err`,
+      dataset: { kind: d.kind, pointer, default: String(d.def) },
+    });
+    const unit = d.unit ? h('span', { class: 'unit' }, d.unit) : null;
+    return this.wrap(pointer, ctl, id, input, h('label', { for: id },
+      h('span', { class: 'sym' }, d.sym), ' ', h('span', { class: 'desc' }, d.desc)), unit,
+    `${d.range}${d.unit ? ` ${d.unit}` : ''} · default ${d.def}`);
+  }
+
+  textField(pointer, sym, desc, range, def) {
+    const id = `f${++uid}`;
+    const input = h('input', { id, name: pointer, type: 'text', maxlength: 200, autocomplete: 'off',
+      'aria-describedby': `${id}-hint ${id}-err`, placeholder: 'optional', dataset: { kind: 'text', pointer, default: def } });
+    return this.wrap(pointer, null, id, input, h('label', { for: id }, h('span', { class: 'sym' }, sym), ' ',
+      h('span', { class: 'desc' }, desc)), null, range, 'wide');
+  }
+
+  selectField(pointer, sym, desc, options, def, ctl) {
+    const id = `f${++uid}`;
+    const input = h('select', { id, name: pointer, 'aria-describedby': `${id}-hint ${id}-err`, dataset: { kind: 'select', pointer, default: def } },
+      options.map(([v, label]) => h('option', { value: v }, label)));
+    return this.wrap(pointer, ctl, id, input, h('label', { for: id }, h('span', { class: 'sym' }, sym), ' ',
+      h('span', { class: 'desc' }, desc)), null, `default ${options.find(([v]) => v === def)?.[0] ?? def}`, 'wide');
+  }
+
+  wrap(pointer, ctl, id, input, label, unit, hint, cls = '') {
+    const error = h('p', { class: 'error', id: `${id}-err`, hidden: true, role: 'alert' });
+    const field = h('div', { class: `field ${cls}`, dataset: { pointer } },
+      label, h('div', { class: 'input-row' }, input, unit), h('small', { class: 'hint', id: `${id}-hint` }, hint), error);
+    this.fields.set(ctl ? `${ctl}:${pointer}` : pointer, { field, input, error });
+    input.addEventListener('input', () => this.clearError(field));
+    return field;
+  }
+
+  plantGroup() {
+    const rows = PLANT.map(([key, sym, desc, unit, range, def]) => {
+      const cells = ['params', 'actual', 'actual_scale'].map((part) => {
+        const pointer = `/plant/${part}/${key}`;
+        const id = `f${++uid}`;
+        const what = part === 'params' ? 'nominal' : part === 'actual' ? 'simulated value' : 'simulated factor';
+        const input = h('input', {
+          id, name: pointer, type: 'text', inputmode: 'decimal', autocomplete: 'off', spellcheck: 'false',
+          'aria-label': `${sym} ${what}${part === 'actual_scale' ? '' : ` in ${unit}`}`, 'aria-describedby': `${id}-err`,
+          placeholder: part === 'params' ? '' : part === 'actual' ? 'nominal' : '1',
+          dataset: { kind: part === 'params' ? 'num' : 'optnum', pointer, default: part === 'params' ? String(def) : '' },
+        });
+        const error = h('p', { class: 'error', id: `${id}-err`, hidden: true, role: 'alert' });
+        const td = h('td', { class: 'field', dataset: { pointer } }, input, error);
+        this.fields.set(pointer, { field: td, input, error });
+        input.addEventListener('input', () => this.clearError(td));
+        return td;
+      });
+      return h('tr', {}, h('th', { scope: 'row' }, h('span', { class: 'sym' }, sym), h('span', { class: 'desc' }, ` ${desc}`),
+        h('small', { class: 'hint' }, ` ${unit} · ${range} · default ${def}`)), cells);
+    });
+    const table = h('table', { class: 'plant-table' },
+      h('caption', {}, 'Nominal parameters are what the controller uses. Leave “simulated” blank to simulate the nominal plant; ' +
+        'give a value or a factor (> 0, not both) to simulate model uncertainty.'),
+      h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Parameter'), h('th', { scope: 'col' }, 'Nominal'),
+        h('th', { scope: 'col' }, 'Simulated value'), h('th', { scope: 'col' }, 'Simulated factor'))),
+      h('tbody', {}, rows));
+
+    const limitToggle = h('input', { type: 'checkbox', id: `f${++uid}`, dataset: { role: 'torque-limit-toggle' } });
+    const limits = [0, 1].map((j) => this.descField(num(`tl${j}`, `τ̄${j ? '₂' : '₁'}`, `torque limit, joint ${j + 1}`,
+      'N·m', '> 0', 50), `/plant/torque_limit/${j}`));
+    const limitBox = h('div', { class: 'fields sub' }, limits);
+    limitToggle.addEventListener('change', () => this.syncToggles());
+    this.torqueToggle = limitToggle;
+    this.torqueBox = limitBox;
+
+    return h('details', { class: 'group group-plant', dataset: { group: 'plant' } },
+      h('summary', {}, h('span', { class: 'group-title' }, 'Plant (2-DOF arm, Table 1)')),
+      h('p', { class: 'group-note' }, 'M(q)q̈ + C(q,q̇)q̇ + G(q) = τ + d (Eq. 6). SI units.'),
+      h('div', { class: 'fields' },
+        this.selectField('/plant/inertia_model', 'M₁₁', 'inertia model', [
+          ['as_printed', 'as printed in Section 5'], ['textbook', 'textbook two-link form']], 'as_printed')),
+      h('div', { class: 'table-scroll' }, table),
+      h('div', { class: 'toggle-row', dataset: { pointer: '/plant/torque_limit' } }, limitToggle,
+        h('label', { for: limitToggle.id }, 'Limit the actuator torque (τᵢ clipped to ±τ̄ᵢ)')),
+      limitBox);
+  }
+
+  signalGroup(name, title, unit, options, paperTerms) {
+    const pointer = `/${name}/type`;
+    const typeField = this.selectField(pointer, 'type', `${title.split(' ')[0].toLowerCase()} shape`, options, 'paper');
+    const editor = h('div', { class: 'sinusoids', dataset: { editor: name } });
+    const sel = typeField.querySelector('select');
+    this[`${name}Editor`] = { editor, paperTerms, unit };
+    sel.addEventListener('change', () => {
+      if (sel.value === 'sinusoids' && !editor.childElementCount) this.setTerms(name, paperTerms);
+      this.syncToggles();
+    });
+    return h('details', { class: `group group-${name}`, dataset: { group: name } },
+      h('summary', {}, h('span', { class: 'group-title' }, title)),
+      h('p', { class: 'group-note' }, `Sinusoids: offset + amplitude·sin(ω t + phase); amplitude and offset in ${unit}, ω in rad/s (0 … 1000), phase in rad.`),
+      h('div', { class: 'fields' }, typeField), editor);
+  }
+
+  /** Fills the sinusoid editor of `name` with `joints` (an array per joint of terms). */
+  setTerms(name, joints) {
+    const { editor, unit } = this[`${name}Editor`];
+    for (const key of [...this.fields.keys()]) if (key.startsWith(`/${name}/joints/`)) this.fields.delete(key);
+    editor.replaceChildren();
+    joints.forEach((terms, j) => {
+      const list = h('div', { class: 'terms' });
+      const addTerm = (term) => {
+        const k = list.childElementCount;
+        const base = `/${name}/joints/${j}/${k}`;
+        const row = h('div', { class: 'term', dataset: { pointer: base } },
+          ['amplitude', 'omega', 'phase', 'offset'].map((part) => {
+            const u = part === 'omega' ? 'rad/s' : part === 'phase' ? 'rad' : unit;
+            const sym = { amplitude: 'A', omega: 'ω', phase: 'φ', offset: 'c' }[part];
+            return this.descField(num(part, sym, part, u, part === 'omega' ? '[0, 1000]' : 'any', term[part] ?? 0), `${base}/${part}`);
+          }),
+          h('button', { type: 'button', class: 'icon remove-term', 'aria-label': `Remove term ${k + 1} of joint ${j + 1}`,
+            onclick: () => { const cur = this.readTerms(name); cur[j].splice(k, 1); this.setTerms(name, cur); } }, '×'));
+        row.querySelectorAll('input').forEach((inp) => { inp.value = String(term[inp.name.split('/').pop()] ?? 0); });
+        list.append(row);
+      };
+      terms.forEach(addTerm);
+      editor.append(h('fieldset', { class: 'joint-terms' }, h('legend', {}, `Joint ${j + 1}`), list,
+        h('button', { type: 'button', class: 'small', onclick: () => {
+          const cur = this.readTerms(name); cur[j].push({ amplitude: 0, omega: 1, phase: 0, offset: 0 }); this.setTerms(name, cur);
+        } }, `+ Add term to joint ${j + 1}`)));
+    });
+  }
+
+  readTerms(name) {
+    const { editor } = this[`${name}Editor`];
+    return [...editor.querySelectorAll('.joint-terms')].map((fs) => [...fs.querySelectorAll('.term')].map((row) => {
+      const t = {};
+      row.querySelectorAll('input').forEach((inp) => { t[inp.name.split('/').pop()] = inp.value.trim() === '' ? 0 : Number(inp.value); });
+      return t;
+    }));
+  }
+
+  noiseGroup() {
+    const toggle = h('input', { type: 'checkbox', id: `f${++uid}`, dataset: { role: 'noise-toggle' } });
+    toggle.addEventListener('change', () => this.syncToggles());
+    this.noiseToggle = toggle;
+    this.noiseBox = h('div', { class: 'fields' },
+      this.descField(num('ps0', 'σ_q₁', 'std of measured q₁', 'rad', '≥ 0', 1e-3), '/noise/position_std/0'),
+      this.descField(num('ps1', 'σ_q₂', 'std of measured q₂', 'rad', '≥ 0', 1e-3), '/noise/position_std/1'),
+      this.descField(num('vs0', 'σ_q̇₁', 'std of measured q̇₁', 'rad/s', '≥ 0', 1e-2), '/noise/velocity_std/0'),
+      this.descField(num('vs1', 'σ_q̇₂', 'std of measured q̇₂', 'rad/s', '≥ 0', 1e-2), '/noise/velocity_std/1'),
+      this.descField(int('seed', 'seed', 'ChaCha20 noise stream', '', '0 ≤ seed < 2⁵³', 1), '/noise/seed'));
+    return h('details', { class: 'group group-noise', open: true, dataset: { group: 'noise' } },
+      h('summary', {}, h('span', { class: 'group-title' }, 'Measurement noise')),
+      h('div', { class: 'toggle-row', dataset: { pointer: '/noise' } }, toggle,
+        h('label', { for: toggle.id }, 'Add Gaussian noise to the measured q and q̇ (Scenario 2)')),
+      h('p', { class: 'group-note' }, 'Drawn fresh at every control step; a seed reproduces a run bit for bit. Both controllers of a comparison get the same seed.'),
+      this.noiseBox);
+  }
+
+  syncToggles() {
+    const on = this.noiseToggle.checked;
+    this.noiseBox.classList.toggle('disabled', !on);
+    this.noiseBox.querySelectorAll('input').forEach((i) => { i.disabled = !on; });
+    const tl = this.torqueToggle.checked;
+    this.torqueBox.classList.toggle('disabled', !tl);
+    this.torqueBox.querySelectorAll('input').forEach((i) => { i.disabled = !tl; });
+    for (const name of ['reference', 'disturbance']) {
+      const isSin = this.input(`/${name}/type`).value === 'sinusoids';
+      this[`${name}Editor`].editor.hidden = !isSin;
+    }
+  }
+
+  syncControllerGroups() {
+    const type = this.input('/controller/type').value;
+    for (const ctl of ['foftntsm', 'ftsmc']) {
+      const g = this.root.querySelector(`.group-${ctl}`);
+      g.classList.toggle('selected', ctl === type);
+      g.dataset.note = ctl === type ? 'used by Run and Compare' : 'used by Compare';
+    }
+  }
+
+  input(pointer, ctl) {
+    return this.fields.get(ctl ? `${ctl}:${pointer}` : pointer)?.input;
+  }
+
+  // ---------------------------------------------------------------- values
+
+  /** Sets every field from a (possibly partial) spec; missing fields get the paper's defaults. */
+  apply(spec) {
+    this.clearErrors();
+    for (const [key, { input }] of this.fields) {
+      if (key.includes('/joints/')) continue;
+      input.value = input.dataset.default ?? '';
+    }
+    const set = (pointer, v, ctl) => {
+      const inp = this.input(pointer, ctl);
+      if (inp && v !== undefined && v !== null) inp.value = String(v);
+    };
+    set('/name', spec.name ?? '');
+    const c = spec.controller ?? {};
+    const type = c.type ?? 'foftntsm';
+    set('/controller/type', type);
+    for (const [k, v] of Object.entries(c)) if (k !== 'type') set(`/controller/${k}`, v, type);
+    const p = spec.plant ?? {};
+    for (const part of ['params', 'actual', 'actual_scale']) {
+      for (const [k, v] of Object.entries(p[part] ?? {})) set(`/plant/${part}/${k}`, v);
+    }
+    set('/plant/inertia_model', p.inertia_model);
+    this.torqueToggle.checked = Array.isArray(p.torque_limit);
+    (p.torque_limit ?? []).forEach((v, j) => set(`/plant/torque_limit/${j}`, v));
+    const is = spec.initial_state ?? {};
+    (is.q ?? []).forEach((v, j) => set(`/initial_state/q/${j}`, v));
+    (is.dq ?? []).forEach((v, j) => set(`/initial_state/dq/${j}`, v));
+    for (const name of ['reference', 'disturbance']) {
+      const s = spec[name] ?? { type: 'paper' };
+      set(`/${name}/type`, s.type);
+      this.setTerms(name, s.type === 'sinusoids' ? s.joints : []);
+      if (s.type !== 'sinusoids') this[`${name}Editor`].editor.replaceChildren();
+    }
+    this.noiseToggle.checked = !!spec.noise;
+    if (spec.noise) {
+      (spec.noise.position_std ?? []).forEach((v, j) => set(`/noise/position_std/${j}`, v));
+      (spec.noise.velocity_std ?? []).forEach((v, j) => set(`/noise/velocity_std/${j}`, v));
+      set('/noise/seed', spec.noise.seed);
+    }
+    for (const [k, v] of Object.entries(spec.solver ?? {})) set(`/solver/${k}`, v);
+    set('/output/every', spec.output?.every);
+    for (const [k, v] of Object.entries(spec.metrics ?? {})) set(`/metrics/${k}`, v);
+    this.syncToggles();
+    this.syncControllerGroups();
+  }
+
+  /**
+   * Reads the form. `type` picks the controller (default: the selected one). Returns {spec} or, when a field is
+   * not a number, {errors} in the API's shape so they show the same way.
+   */
+  read(type = this.input('/controller/type').value) {
+    const errors = [];
+    const val = (pointer, ctl) => {
+      const inp = this.input(pointer, ctl);
+      const raw = inp.value.trim();
+      const kind = inp.dataset.kind;
+      if (kind === 'text' || kind === 'select') return raw;
+      if (raw === '' && kind === 'optnum') return undefined;
+      const v = Number(raw);
+      if (raw === '' || !Number.isFinite(v)) {
+        errors.push({ pointer, message: 'enter a number', ctl });
+        return undefined;
+      }
+      if (kind === 'int' && !Number.isInteger(v)) {
+        errors.push({ pointer, message: 'enter a whole number', ctl });
+        return undefined;
+      }
+      return v;
+    };
+    const spec = {};
+    const name = val('/name');
+    if (name) spec.name = name;
+    const controller = { type };
+    for (const d of type === 'foftntsm' ? FOFTNTSM : FTSMC) controller[d.key] = val(`/controller/${d.key}`, type);
+    spec.controller = controller;
+    const plant = { params: {}, inertia_model: val('/plant/inertia_model') };
+    for (const [key] of PLANT) plant.params[key] = val(`/plant/params/${key}`);
+    for (const part of ['actual', 'actual_scale']) {
+      const o = {};
+      for (const [key] of PLANT) {
+        const v = val(`/plant/${part}/${key}`);
+        if (v !== undefined) o[key] = v;
+      }
+      if (Object.keys(o).length) plant[part] = o;
+    }
+    if (this.torqueToggle.checked) plant.torque_limit = [0, 1].map((j) => val(`/plant/torque_limit/${j}`));
+    spec.plant = plant;
+    spec.initial_state = {
+      q: [0, 1].map((j) => val(`/initial_state/q/${j}`)),
+      dq: [0, 1].map((j) => val(`/initial_state/dq/${j}`)),
+    };
+    for (const sig of ['reference', 'disturbance']) {
+      const t = val(`/${sig}/type`);
+      if (t === 'sinusoids') {
+        const joints = this.readTerms(sig);
+        this[`${sig}Editor`].editor.querySelectorAll('input').forEach((inp) => {
+          if (!Number.isFinite(Number(inp.value.trim())) || inp.value.trim() === '') errors.push({ pointer: inp.name, message: 'enter a number' });
+        });
+        spec[sig] = { type: t, joints };
+      } else {
+        spec[sig] = { type: t };
+      }
+    }
+    if (this.noiseToggle.checked) {
+      spec.noise = {
+        position_std: [0, 1].map((j) => val(`/noise/position_std/${j}`)),
+        velocity_std: [0, 1].map((j) => val(`/noise/velocity_std/${j}`)),
+        seed: val('/noise/seed'),
+      };
+    }
+    spec.solver = { dt: val('/solver/dt'), duration: val('/solver/duration'), fractional_method: val('/solver/fractional_method') };
+    spec.output = { every: val('/output/every') };
+    spec.metrics = {
+      transient_time: val('/metrics/transient_time'),
+      settling_tolerance: val('/metrics/settling_tolerance'),
+      hf_window: val('/metrics/hf_window'),
+    };
+    return errors.length ? { errors } : { spec };
+  }
+
+  // ---------------------------------------------------------------- errors
+
+  /** Finds the field a JSON pointer names, walking up to the nearest enclosing field if needed. */
+  resolve(pointer, ctl) {
+    let p = pointer;
+    while (p) {
+      const f = (ctl && p.startsWith('/controller/') && this.fields.get(`${ctl}:${p}`)) || this.fields.get(p);
+      if (f) return f;
+      const toggle = this.root.querySelector(`[data-pointer="${CSS.escape(p)}"]`);
+      if (toggle && !toggle.classList.contains('field')) return { field: toggle, error: null, input: toggle.querySelector('input') };
+      p = p.slice(0, p.lastIndexOf('/'));
+    }
+    return null;
+  }
+
+  /** Shows field errors ([{pointer, message, ctl?}]) next to their fields and in the summary; returns the count. */
+  showErrors(errors, { ctl, title } = {}) {
+    const summary = this.root.parentElement.querySelector('#form-summary');
+    const items = [];
+    let first = null;
+    const seen = new Set();
+    for (const e of errors) {
+      const who = e.ctl ?? ctl;
+      const f = this.resolve(e.pointer || '', who);
+      const key = `${e.pointer}|${who}|${e.message}`;
+      if (seen.has(key)) continue;
+      seen.add(key);
+      if (f) {
+        f.field.classList.add('invalid');
+        f.input?.setAttribute('aria-invalid', 'true');
+        const box = f.error ?? f.field.querySelector('.error') ?? f.field.appendChild(h('p', { class: 'error', role: 'alert' }));
+        const exact = f.input?.name === e.pointer;
+        const line = exact ? e.message : `${e.pointer}: ${e.message}`;
+        box.textContent = box.hidden || !box.textContent ? line : `${box.textContent}; ${line}`;
+        box.hidden = false;
+        f.field.closest('details')?.setAttribute('open', '');
+        first ??= f.input;
+      }
+      const label = e.pointer || '/';
+      items.push(h('li', {}, f?.input?.id ? h('a', { href: `#${f.input.id}`, onclick: (ev) => { ev.preventDefault(); f.input.focus(); } }, label) : label,
+        who && e.pointer?.startsWith('/controller/') ? ` (${who === 'foftntsm' ? 'FoFtNTSM' : 'FTSMC'})` : '', `: ${e.message}`));
+    }
+    summary.replaceChildren(h('strong', {}, title ?? 'The service rejected the spec:'), h('ul', {}, items));
+    summary.hidden = false;
+    first?.focus();
+    return items.length;
+  }
+
+  showSummary(message) {
+    const summary = this.root.parentElement.querySelector('#form-summary');
+    summary.replaceChildren(h('strong', {}, message));
+    summary.hidden = false;
+  }
+
+  clearError(field) {
+    field.classList.remove('invalid');
+    field.querySelector('[aria-invalid]')?.removeAttribute('aria-invalid');
+    const e = field.querySelector('.error');
+    if (e) { e.hidden = true; e.textContent = ''; }
+  }
+
+  clearErrors() {
+    this.root.querySelectorAll('.invalid').forEach((f) => this.clearError(f));
+    const summary = this.root.parentElement?.querySelector('#form-summary');
+    if (summary) { summary.hidden = true; summary.replaceChildren(); }
+  }
+}
