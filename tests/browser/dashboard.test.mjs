@@ -9,7 +9,7 @@
 
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
-import { copyFile, mkdir, mkdtemp, rm } from 'node:fs/promises';
+import { copyFile, mkdir, mkdtemp, readFile, rm } from 'node:fs/promises';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -21,6 +21,7 @@ const ARTIFACTS = join(ROOT, 'artifacts');
 const DOCS_SHOT = join(ROOT, 'docs', 'screenshot-comparison.png');
 const EXECUTABLE = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const DURATION = '2';
+const TRANSIENT = '1';
 
 let base = process.env.FOFTSIM_URL;
 let mock = null;
@@ -74,6 +75,18 @@ after(async () => {
   await new Promise((r) => (mock ? mock.close(r) : r()));
 });
 
+/** Hides the transient toast so that it does not cover what a screenshot is for. */
+async function shot(locator, name) {
+  await page.evaluate(() => { document.querySelector('#toast').hidden = true; });
+  await locator.screenshot({ path: join(ARTIFACTS, name) });
+}
+
+/** Opens a collapsed group of the form by clicking its heading, as a person would. */
+async function openGroup(name) {
+  const group = page.locator(`details.group-${name}`);
+  if (!(await group.evaluate((d) => d.open))) await group.locator('summary').click();
+}
+
 async function api(path) {
   const res = await fetch(`${base}${path}`, { headers: { accept: 'application/json' } });
   assert.equal(res.status, 200, `GET ${path}`);
@@ -115,6 +128,9 @@ let ids = [];
 test('comparison preset: both runs reach 100 %, charts draw, metrics match the API', { timeout: 150_000 }, async () => {
   await page.getByRole('button', { name: 'Paper Scenario 1' }).click();
   await page.getByLabel('T simulated time').fill(DURATION);
+  // The steady-state window must start inside the run: the paper's 5 s would be rejected for a 2 s run.
+  await openGroup('output');
+  await page.getByLabel('t_tr start of the steady-state window').fill(TRANSIENT);
   await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
 
   // Wait through the page: two runs, each ending in a terminal status shown by its row.
@@ -176,18 +192,81 @@ test('comparison preset: both runs reach 100 %, charts draw, metrics match the A
   // The history lists both, newest first.
   await page.waitForFunction((want) => want.every((id) => document.querySelector(`#history-body tr[data-id="${id}"]`)), ids, { timeout: 10_000 });
 
+  await page.evaluate(() => { document.querySelector('#toast').hidden = true; });
   await page.screenshot({ path: join(ARTIFACTS, 'comparison-full.png'), fullPage: true });
-  await page.locator('.charts-panel').screenshot({ path: join(ARTIFACTS, 'comparison-charts.png') });
-  await page.locator('.metrics-panel').screenshot({ path: join(ARTIFACTS, 'comparison-metrics.png') });
+  await shot(page.locator('.charts-panel'), 'comparison-charts.png');
+  await shot(page.locator('.metrics-panel'), 'comparison-metrics.png');
   await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
-  await page.screenshot({ path: join(ARTIFACTS, 'comparison-view.png') });
+  await shot(page, 'comparison-view.png');
   await mkdir(join(ROOT, 'docs'), { recursive: true });
   await copyFile(join(ARTIFACTS, 'comparison-view.png'), DOCS_SHOT);
 });
 
+/** Reads a value at a JSON pointer. */
+function at(obj, pointer) {
+  return pointer.split('/').slice(1).reduce((o, k) => (o === undefined || o === null ? undefined : o[k.replace(/~1/g, '/').replace(/~0/g, '~')]), obj);
+}
+
+test('the form\'s defaults are the service\'s defaults', { timeout: 20_000 }, async () => {
+  const specs = {};
+  for (const id of ids) {
+    const exp = await api(`/experiments/${id}`);
+    specs[exp.spec.controller.type] = exp.spec;
+  }
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+  const fields = await page.$$eval('#form-fields [data-pointer] input, #form-fields [data-pointer] select', (els) => els.map((el) => ({
+    pointer: el.name, kind: el.dataset.kind, def: el.dataset.default, value: el.value,
+    ctl: el.closest('.group-ftsmc') ? 'ftsmc' : 'foftntsm',
+  })).filter((f) => f.pointer && f.pointer.startsWith('/')));
+  let checked = 0;
+  const skip = new Set(['/name', '/solver/duration', '/metrics/transient_time', '/controller/type']);
+  for (const f of fields) {
+    if (skip.has(f.pointer) || f.kind === 'optnum' || f.pointer.startsWith('/noise/') || f.pointer.startsWith('/plant/torque_limit')) continue;
+    const want = at(specs[f.ctl], f.pointer);
+    assert.notEqual(want, undefined, `the normalised spec has ${f.pointer}`);
+    if (f.kind === 'num' || f.kind === 'int') assert.equal(Number(f.value), want, `default of ${f.pointer} (${f.ctl})`);
+    else assert.equal(f.value, want, `default of ${f.pointer} (${f.ctl})`);
+    checked += 1;
+  }
+  assert.ok(checked >= 40, `checked ${checked} defaults`);
+  assert.equal(specs.foftntsm.solver.duration, Number(DURATION));
+  assert.equal(specs.foftntsm.noise, null);
+  assert.deepEqual(specs.foftntsm.initial_state, specs.ftsmc.initial_state);
+  assert.deepEqual(specs.foftntsm.disturbance, specs.ftsmc.disturbance);
+});
+
+test('the legend shows values at the cursor; a mouse drag zooms every chart together', { timeout: 30_000 }, async () => {
+  const over = page.locator('#charts .chart-card').first().locator('.u-over');
+  const box = await over.boundingBox();
+  await over.hover({ position: { x: box.width * 0.5, y: box.height * 0.5 } });
+  const legend = (await page.locator('#charts .chart-card').first().locator('.u-legend').textContent());
+  assert.match(legend, /^\s*t:?\s*[0-9.]+ s/, `legend shows the time at the cursor: ${legend}`);
+  assert.match(legend, /FoFtNTSM: q₁:?\s*-?[0-9.]+/, `legend shows FoFtNTSM's q₁ at the cursor: ${legend}`);
+  assert.match(legend, /FTSMC: q₁:?\s*-?[0-9.]+/, `legend shows FTSMC's q₁ at the cursor: ${legend}`);
+  await page.mouse.move(box.x + box.width * 0.2, box.y + box.height * 0.5);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width * 0.4, box.y + box.height * 0.5, { steps: 5 });
+  await page.mouse.up();
+  const ranges = await page.$$eval('#charts .chart-card', (cards) => cards.map((c) => [Number(c.dataset.xMin), Number(c.dataset.xMax)]));
+  const [a, b] = ranges[0];
+  assert.ok(a > 0.2 && b < 1.2 && b > a, `zoomed range ${a}..${b}`);
+  for (const r of ranges) assert.deepEqual(r, ranges[0], 'x axes are synced');
+  await shot(page.locator('.charts-panel'), 'mouse-zoom.png');
+  await page.getByRole('button', { name: 'Reset zoom' }).click();
+});
+
+test('log |q̄| and asinh options redraw the charts', { timeout: 30_000 }, async () => {
+  await page.getByLabel('log |q̄|').check();
+  await page.getByLabel('asinh scale for τ and s').check();
+  await page.waitForFunction(() => document.querySelector('#charts .chart-card[data-quantity="q_err"] figcaption').textContent.includes('|q̄'));
+  const pixels = await chartPixels();
+  for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 100, `chart ${c.quantity}/${c.joint} drawn on its log/asinh axis`);
+  await shot(page.locator('.charts-panel'), 'log-asinh-charts.png');
+  await page.getByLabel('log |q̄|').uncheck();
+  await page.getByLabel('asinh scale for τ and s').uncheck();
+});
+
 test('zooming in refetches finer data and keeps the charts in sync', { timeout: 30_000 }, async () => {
-  const before = await page.$$eval('#charts .chart-card', () => 0);
-  void before;
   await page.getByRole('button', { name: 'Zoom in' }).click();
   await page.getByRole('button', { name: 'Zoom in' }).click();
   await page.getByRole('button', { name: 'Zoom in' }).click();
@@ -195,8 +274,19 @@ test('zooming in refetches finer data and keeps the charts in sync', { timeout: 
     !/Loading/.test(document.querySelector('#resolution').textContent), null, { timeout: 20_000 });
   const pixels = await chartPixels();
   for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 50, `zoomed chart ${c.quantity}/${c.joint} drawn`);
-  await page.locator('.charts-panel').screenshot({ path: join(ARTIFACTS, 'zoomed-charts.png') });
+  await shot(page.locator('.charts-panel'), 'zoomed-charts.png');
   await page.getByRole('button', { name: 'Reset zoom' }).click();
+});
+
+test('export downloads the metrics as CSV', { timeout: 20_000 }, async () => {
+  const item = page.locator('#overlay-list .overlay-item').first();
+  await item.getByText('Export').click();
+  const [download] = await Promise.all([page.waitForEvent('download'), item.getByRole('button', { name: 'Metrics (CSV)' }).click()]);
+  const path = join(ARTIFACTS, download.suggestedFilename());
+  await download.saveAs(path);
+  const text = await readFile(path, 'utf8');
+  assert.match(text, /^metric,joint_1,joint_2\n/);
+  assert.match(text, /\niae,[-0-9.e]+,[-0-9.e]+\n/);
 });
 
 test('an invalid field shows the service error next to it', { timeout: 30_000 }, async () => {
@@ -212,9 +302,25 @@ test('an invalid field shows the service error next to it', { timeout: 30_000 },
   assert.equal(await beta.getAttribute('aria-invalid'), 'true');
   const described = await beta.getAttribute('aria-describedby');
   assert.ok(described.includes(await error.getAttribute('id')), 'the error describes the input');
-  await page.locator('.group-foftntsm').screenshot({ path: join(ARTIFACTS, 'invalid-beta.png') });
+  await shot(page.locator('.group-foftntsm'), 'invalid-beta.png');
   await beta.fill('0.9');
   assert.equal(await error.isVisible(), false, 'typing clears the error');
+});
+
+test('a long run can be cancelled from its progress bar', { timeout: 60_000 }, async () => {
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+  await page.getByLabel('T simulated time').fill('600');
+  await page.getByLabel('Name label shown in lists and charts').fill('to be cancelled');
+  await page.getByRole('button', { name: 'Run', exact: true }).click();
+  const run = page.locator('#runs-list .run', { hasText: 'to be cancelled' });
+  await run.waitFor();
+  await run.getByRole('button', { name: /^Cancel/ }).click();
+  await page.waitForFunction(() => [...document.querySelectorAll('#runs-list .run')].some((r) => r.textContent.includes('to be cancelled') && r.dataset.status === 'cancelled'), null, { timeout: 30_000 });
+  const id = await run.getAttribute('data-id');
+  const exp = await api(`/experiments/${id}`);
+  assert.equal(exp.status, 'cancelled');
+  await shot(page.locator('.runs'), 'cancelled.png');
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
 });
 
 test('a permalink opens the experiment; the page reads well on a phone', { timeout: 30_000 }, async () => {
@@ -225,9 +331,9 @@ test('a permalink opens the experiment; the page reads well on a phone', { timeo
   await page.waitForTimeout(300);
   const overflow = await page.evaluate(() => document.documentElement.scrollWidth - document.documentElement.clientWidth);
   assert.ok(overflow <= 1, `no horizontal scrolling on a phone (overflow ${overflow}px)`);
-  await page.screenshot({ path: join(ARTIFACTS, 'phone-top.png') });
+  await shot(page, 'phone-top.png');
   await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
-  await page.screenshot({ path: join(ARTIFACTS, 'phone-charts.png') });
+  await shot(page, 'phone-charts.png');
   await page.setViewportSize({ width: 1440, height: 960 });
 });
 

@@ -1,11 +1,13 @@
 // A stand-in for the foftsim service that follows the HTTP contract of ARCHITECTURE.md with synthetic data.
 // For working on the page without the real service: `node tests/browser/mock-server.mjs [port]`.
 // The browser test itself runs against the real service (scripts/test-browser.sh).
+// With FOFTSIM_BIN=path/to/foftsim, short runs use `foftsim simulate` for real validation, metrics and trajectories.
 
 import { createServer } from 'node:http';
 import { readFile } from 'node:fs/promises';
 import { extname, join, normalize } from 'node:path';
 import { randomUUID } from 'node:crypto';
+import { spawnSync } from 'node:child_process';
 import { fileURLToPath } from 'node:url';
 
 const WEB = fileURLToPath(new URL('../../web/', import.meta.url));
@@ -68,6 +70,30 @@ function trajectory(exp, maxPoints) {
   return cols;
 }
 
+/** Keeps, per bucket of rows, the rows where q_err of joint 1 is smallest and largest (a rough min/max). */
+function decimate(traj, maxPoints) {
+  const n = traj.t.length;
+  if (!maxPoints || maxPoints >= n) return traj;
+  const buckets = Math.max(1, Math.floor(maxPoints / 2));
+  const size = n / buckets;
+  const rows = [];
+  for (let b = 0; b < buckets; b++) {
+    const lo = Math.floor(b * size);
+    const hi = Math.min(n, Math.floor((b + 1) * size));
+    let imin = lo;
+    let imax = lo;
+    for (let i = lo; i < hi; i++) {
+      if (traj.tau[0][i] < traj.tau[0][imin]) imin = i;
+      if (traj.tau[0][i] > traj.tau[0][imax]) imax = i;
+    }
+    rows.push(...new Set([Math.min(imin, imax), Math.max(imin, imax)]));
+  }
+  const pick = (col) => rows.map((i) => col[i]);
+  const out = { t: pick(traj.t) };
+  for (const k of ['q', 'dq', 'q_d', 'q_err', 'tau', 's', 'd']) out[k] = traj[k].map(pick);
+  return out;
+}
+
 function metrics(exp) {
   const ft = exp.spec.controller.type === 'ftsmc';
   const k = ft ? 1.7 : 1;
@@ -82,7 +108,9 @@ function metrics(exp) {
 
 function view(exp) {
   const base = `/experiments/${exp.id}`;
-  return { ...exp, links: { self: base, trajectory: `${base}/trajectory`, events: `${base}/events`, cancel: `${base}/cancel` } };
+  const { real, ...rest } = exp;
+  void real;
+  return { ...rest, links: { self: base, trajectory: `${base}/trajectory`, events: `${base}/events`, cancel: `${base}/cancel` } };
 }
 
 function emit(exp, event) {
@@ -104,7 +132,7 @@ function start(exp) {
       if (exp.progress >= 1) {
         clearInterval(tick);
         exp.status = 'succeeded';
-        exp.metrics = metrics(exp);
+        exp.metrics = exp.real ? exp.real.metrics : metrics(exp);
         exp.finished_at = new Date().toISOString();
         emit(exp, 'status');
       } else emit(exp, 'progress');
@@ -125,10 +153,19 @@ export function createMock() {
     try {
       if (parts[0] === 'experiments') {
         if (parts.length === 1 && req.method === 'POST') {
-          const spec = normalise(JSON.parse((await body(req)) || '{}'));
-          const errors = validate(spec);
+          const raw = (await body(req)) || '{}';
+          const spec = normalise(JSON.parse(raw));
+          let errors = validate(spec);
+          let real = null;
+          if (process.env.FOFTSIM_BIN && spec.solver.duration <= 30) {
+            const out = spawnSync(process.env.FOFTSIM_BIN, ['simulate', '-'], { input: raw, maxBuffer: 1 << 30 });
+            if (out.status === 0) real = JSON.parse(out.stdout.toString());
+            else errors = out.stderr.toString().split('\n').map((l) => l.match(/^\s+(\/\S*): (.*)$/)).filter(Boolean)
+              .map((m) => ({ pointer: m[1], message: m[2] }));
+          }
           if (errors.length) return send(res, 422, { type: 'about:blank', title: 'Invalid experiment spec', status: 422, detail: `${errors.length} invalid field(s)`, errors }, 'application/problem+json');
           const exp = { id: randomUUID(), name: spec.name, status: 'queued', progress: 0, spec, metrics: null, error: null, created_at: new Date().toISOString(), started_at: null, finished_at: null };
+          if (real) { exp.spec = real.spec; exp.real = real; }
           experiments.set(exp.id, exp);
           start(exp);
           res.setHeader('location', `/experiments/${exp.id}`);
@@ -149,6 +186,7 @@ export function createMock() {
         if (parts[2] === 'cancel') { if (!['succeeded', 'failed'].includes(exp.status)) { exp.status = 'cancelled'; emit(exp, 'status'); } return send(res, 202, view(exp)); }
         if (parts[2] === 'trajectory') {
           const mp = Number(url.searchParams.get('max_points')) || null;
+          if (exp.real) return send(res, 200, decimate(exp.real.trajectory, mp));
           return send(res, 200, trajectory(exp, mp));
         }
         if (parts[2] === 'events') {

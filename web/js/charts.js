@@ -13,8 +13,8 @@ const CHART_HEIGHT = 230;
 export const QUANTITIES = [
   { key: 'q', title: 'Position', sym: (j) => `q${SUB[j]}`, unit: 'rad', ref: 'q_d' },
   { key: 'q_err', title: 'Tracking error', sym: (j) => `q̄${SUB[j]}`, unit: 'rad', logable: true },
-  { key: 'tau', title: 'Control torque', sym: (j) => `τ${SUB[j]}`, unit: 'N·m' },
-  { key: 's', title: 'Sliding variable', sym: (j) => `s${SUB[j]}`, unit: '' },
+  { key: 'tau', title: 'Control torque', sym: (j) => `τ${SUB[j]}`, unit: 'N·m', asinh: true },
+  { key: 's', title: 'Sliding variable', sym: (j) => `s${SUB[j]}`, unit: '', asinh: true },
 ];
 
 /** Tick labels: short, with exponent form for tiny or huge values. */
@@ -22,11 +22,36 @@ function tickValues(u, splits) {
   return splits.map((v) => (v === null || v === undefined ? '' : fmt(v)));
 }
 
+const isPow10 = (v) => v !== 0 && Math.abs(Math.log10(Math.abs(v)) - Math.round(Math.log10(Math.abs(v)))) < 1e-9;
+/** On log and asinh axes keep ticks and grid lines at 0 and the powers of ten only. */
+const decadeFilter = (u, splits) => splits.map((v) => (v === 0 || isPow10(v) ? v : null));
+
+/** For asinh axes: label 0 and powers of ten only (the splits in between crowd the axis). */
+function asinhTickValues(u, splits) {
+  return splits.map((v) => {
+    if (v === 0) return '0';
+    if (!v) return '';
+    const e = Math.log10(Math.abs(v));
+    if (Math.abs(e - Math.round(e)) >= 1e-9) return '';
+    const k = Math.round(e);
+    return `${v < 0 ? '-' : ''}${k === 0 ? '1' : k === 1 ? '10' : `1e${k}`}`;
+  });
+}
+
+/** The linear zone of an asinh axis: a fraction of the median magnitude, so that small values stay readable. */
+function asinhThreshold(values) {
+  const mags = values.filter((v) => typeof v === 'number' && v !== 0 && Number.isFinite(v)).map(Math.abs).sort((a, b) => a - b);
+  if (!mags.length) return 1;
+  return Math.max(mags[Math.floor(mags.length / 2)] * 0.5, 1e-12);
+}
+
 function logTickValues(u, splits) {
   return splits.map((v) => {
     if (!v) return '';
     const e = Math.log10(v);
-    return Math.abs(e - Math.round(e)) < 1e-9 ? `1e${Math.round(e)}` : '';
+    if (Math.abs(e - Math.round(e)) >= 1e-9) return '';
+    const k = Math.round(e);
+    return k === 0 ? '1' : k === 1 ? '10' : `1e${k}`;
   });
 }
 
@@ -55,6 +80,7 @@ export class ChartGrid {
     this.opts = opts;
     this.items = [];
     this.logErr = false;
+    this.asinh = false;
     this.charts = [];
     this.cards = [];
     this.syncing = false;
@@ -97,7 +123,7 @@ export class ChartGrid {
     if (!usable.length) { this.structureKey = ''; this.renderEmpty(); return; }
     const ext = [Math.min(...usable.map((it) => it.traj.t[0])), Math.max(...usable.map((it) => it.traj.t[it.traj.t.length - 1]))];
     this.extent = ext;
-    const key = JSON.stringify([usable.map((it) => [it.id, it.color, it.label, it.dash ?? null, it.traj.q.length]), this.logErr]);
+    const key = JSON.stringify([usable.map((it) => [it.id, it.color, it.label, it.dash ?? null, it.traj.q.length]), this.logErr, this.asinh]);
     if (key !== this.structureKey || !this.charts.length) {
       const keep = keepZoom ? this.xRange : null;
       this.structureKey = key;
@@ -112,6 +138,11 @@ export class ChartGrid {
       }
       if (range) this.setX(range[0], range[1]);
     }
+  }
+
+  setAsinh(on) {
+    this.asinh = on;
+    if (this.items.length) this.setItems(this.items, { keepZoom: true });
   }
 
   setLog(on) {
@@ -167,7 +198,10 @@ export class ChartGrid {
     for (const q of QUANTITIES) {
       for (let j = 0; j < joints; j++) {
         const log = q.logable && this.logErr;
+        const ash = q.asinh && this.asinh;
         const sym = q.sym(j);
+        const data = this.data(q, j);
+        const yScale = log ? { distr: 3 } : ash ? { distr: 4, asinh: asinhThreshold(data.slice(1).flat()) } : {};
         const title = `${q.title} ${log ? `|${sym}|` : sym}${q.ref ? ` and q_d${SUB[j]}` : ''} · joint ${j + 1}`;
         const body = h('div', { class: 'chart-body' });
         const card = h('figure', {
@@ -178,23 +212,24 @@ export class ChartGrid {
         const unit = q.unit ? ` [${q.unit}]` : '';
         const opts = {
           width: this.cardWidth(card, body), height: CHART_HEIGHT,
-          cursor: { sync: { key: SYNC_KEY, setSeries: true }, drag: { x: true, y: false, setScale: true }, focus: { prox: 24 } },
-          focus: { alpha: 0.35 },
+          cursor: { y: false, sync: { key: SYNC_KEY, setSeries: false }, drag: { x: true, y: false, setScale: true } },
           select: { show: true },
-          scales: { x: { time: false }, y: log ? { distr: 3 } : {} },
+          scales: { x: { time: false }, y: yScale },
           axes: [
             { label: 't [s]', stroke: '#495057', font: '11px system-ui, sans-serif', labelFont: '600 12px system-ui, sans-serif',
               grid: { stroke: '#e9ecef', width: 1 }, ticks: { stroke: '#ced4da', width: 1 }, size: 36, labelSize: 18, values: tickValues },
-            { label: `${log ? `|${sym}|` : sym}${unit}${log ? ' (log)' : ''}`, stroke: '#495057', font: '11px system-ui, sans-serif',
+            { label: `${log ? `|${sym}|` : sym}${unit}${log ? ' (log)' : ash ? ' (asinh)' : ''}`, stroke: '#495057', font: '11px system-ui, sans-serif',
               labelFont: '600 12px system-ui, sans-serif', grid: { stroke: '#e9ecef', width: 1 }, ticks: { stroke: '#ced4da', width: 1 },
-              size: 62, labelSize: 20, values: log ? logTickValues : tickValues },
+              size: 62, labelSize: 20, values: log ? logTickValues : ash ? asinhTickValues : tickValues,
+              ...(log || ash ? { filter: decadeFilter, grid: { stroke: '#e9ecef', width: 1, filter: decadeFilter },
+                ticks: { stroke: '#ced4da', width: 1, filter: decadeFilter } } : {}) },
           ],
           series: this.series(q, j),
           legend: { live: true },
           hooks: { setScale: [(u, key) => this.onSetScale(u, key)] },
           plugins: [panZoomPlugin(this)],
         };
-        const u = new uPlot(opts, this.data(q, j), body);
+        const u = new uPlot(opts, data, body);
         this.charts.push(u);
         this.cards.push({ q, j, card, body });
       }
@@ -227,6 +262,10 @@ export class ChartGrid {
     } finally {
       this.syncing = false;
     }
+    this.cards.forEach((c, i) => {
+      const x = this.charts[i]?.scales.x;
+      if (x) { c.card.dataset.xMin = String(x.min); c.card.dataset.xMax = String(x.max); }
+    });
     const ext = this.extent;
     const full = ext && min <= ext[0] + 1e-12 && max >= ext[1] - 1e-12;
     this.xRange = full ? null : [min, max];

@@ -313,6 +313,7 @@ function renderOverlay({ keepZoom = false } = {}) {
 
 $('#overlay-clear').addEventListener('click', () => setOverlay([]));
 $('#log-err').addEventListener('change', (e) => charts.setLog(e.target.checked));
+$('#asinh-y').addEventListener('change', (e) => charts.setAsinh(e.target.checked));
 $('#zoom-in').addEventListener('click', () => charts.zoom(0.5));
 $('#zoom-out').addEventListener('click', () => charts.zoom(2));
 $('#pan-left').addEventListener('click', () => charts.pan(-0.25));
