@@ -294,13 +294,14 @@ function renderOverlay({ keepZoom = false } = {}) {
         h('button', { type: 'button', class: 'small', onclick: () => { form.apply(e.spec ?? {}); say(`Loaded the spec of “${expName(e)}” into the form.`); $('#compose-h').scrollIntoView({ behavior: 'smooth' }); } }, 'Edit a copy'),
         h('button', { type: 'button', class: 'small', 'aria-label': `Remove ${expName(e)} from the charts`, onclick: () => removeFromOverlay(o.id) }, 'Remove')));
   }));
-  $('#overlay-empty').hidden = state.overlay.length > 0;
   $('#overlay-clear').hidden = state.overlay.length === 0;
   const labels = new Map(shortLabels(state.overlay).map((l, i) => [state.overlay[i].id, l]));
   const chartItems = state.overlay.filter((o) => o.traj && o.exp.status === 'succeeded').map((o) => ({
     id: o.id, label: labels.get(o.id), color: o.color, dash: o.dash, traj: o.traj, refKey: JSON.stringify(o.exp.spec?.reference ?? null),
   }));
   charts.setItems(chartItems, { keepZoom });
+  $('.chart-toolbar').hidden = chartItems.length === 0;
+  $('.chart-help').hidden = chartItems.length === 0;
   $('#charts').dataset.ready = String(chartItems.length);
   renderMetrics($('#metrics'), state.overlay.map((o) => ({ id: o.id, label: labels.get(o.id), fullName: expName(o.exp), color: o.color, exp: o.exp })));
   renderResolution();

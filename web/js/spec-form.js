@@ -200,7 +200,7 @@ export class SpecForm {
           dataset: { kind: part === 'params' ? 'num' : 'optnum', pointer, default: part === 'params' ? String(def) : '' },
         });
         const error = h('p', { class: 'error', id: `${id}-err`, hidden: true, role: 'alert' });
-        const td = h('td', { class: 'field', dataset: { pointer } }, input, error);
+        const td = h('td', { class: 'cell-field', dataset: { pointer } }, input, error);
         this.fields.set(pointer, { field: td, input, error });
         input.addEventListener('input', () => this.clearError(td));
         return td;
@@ -463,7 +463,7 @@ export class SpecForm {
       const f = (ctl && p.startsWith('/controller/') && this.fields.get(`${ctl}:${p}`)) || this.fields.get(p);
       if (f) return f;
       const toggle = this.root.querySelector(`[data-pointer="${CSS.escape(p)}"]`);
-      if (toggle && !toggle.classList.contains('field')) return { field: toggle, error: null, input: toggle.querySelector('input') };
+      if (toggle && !toggle.classList.contains('field') && !toggle.classList.contains('cell-field')) return { field: toggle, error: null, input: toggle.querySelector('input') };
       p = p.slice(0, p.lastIndexOf('/'));
     }
     return null;
