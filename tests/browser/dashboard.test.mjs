@@ -120,7 +120,13 @@ test('the page loads with the paper defaults and labelled fields', async () => {
   assert.equal(await page.getByLabel('β fractional order').inputValue(), '0.9');
   assert.equal(await page.getByLabel('T simulated time').inputValue(), '20');
   assert.ok(await page.getByRole('button', { name: 'Paper Scenario 1' }).isVisible());
-  assert.ok(await page.getByRole('button', { name: 'Paper Scenario 2 (noise)' }).isVisible());
+  await page.getByRole('button', { name: 'Paper Scenario 2 (noise)' }).click();
+  assert.equal(await page.getByLabel('Add Gaussian noise').isChecked(), true);
+  assert.equal(await page.getByLabel('σ_q₁ std of measured q₁').inputValue(), '0.001');
+  assert.equal(await page.getByLabel('σ_q̇₂ std of measured q̇₂').inputValue(), '0.01');
+  await page.getByRole('button', { name: 'Paper Scenario 1' }).click();
+  assert.equal(await page.getByLabel('Add Gaussian noise').isChecked(), false);
+  assert.equal(await page.getByLabel('σ_q₁ std of measured q₁').isDisabled(), true);
 });
 
 let ids = [];
@@ -305,6 +311,22 @@ test('an invalid field shows the service error next to it', { timeout: 30_000 },
   await shot(page.locator('.group-foftntsm'), 'invalid-beta.png');
   await beta.fill('0.9');
   assert.equal(await error.isVisible(), false, 'typing clears the error');
+
+  // In a comparison each controller's errors land in its own group.
+  await beta.fill('1.5');
+  await openGroup('ftsmc');
+  const gamma2 = page.locator('.group-ftsmc').getByLabel('γ₂ surface exponent');
+  await gamma2.fill('0.5');
+  expected422 += 2;
+  await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
+  await field.locator('.error').waitFor({ state: 'visible', timeout: 10_000 });
+  const gField = page.locator('.group-ftsmc .field', { has: page.getByLabel('γ₂ surface exponent') });
+  await gField.locator('.error').waitFor({ state: 'visible', timeout: 10_000 });
+  assert.equal(await page.locator('.group-foftntsm .field.invalid').count(), 1, 'one FoFtNTSM field marked');
+  assert.equal(await page.locator('.group-ftsmc .field.invalid').count(), 1, 'one FTSMC field marked');
+  await shot(page.locator('.group-ftsmc'), 'invalid-gamma2.png');
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+  assert.equal(await page.locator('.field.invalid').count(), 0);
 });
 
 test('a long run can be cancelled from its progress bar', { timeout: 60_000 }, async () => {

@@ -405,6 +405,15 @@ async function route() {
 }
 window.addEventListener('hashchange', route);
 
+// Export menus (<details>) close on Escape and on a click elsewhere, like menus do.
+document.addEventListener('click', (ev) => {
+  for (const m of document.querySelectorAll('details.menu[open]')) if (!m.contains(ev.target)) m.open = false;
+});
+document.addEventListener('keydown', (ev) => {
+  if (ev.key !== 'Escape') return;
+  for (const m of document.querySelectorAll('details.menu[open]')) { m.open = false; m.querySelector('summary').focus(); }
+});
+
 // ------------------------------------------------------------------ start
 
 renderOverlay();

@@ -325,7 +325,7 @@ export class SpecForm {
     for (const ctl of ['foftntsm', 'ftsmc']) {
       const g = this.root.querySelector(`.group-${ctl}`);
       g.classList.toggle('selected', ctl === type);
-      g.dataset.note = ctl === type ? 'used by Run and Compare' : 'used by Compare';
+      g.querySelector('summary').dataset.note = ctl === type ? 'used by Run and Compare' : 'used by Compare';
     }
   }
 
