@@ -10,8 +10,20 @@ export class ApiError extends Error {
   }
 }
 
-async function request(method, url, body) {
+const TOKEN_KEY = 'foftsim-api-token';
+
+/**
+ * The service may require a bearer token for POST and DELETE (`--api-token`; reads stay open). The page asks for it
+ * once, on the first 401, and keeps it for the browser tab's session only.
+ */
+function token() {
+  try { return sessionStorage.getItem(TOKEN_KEY); } catch { return null; }
+}
+
+async function request(method, url, body, retried = false) {
   const init = { method, headers: { accept: 'application/json, application/problem+json' } };
+  const mutating = method !== 'GET';
+  if (mutating && token()) init.headers.authorization = `Bearer ${token()}`;
   if (body !== undefined) {
     init.headers['content-type'] = 'application/json';
     init.body = JSON.stringify(body);
@@ -23,6 +35,13 @@ async function request(method, url, body) {
     throw new ApiError(0, null, `The service did not answer (${err.message}).`);
   }
   const type = res.headers.get('content-type') || '';
+  if (res.status === 401 && mutating && !retried) {
+    const t = window.prompt('This foftsim service needs an API token to start, cancel or delete experiments. Token:');
+    if (t) {
+      try { sessionStorage.setItem(TOKEN_KEY, t.trim()); } catch { /* private mode: the request below still uses it */ }
+      return request(method, url, body, true);
+    }
+  }
   if (!res.ok) {
     let problem = null;
     if (type.includes('json')) {

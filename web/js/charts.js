@@ -94,8 +94,10 @@ export class ChartGrid {
 
   renderEmpty() {
     this.destroy();
-    this.root.replaceChildren(h('p', { class: 'empty' },
-      'No finished experiment on the charts yet. Run one, compare both controllers, or open one from the history.'));
+    this.root.replaceChildren(h('div', { class: 'empty-charts' },
+      h('p', {}, h('strong', {}, 'Nothing on the charts yet.')),
+      h('p', {}, 'To reproduce the paper’s Figures 2–4, press “Compare FoFtNTSM vs FTSMC” with the defaults (Scenario 1). ' +
+        'For Figures 5–7, apply “Paper Scenario 2 (noise)” first. Or open an experiment from the history.')));
   }
 
   destroy() {
