@@ -331,7 +331,9 @@ test('an invalid field shows the service error next to it', { timeout: 30_000 },
 
 test('a long run can be cancelled from its progress bar', { timeout: 60_000 }, async () => {
   await page.getByRole('button', { name: 'Reset to defaults' }).click();
-  await page.getByLabel('T simulated time').fill('600');
+  // Full-memory Grünwald–Letnikov over 200 000 steps takes long enough (O(n²)) to be caught running.
+  await page.getByLabel('T simulated time').fill('200');
+  await page.getByLabel('D^α method fractional operators').selectOption('exact');
   await page.getByLabel('Name label shown in lists and charts').fill('to be cancelled');
   await page.getByRole('button', { name: 'Run', exact: true }).click();
   const run = page.locator('#runs-list .run', { hasText: 'to be cancelled' });

@@ -330,6 +330,8 @@ async function refreshHistory({ append = false } = {}) {
     const page = await api.list({ status, controller, limit: 25, cursor: append ? state.history.next : undefined });
     state.history.items = append ? [...state.history.items, ...page.items] : page.items;
     state.history.next = page.next_cursor;
+    // Runs started elsewhere (another tab, the API, before a reload) show their progress here too.
+    for (const e of page.items) if (!TERMINAL.has(e.status) && !state.runs.has(e.id)) trackRun(e);
     renderHistory();
   } catch (err) {
     $('#history-status').textContent = `Could not load the history: ${err.message}`;
