@@ -119,12 +119,12 @@ test('the page loads with the paper defaults and labelled fields', async () => {
   assert.equal(await page.getByLabel('k₁ sliding-surface gain').inputValue(), '28');
   assert.equal(await page.getByLabel('β fractional order').inputValue(), '0.9');
   assert.equal(await page.getByLabel('T simulated time').inputValue(), '20');
-  assert.ok(await page.getByRole('button', { name: 'Paper Scenario 1' }).isVisible());
-  await page.getByRole('button', { name: 'Paper Scenario 2 (noise)' }).click();
+  assert.ok(await page.getByRole('button', { name: 'Paper Scenario 1', exact: true }).isVisible());
+  await page.getByRole('button', { name: 'Paper Scenario 2 (noise)', exact: true }).click();
   assert.equal(await page.getByLabel('Add Gaussian noise').isChecked(), true);
   assert.equal(await page.getByLabel('σ_q₁ std of measured q₁').inputValue(), '0.001');
   assert.equal(await page.getByLabel('σ_q̇₂ std of measured q̇₂').inputValue(), '0.01');
-  await page.getByRole('button', { name: 'Paper Scenario 1' }).click();
+  await page.getByRole('button', { name: 'Paper Scenario 1', exact: true }).click();
   assert.equal(await page.getByLabel('Add Gaussian noise').isChecked(), false);
   assert.equal(await page.getByLabel('σ_q₁ std of measured q₁').isDisabled(), true);
 });
@@ -132,7 +132,7 @@ test('the page loads with the paper defaults and labelled fields', async () => {
 let ids = [];
 
 test('comparison preset: both runs reach 100 %, charts draw, metrics match the API', { timeout: 150_000 }, async () => {
-  await page.getByRole('button', { name: 'Paper Scenario 1' }).click();
+  await page.getByRole('button', { name: 'Paper Scenario 1', exact: true }).click();
   await page.getByLabel('T simulated time').fill(DURATION);
   // The steady-state window must start inside the run: the paper's 5 s would be rejected for a 2 s run.
   await openGroup('output');

@@ -162,8 +162,16 @@ export class ChartGrid {
     });
   }
 
+  /**
+   * Items in drawing order: the last overlaid first, so that the first (in a comparison FoFtNTSM) is drawn on top
+   * and a smooth line is not buried under a chattering band.
+   */
+  drawOrder() {
+    return [...this.items].reverse();
+  }
+
   data(q, j) {
-    const tables = this.items.map((it) => {
+    const tables = this.drawOrder().map((it) => {
       let y = it.traj[q.key]?.[j] ?? [];
       if (q.logable && this.logErr) y = y.map((v) => (v === null || v === 0 ? null : Math.abs(v)));
       return [it.traj.t, y];
@@ -176,7 +184,7 @@ export class ChartGrid {
     const sym = q.sym(j);
     const log = q.logable && this.logErr;
     const out = [{ label: 't', value: (u, v) => (v === null || v === undefined ? '—' : `${fmt(v)} s`) }];
-    for (const it of this.items) {
+    for (const it of this.drawOrder()) {
       out.push({
         label: `${it.label}: ${log ? `|${sym}|` : sym}`, stroke: it.color, width: 1.6, dash: it.dash, spanGaps: true,
         points: { show: false }, value: (u, v) => fmt(v),

@@ -24,8 +24,9 @@ export function controllerLabel(type) {
   return type === 'foftntsm' ? 'FoFtNTSM' : type === 'ftsmc' ? 'FTSMC' : String(type ?? '?');
 }
 
+/** The last 8 hex digits of an id: ids are UUIDv7, whose leading digits are the (shared) creation time. */
 export function shortId(id) {
-  return String(id).slice(0, 8);
+  return String(id).replace(/-/g, '').slice(-8);
 }
 
 /** A short human name for an experiment: its own name, else controller and id. */
