@@ -202,8 +202,12 @@ test('comparison preset: both runs reach 100 %, charts draw, metrics match the A
   await page.screenshot({ path: join(ARTIFACTS, 'comparison-full.png'), fullPage: true });
   await shot(page.locator('.charts-panel'), 'comparison-charts.png');
   await shot(page.locator('.metrics-panel'), 'comparison-metrics.png');
-  await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
+  // The README's picture: a tall laptop-width window scrolled to the results, so all eight charts fit.
+  await page.setViewportSize({ width: 1440, height: 1600 });
+  await page.evaluate(() => window.scrollTo(0, document.querySelector('.runs').getBoundingClientRect().top + window.scrollY - 64));
+  await page.waitForTimeout(300);
   await shot(page, 'comparison-view.png');
+  await page.setViewportSize({ width: 1440, height: 960 });
   await mkdir(join(ROOT, 'docs'), { recursive: true });
   await copyFile(join(ARTIFACTS, 'comparison-view.png'), DOCS_SHOT);
 });

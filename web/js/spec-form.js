@@ -130,7 +130,7 @@ export class SpecForm {
     ]));
 
     r.append(this.group('output', 'Output and metrics', null, false, [
-      this.descField(int('every', 'every', 'keep every n-th step', 'steps', '≥ 1', 1), '/output/every'),
+      this.descField(int('every', 'every', 'keep every n-th step', '', 'integer ≥ 1', 1), '/output/every'),
       this.descField(num('transient_time', 't_tr', 'start of the steady-state window', 's', '≥ 0, < T', 5), '/metrics/transient_time'),
       this.descField(num('settling_tolerance', 'ε', 'settling-time tolerance', 'rad', '> 0', 1e-3), '/metrics/settling_tolerance'),
       this.descField(num('hf_window', 'w_hf', 'moving-average width for HF rms of τ', 's', '> 0', 0.02), '/metrics/hf_window'),
