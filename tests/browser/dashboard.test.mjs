@@ -129,6 +129,24 @@ test('the page loads with the paper defaults and labelled fields', async () => {
   assert.equal(await page.getByLabel('σ_q₁ std of measured q₁').isDisabled(), true);
 });
 
+test('every control has an accessible name and the form is reachable from the keyboard', async () => {
+  const unnamed = await page.$$eval('input, select, button, a[href], summary', (els) => els.filter((el) => {
+    if (el.closest('[hidden]') || el.type === 'hidden') return false;
+    const name = (el.getAttribute('aria-label') || (el.labels && [...el.labels].map((l) => l.textContent).join(' ')) || el.textContent || '').trim();
+    return name.length === 0;
+  }).map((el) => el.outerHTML.slice(0, 120)));
+  assert.deepEqual(unnamed, []);
+  // Tab from the top reaches the presets before anything else in the form.
+  await page.goto(`${base}/`);
+  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  let reached = false;
+  for (let i = 0; i < 15 && !reached; i++) {
+    await page.keyboard.press('Tab');
+    reached = await page.evaluate(() => document.activeElement?.dataset?.preset === 'scenario1');
+  }
+  assert.ok(reached, 'the first preset is reachable with Tab');
+});
+
 let ids = [];
 
 test('comparison preset: both runs reach 100 %, charts draw, metrics match the API', { timeout: 150_000 }, async () => {
@@ -351,6 +369,28 @@ test('a long run can be cancelled from its progress bar', { timeout: 60_000 }, a
   await page.getByRole('button', { name: 'Reset to defaults' }).click();
 });
 
+test('history: filters by status and controller, deletes an experiment', { timeout: 30_000 }, async () => {
+  await page.locator('#filter-controller').selectOption('ftsmc');
+  await page.waitForFunction(() => {
+    const rows = [...document.querySelectorAll('#history-body tr')];
+    return rows.length > 0 && rows.every((r) => r.querySelector('.ctl').textContent === 'FTSMC');
+  }, null, { timeout: 10_000 });
+  await page.locator('#filter-controller').selectOption('');
+  await page.locator('#filter-status').selectOption('cancelled');
+  await page.waitForFunction(() => {
+    const rows = [...document.querySelectorAll('#history-body tr')];
+    return rows.length > 0 && rows.every((r) => r.dataset.status === 'cancelled');
+  }, null, { timeout: 10_000 });
+  const row = page.locator('#history-body tr').first();
+  const id = await row.getAttribute('data-id');
+  page.once('dialog', (d) => d.accept());
+  await row.getByRole('button', { name: /^Delete/ }).click();
+  await page.waitForFunction((gone) => !document.querySelector(`#history-body tr[data-id="${gone}"]`), id, { timeout: 10_000 });
+  const res = await fetch(`${base}/experiments/${id}`);
+  assert.equal(res.status, 404, 'deleted on the service too');
+  await page.locator('#filter-status').selectOption('');
+});
+
 test('a permalink opens the experiment; the page reads well on a phone', { timeout: 30_000 }, async () => {
   await page.goto(`${base}/#/experiments/${ids[0]}`);
   await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '1', null, { timeout: 15_000 });
@@ -363,6 +403,23 @@ test('a permalink opens the experiment; the page reads well on a phone', { timeo
   await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
   await shot(page, 'phone-charts.png');
   await page.setViewportSize({ width: 1440, height: 960 });
+});
+
+test('Scenario 2 (noise) comparison runs and draws', { timeout: 90_000 }, async () => {
+  await page.goto(`${base}/`);
+  await page.getByRole('button', { name: 'Paper Scenario 2 (noise)', exact: true }).click();
+  await page.getByLabel('T simulated time').fill(DURATION);
+  await openGroup('output');
+  await page.getByLabel('t_tr start of the steady-state window').fill(TRANSIENT);
+  await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 60_000 });
+  const specs = await Promise.all((await page.$$eval('#overlay-list .overlay-item', (els) => els.map((e) => e.dataset.id)))
+    .map(async (id) => (await api(`/experiments/${id}`)).spec));
+  for (const spec of specs) assert.deepEqual(spec.noise, { position_std: [1e-3, 1e-3], velocity_std: [1e-2, 1e-2], seed: 1 });
+  const pixels = await chartPixels();
+  for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 100, `noisy chart ${c.quantity}/${c.joint} drawn`);
+  await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
+  await shot(page.locator('.charts-panel'), 'scenario2-charts.png');
 });
 
 test('no console errors and no request left the origin', () => {
