@@ -47,7 +47,9 @@ before(async () => {
     executablePath: EXECUTABLE,
     headless: true,
     args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
-      '--disable-sync', '--no-first-run', '--disable-quic'],
+      '--disable-sync', '--no-first-run', '--disable-quic',
+      // Containers often have a tiny /dev/shm; Chromium then crashes without this.
+      '--disable-dev-shm-usage'],
     viewport: { width: 1440, height: 960 },
     deviceScaleFactor: 1,
     acceptDownloads: true,
