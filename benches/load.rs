@@ -22,10 +22,7 @@ use foftsim::store::codec;
 use serde_json::Value;
 
 fn env_usize(name: &str, default: usize) -> usize {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
 }
 
 fn percentile(sorted: &[Duration], p: f64) -> Duration {
@@ -65,9 +62,7 @@ fn main() -> anyhow::Result<()> {
     enc_times.sort();
     let (sim, enc) = (sim_times[2], enc_times[2]);
 
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
-        .build()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     runtime.block_on(async move {
         let dir = tempfile::tempdir()?;
         let cfg = Config {
@@ -175,9 +170,14 @@ fn main() -> anyhow::Result<()> {
 
         let rate = n as f64 / total.as_secs_f64();
         let per_exp = total / n as u32 * workers as u32;
-        println!("load benchmark: {n} default experiments (20 000 steps each), {concurrency} submitters, {workers} workers");
+        println!(
+            "load benchmark: {n} default experiments (20 000 steps each), {concurrency} submitters, {workers} workers"
+        );
         println!("  submitted in {:.2} s ({:.0}/s)", submitted.as_secs_f64(), n as f64 / submitted.as_secs_f64());
-        println!("  completed in {:.2} s: {rate:.1} experiments/s end to end ({failed} not succeeded)", total.as_secs_f64());
+        println!(
+            "  completed in {:.2} s: {rate:.1} experiments/s end to end ({failed} not succeeded)",
+            total.as_secs_f64()
+        );
         println!(
             "  GET /experiments/{{id}} while saturated: n = {}, p50 {:.2} ms, p95 {:.2} ms, p99 {:.2} ms, max {:.2} ms",
             lat.len(),

@@ -13,8 +13,7 @@ pub const DEFAULT_FILTER: &str = "info,sqlx=warn";
 /// Installs a global subscriber writing to standard error. Calling it twice is harmless (the second call is
 /// ignored), so tests may call it from every test.
 pub fn init_subscriber(default_filter: &str) {
-    let filter =
-        EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default_filter));
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new(default_filter));
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

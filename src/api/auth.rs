@@ -14,10 +14,7 @@ pub async fn require_token(State(st): State<AppState>, req: Request, next: Next)
     let Some(token) = st.settings.api_token.as_deref() else {
         return next.run(req).await;
     };
-    let mutating = matches!(
-        *req.method(),
-        Method::POST | Method::PUT | Method::PATCH | Method::DELETE
-    );
+    let mutating = matches!(*req.method(), Method::POST | Method::PUT | Method::PATCH | Method::DELETE);
     if !mutating {
         return next.run(req).await;
     }
@@ -25,10 +22,7 @@ pub async fn require_token(State(st): State<AppState>, req: Request, next: Next)
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| {
-            v.strip_prefix("Bearer ")
-                .or_else(|| v.strip_prefix("bearer "))
-        })
+        .and_then(|v| v.strip_prefix("Bearer ").or_else(|| v.strip_prefix("bearer ")))
         .map(str::trim);
     match given {
         Some(given) if constant_time_eq(given.as_bytes(), token.as_bytes()) => next.run(req).await,

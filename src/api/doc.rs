@@ -51,19 +51,13 @@ fn camel(tag: &str) -> String {
     tag.split('_')
         .map(|part| {
             let mut chars = part.chars();
-            chars
-                .next()
-                .map(|c| c.to_uppercase().chain(chars).collect::<String>())
-                .unwrap_or_default()
+            chars.next().map(|c| c.to_uppercase().chain(chars).collect::<String>()).unwrap_or_default()
         })
         .collect()
 }
 
 fn name_tagged_variants(v: &mut Value) {
-    let Some(schemas) = v
-        .pointer_mut("/components/schemas")
-        .and_then(Value::as_object_mut)
-    else {
+    let Some(schemas) = v.pointer_mut("/components/schemas").and_then(Value::as_object_mut) else {
         return;
     };
     let originals = schemas.clone();
@@ -85,10 +79,7 @@ fn name_tagged_variants(v: &mut Value) {
             named["required"] = Value::Array(required);
             // serde's `deny_unknown_fields` rejects unknown fields of struct variants, but a unit variant
             // (`{"type": "paper"}`) accepts and ignores them: say exactly that.
-            let fields = named
-                .get("properties")
-                .and_then(Value::as_object)
-                .map_or(0, Map::len);
+            let fields = named.get("properties").and_then(Value::as_object).map_or(0, Map::len);
             if fields > 1 {
                 named["additionalProperties"] = Value::Bool(false);
             } else if let Some(obj) = named.as_object_mut() {
@@ -121,23 +112,13 @@ fn variant_object(item: &Value, originals: &Map<String, Value>) -> Option<(Strin
     if let Some(parts) = item.get("allOf").and_then(Value::as_array) {
         let tag_schema = parts.get(1)?.pointer("/properties/type")?.clone();
         let tag = tag_schema.pointer("/enum/0")?.as_str()?.to_owned();
-        let target = parts
-            .first()?
-            .get("$ref")?
-            .as_str()?
-            .strip_prefix("#/components/schemas/")?;
+        let target = parts.first()?.get("$ref")?.as_str()?.strip_prefix("#/components/schemas/")?;
         let mut named = originals.get(target)?.clone();
-        named
-            .get_mut("properties")?
-            .as_object_mut()?
-            .insert("type".into(), tag_schema);
+        named.get_mut("properties")?.as_object_mut()?.insert("type".into(), tag_schema);
         return Some((tag, named));
     }
     if item.get("type").and_then(Value::as_str) == Some("object") {
-        let tag = item
-            .pointer("/properties/type/enum/0")?
-            .as_str()?
-            .to_owned();
+        let tag = item.pointer("/properties/type/enum/0")?.as_str()?.to_owned();
         return Some((tag, item.clone()));
     }
     None
@@ -162,20 +143,11 @@ mod tests {
         let s = &v["components"]["schemas"];
         assert_eq!(s["E"]["oneOf"][0]["$ref"], "#/components/schemas/EAB");
         assert_eq!(s["E"]["oneOf"][1]["$ref"], "#/components/schemas/EC");
-        assert_eq!(
-            s["E"]["discriminator"]["mapping"]["c"],
-            "#/components/schemas/EC"
-        );
+        assert_eq!(s["E"]["discriminator"]["mapping"]["c"], "#/components/schemas/EC");
         assert_eq!(s["EAB"]["properties"]["x"]["type"], "number");
         assert_eq!(s["EAB"]["properties"]["type"]["enum"][0], "a_b");
         assert_eq!(s["EAB"]["required"][0], "type");
-        assert_eq!(
-            s["EAB"]["additionalProperties"], false,
-            "a struct variant is closed"
-        );
-        assert!(
-            s["EC"].get("additionalProperties").is_none(),
-            "a unit variant ignores extra fields"
-        );
+        assert_eq!(s["EAB"]["additionalProperties"], false, "a struct variant is closed");
+        assert!(s["EC"].get("additionalProperties").is_none(), "a unit variant ignores extra fields");
     }
 }

@@ -86,9 +86,7 @@ impl Modify for BearerAuth {
             SecurityScheme::Http(
                 HttpBuilder::new()
                     .scheme(HttpAuthScheme::Bearer)
-                    .description(Some(
-                        "The token given to the service with --api-token (FOFTSIM_API_TOKEN).",
-                    ))
+                    .description(Some("The token given to the service with --api-token (FOFTSIM_API_TOKEN)."))
                     .build(),
             ),
         );
@@ -135,10 +133,7 @@ pub fn router(state: AppState) -> Router {
         .merge(SwaggerUi::new("/docs").url("/openapi.json", doc))
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
-        .layer(axum::middleware::from_fn_with_state(
-            state.clone(),
-            auth::require_token,
-        ))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_token))
         .layer(DefaultBodyLimit::max(settings.body_limit))
         .layer(Extension(BodyLimit(settings.body_limit)))
         .with_state(state);

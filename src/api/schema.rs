@@ -39,18 +39,11 @@ pub fn check_spec_shape(value: &Value) -> Vec<FieldError> {
         if out.iter().any(|e| e.pointer == pointer) {
             continue;
         }
-        out.push(FieldError {
-            pointer,
-            message: format!("does not match the schema: {err}"),
-        });
+        out.push(FieldError { pointer, message: format!("does not match the schema: {err}") });
     }
     // Report the innermost problems first: a pointer that is a prefix of another adds nothing.
     let pointers: Vec<String> = out.iter().map(|e| e.pointer.clone()).collect();
-    out.retain(|e| {
-        !pointers
-            .iter()
-            .any(|p| p != &e.pointer && p.starts_with(&format!("{}/", e.pointer)))
-    });
+    out.retain(|e| !pointers.iter().any(|p| p != &e.pointer && p.starts_with(&format!("{}/", e.pointer))));
     out
 }
 
@@ -62,8 +55,7 @@ mod tests {
     fn accepts_the_paper_scenarios() {
         assert!(check_spec_shape(&json!({})).is_empty());
         assert!(check_spec_shape(&json!({"controller": {"type": "ftsmc", "a": 2.0}})).is_empty());
-        let normalised =
-            serde_json::to_value(crate::spec::ExperimentSpec::default()).expect("serialises");
+        let normalised = serde_json::to_value(crate::spec::ExperimentSpec::default()).expect("serialises");
         assert_eq!(check_spec_shape(&normalised), vec![]);
     }
 
@@ -72,8 +64,7 @@ mod tests {
         let errs = check_spec_shape(&json!({"plant": {"actual_scale": [null, null]}}));
         assert_eq!(errs.len(), 1, "{errs:?}");
         assert_eq!(errs[0].pointer, "/plant/actual_scale");
-        let errs =
-            check_spec_shape(&json!({"reference": {"type": "sinusoids", "joints": [[]], "x": 1}}));
+        let errs = check_spec_shape(&json!({"reference": {"type": "sinusoids", "joints": [[]], "x": 1}}));
         assert!(errs.iter().any(|e| e.pointer == "/reference"), "{errs:?}");
     }
 
@@ -81,9 +72,6 @@ mod tests {
     fn reports_every_wrong_field() {
         let errs = check_spec_shape(&json!({"solver": {"dt": "fast"}, "name": 5}));
         let pointers: Vec<&str> = errs.iter().map(|e| e.pointer.as_str()).collect();
-        assert!(
-            pointers.contains(&"/solver/dt") && pointers.contains(&"/name"),
-            "{pointers:?}"
-        );
+        assert!(pointers.contains(&"/solver/dt") && pointers.contains(&"/name"), "{pointers:?}");
     }
 }

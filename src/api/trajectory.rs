@@ -58,25 +58,18 @@ async fn get_trajectory(
             format!("max_points must be in [2, {MAX_POINTS_LIMIT}]; got {m}"),
         ));
     }
-    let row = st
-        .store
-        .get_experiment(id)
-        .await?
-        .ok_or_else(|| not_found(id))?;
+    let row = st.store.get_experiment(id).await?.ok_or_else(|| not_found(id))?;
     if row.status != Status::Succeeded {
         return Err(ApiError::conflict(
             "no-trajectory",
-            format!(
-                "experiment {id} is {}; a trajectory exists once it has succeeded",
-                row.status
-            ),
+            format!("experiment {id} is {}; a trajectory exists once it has succeeded", row.status),
         ));
     }
-    let stored = st.store.get_trajectory(id).await?.ok_or_else(|| {
-        ApiError::Internal(anyhow::anyhow!(
-            "experiment {id} succeeded but has no trajectory"
-        ))
-    })?;
+    let stored = st
+        .store
+        .get_trajectory(id)
+        .await?
+        .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("experiment {id} succeeded but has no trajectory")))?;
     let format = q.format.unwrap_or_default();
     let max_points = q.max_points.map(|m| m as usize);
     // Decompressing, decimating and formatting megabytes is CPU work: keep it off the async threads.
@@ -87,12 +80,11 @@ async fn get_trajectory(
             None => columns,
         };
         match format {
-            TrajectoryFormat::Json => serde_json::to_vec(&Trajectory::from_columns(&columns))
-                .map_err(|e| ApiError::Internal(e.into())),
+            TrajectoryFormat::Json => {
+                serde_json::to_vec(&Trajectory::from_columns(&columns)).map_err(|e| ApiError::Internal(e.into()))
+            }
             TrajectoryFormat::Csv => {
-                let mut out = Vec::with_capacity(
-                    columns.len() * columns.first().map_or(0, |c| c.1.len()) * 20,
-                );
+                let mut out = Vec::with_capacity(columns.len() * columns.first().map_or(0, |c| c.1.len()) * 20);
                 result::write_csv(&columns, &mut out).map_err(|e| ApiError::Internal(e.into()))?;
                 Ok(out)
             }
@@ -105,8 +97,7 @@ async fn get_trajectory(
         TrajectoryFormat::Csv => "text/csv; charset=utf-8",
     };
     let mut res = (StatusCode::OK, Body::from(body)).into_response();
-    res.headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+    res.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
     if format == TrajectoryFormat::Csv
         && let Ok(v) = HeaderValue::from_str(&format!("inline; filename=\"{id}.csv\""))
     {

@@ -80,8 +80,7 @@ impl TryFrom<ExperimentRow> for Experiment {
     type Error = StoreError;
 
     fn try_from(row: ExperimentRow) -> Result<Self, Self::Error> {
-        let raw =
-            |s: String| RawValue::from_string(s).map_err(|e| StoreError::Corrupt(e.to_string()));
+        let raw = |s: String| RawValue::from_string(s).map_err(|e| StoreError::Corrupt(e.to_string()));
         let error = match row.status {
             Status::Failed | Status::Cancelled => Some(ExperimentError {
                 message: row.error_message.unwrap_or_else(|| row.status.to_string()),
@@ -200,12 +199,7 @@ pub struct SubmitHeaders {
     /// Optional key that makes retries safe: a repeated submission with the same key and the same spec returns
     /// the first experiment (status 200) instead of creating another. 1 to 255 visible ASCII characters.
     #[serde(rename = "Idempotency-Key")]
-    #[param(
-        nullable = false,
-        min_length = 1,
-        max_length = 255,
-        pattern = "^[!-~]{1,255}$"
-    )]
+    #[param(nullable = false, min_length = 1, max_length = 255, pattern = "^[!-~]{1,255}$")]
     pub idempotency_key: Option<String>,
 }
 

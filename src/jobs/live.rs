@@ -55,23 +55,14 @@ pub struct Registry {
 
 impl Registry {
     fn lock(&self) -> MutexGuard<'_, HashMap<Uuid, Arc<Entry>>> {
-        self.entries
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner())
+        self.entries.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
     /// The entry of `id`, created `queued` if absent.
     pub fn entry(&self, id: Uuid) -> Arc<Entry> {
         Arc::clone(self.lock().entry(id).or_insert_with(|| {
-            let (tx, _) = watch::channel(Live {
-                status: Status::Queued,
-                progress: 0.0,
-                sim_time: 0.0,
-            });
-            Arc::new(Entry {
-                cancel: AtomicBool::new(false),
-                tx,
-            })
+            let (tx, _) = watch::channel(Live { status: Status::Queued, progress: 0.0, sim_time: 0.0 });
+            Arc::new(Entry { cancel: AtomicBool::new(false), tx })
         }))
     }
 

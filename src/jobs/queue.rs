@@ -35,18 +35,12 @@ pub struct Permit {
 
 impl Queue {
     pub fn new(capacity: usize) -> Arc<Self> {
-        Arc::new(Self {
-            state: Mutex::default(),
-            notify: Notify::new(),
-            capacity,
-        })
+        Arc::new(Self { state: Mutex::default(), notify: Notify::new(), capacity })
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
         // A panic while holding this lock cannot leave the state inconsistent (every change is one call).
-        self.state
-            .lock()
-            .unwrap_or_else(|poisoned| poisoned.into_inner())
+        self.state.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
     }
 
     /// Reserves a place, or `None` when the queue is full.
@@ -56,10 +50,7 @@ impl Queue {
             return None;
         }
         st.reserved += 1;
-        Some(Permit {
-            queue: Arc::clone(self),
-            used: false,
-        })
+        Some(Permit { queue: Arc::clone(self), used: false })
     }
 
     /// Pushes without checking the capacity (recovery of already accepted work).
@@ -141,9 +132,7 @@ mod tests {
         let b = q.try_reserve().expect("room");
         assert!(q.try_reserve().is_none(), "two reserved of two");
         drop(b);
-        let b = q
-            .try_reserve()
-            .expect("a dropped permit gives its place back");
+        let b = q.try_reserve().expect("a dropped permit gives its place back");
         a.push(Uuid::from_u128(1));
         b.push(Uuid::from_u128(2));
         assert!(q.try_reserve().is_none());

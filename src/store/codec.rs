@@ -64,13 +64,9 @@ pub fn decode(
         return Err(CodecError::UnknownEncoding(encoding.to_owned()));
     }
     let expected = column_names.len() * row_count * 8;
-    let raw =
-        zstd::bulk::decompress(data, expected).map_err(|e| CodecError::Corrupt(e.to_string()))?;
+    let raw = zstd::bulk::decompress(data, expected).map_err(|e| CodecError::Corrupt(e.to_string()))?;
     if raw.len() != expected {
-        return Err(CodecError::Corrupt(format!(
-            "{} bytes, expected {expected}",
-            raw.len()
-        )));
+        return Err(CodecError::Corrupt(format!("{} bytes, expected {expected}", raw.len())));
     }
     let rows = row_count;
     Ok(column_names
@@ -99,11 +95,8 @@ mod tests {
     fn sample(rows: usize) -> Vec<(String, Vec<f64>)> {
         let t: Vec<f64> = (0..rows).map(|i| i as f64 * 1e-3).collect();
         let q: Vec<f64> = t.iter().map(|t| 0.3 * t.sin() + 0.2).collect();
-        let odd: Vec<f64> = vec![f64::MIN_POSITIVE, -0.0, f64::MAX, 1e-300, -7.5]
-            .into_iter()
-            .cycle()
-            .take(rows)
-            .collect();
+        let odd: Vec<f64> =
+            vec![f64::MIN_POSITIVE, -0.0, f64::MAX, 1e-300, -7.5].into_iter().cycle().take(rows).collect();
         vec![("t".into(), t), ("q1".into(), q), ("weird".into(), odd)]
     }
 
@@ -113,13 +106,7 @@ mod tests {
         let enc = encode(&cols).expect("encodes");
         assert_eq!(enc.row_count, 1001);
         assert_eq!(enc.raw_bytes, 3 * 1001 * 8);
-        let back = decode(
-            &enc.encoding,
-            enc.row_count,
-            enc.column_names.clone(),
-            &enc.data,
-        )
-        .expect("decodes");
+        let back = decode(&enc.encoding, enc.row_count, enc.column_names.clone(), &enc.data).expect("decodes");
         assert_eq!(back.len(), cols.len());
         for ((n1, c1), (n2, c2)) in cols.iter().zip(&back) {
             assert_eq!(n1, n2);
@@ -133,26 +120,14 @@ mod tests {
     fn smooth_columns_compress() {
         let cols: Vec<_> = sample(20_001).into_iter().take(2).collect();
         let enc = encode(&cols).expect("encodes");
-        assert!(
-            enc.data.len() * 2 < enc.raw_bytes,
-            "{} of {}",
-            enc.data.len(),
-            enc.raw_bytes
-        );
+        assert!(enc.data.len() * 2 < enc.raw_bytes, "{} of {}", enc.data.len(), enc.raw_bytes);
     }
 
     #[test]
     fn empty_and_wrong_inputs() {
         let enc = encode(&[]).expect("encodes");
-        assert!(
-            decode(&enc.encoding, 0, vec![], &enc.data)
-                .expect("decodes")
-                .is_empty()
-        );
-        assert!(matches!(
-            decode("json", 0, vec![], &enc.data),
-            Err(CodecError::UnknownEncoding(_))
-        ));
+        assert!(decode(&enc.encoding, 0, vec![], &enc.data).expect("decodes").is_empty());
+        assert!(matches!(decode("json", 0, vec![], &enc.data), Err(CodecError::UnknownEncoding(_))));
         let enc = encode(&sample(10)).expect("encodes");
         assert!(decode(&enc.encoding, 11, enc.column_names.clone(), &enc.data).is_err());
     }

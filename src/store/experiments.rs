@@ -29,13 +29,7 @@ pub enum Status {
 }
 
 impl Status {
-    pub const ALL: [Status; 5] = [
-        Self::Queued,
-        Self::Running,
-        Self::Succeeded,
-        Self::Failed,
-        Self::Cancelled,
-    ];
+    pub const ALL: [Status; 5] = [Self::Queued, Self::Running, Self::Succeeded, Self::Failed, Self::Cancelled];
 
     /// The name stored in the database and shown in JSON.
     pub fn as_str(self) -> &'static str {
@@ -175,10 +169,7 @@ fn is_unique_violation(err: &sqlx::Error) -> bool {
 
 impl Store {
     /// Inserts a new `queued` experiment. [`StoreError::Duplicate`] if its idempotency key is taken.
-    pub async fn insert_experiment(
-        &self,
-        new: &NewExperiment,
-    ) -> Result<ExperimentRow, StoreError> {
+    pub async fn insert_experiment(&self, new: &NewExperiment) -> Result<ExperimentRow, StoreError> {
         let sql = format!(
             "INSERT INTO experiments (id, name, controller, status, progress, spec, idempotency_key, request_hash, \
              attempts, created_at) VALUES (?, ?, ?, 'queued', 0, ?, ?, ?, 0, ?) RETURNING {COLUMNS}"
@@ -203,10 +194,7 @@ impl Store {
     /// One experiment by id.
     pub async fn get_experiment(&self, id: Uuid) -> Result<Option<ExperimentRow>, StoreError> {
         let sql = format!("SELECT {COLUMNS} FROM experiments WHERE id = ?");
-        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(id.to_string())
-            .fetch_optional(&self.pool)
-            .await?;
+        let row = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(id.to_string()).fetch_optional(&self.pool).await?;
         row.as_ref().map(row_to_experiment).transpose()
     }
 
@@ -215,26 +203,16 @@ impl Store {
         &self,
         key: &str,
     ) -> Result<Option<(ExperimentRow, Option<String>)>, StoreError> {
-        let sql =
-            format!("SELECT {COLUMNS}, request_hash FROM experiments WHERE idempotency_key = ?");
-        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(key)
-            .fetch_optional(&self.pool)
-            .await?;
+        let sql = format!("SELECT {COLUMNS}, request_hash FROM experiments WHERE idempotency_key = ?");
+        let row = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(key).fetch_optional(&self.pool).await?;
         match row {
-            Some(row) => Ok(Some((
-                row_to_experiment(&row)?,
-                row.try_get("request_hash")?,
-            ))),
+            Some(row) => Ok(Some((row_to_experiment(&row)?, row.try_get("request_hash")?))),
             None => Ok(None),
         }
     }
 
     /// Newest first, at most `filter.limit` rows.
-    pub async fn list_experiments(
-        &self,
-        filter: &ListFilter,
-    ) -> Result<Vec<ExperimentRow>, StoreError> {
+    pub async fn list_experiments(&self, filter: &ListFilter) -> Result<Vec<ExperimentRow>, StoreError> {
         let sql = format!(
             "SELECT {COLUMNS} FROM experiments \
              WHERE (? IS NULL OR status = ?) AND (? IS NULL OR controller = ?) AND (? IS NULL OR id < ?) \
@@ -257,11 +235,7 @@ impl Store {
 
     /// Moves a `queued` experiment to `running` and returns its spec, or `None` if it is no longer queued
     /// (cancelled or deleted meanwhile).
-    pub async fn claim(
-        &self,
-        id: Uuid,
-        now: chrono::DateTime<chrono::Utc>,
-    ) -> Result<Option<String>, StoreError> {
+    pub async fn claim(&self, id: Uuid, now: chrono::DateTime<chrono::Utc>) -> Result<Option<String>, StoreError> {
         let spec: Option<String> = sqlx::query_scalar(
             "UPDATE experiments SET status = 'running', progress = 0, started_at = ?, attempts = attempts + 1 \
              WHERE id = ? AND status = 'queued' RETURNING spec",
@@ -307,8 +281,7 @@ impl Store {
             tx.rollback().await?;
             return Ok(false);
         }
-        let names = serde_json::to_string(&trajectory.column_names)
-            .map_err(|e| StoreError::Corrupt(e.to_string()))?;
+        let names = serde_json::to_string(&trajectory.column_names).map_err(|e| StoreError::Corrupt(e.to_string()))?;
         sqlx::query(
             "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data) \
              VALUES (?, ?, ?, ?, ?, ?)",
@@ -348,17 +321,12 @@ impl Store {
     }
 
     /// Cancels a queued or running experiment.
-    pub async fn cancel(
-        &self,
-        id: Uuid,
-        now: chrono::DateTime<chrono::Utc>,
-    ) -> Result<CancelOutcome, StoreError> {
+    pub async fn cancel(&self, id: Uuid, now: chrono::DateTime<chrono::Utc>) -> Result<CancelOutcome, StoreError> {
         let mut tx = self.begin_write().await?;
-        let status: Option<String> =
-            sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
-                .bind(id.to_string())
-                .fetch_optional(&mut *tx)
-                .await?;
+        let status: Option<String> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
+            .bind(id.to_string())
+            .fetch_optional(&mut *tx)
+            .await?;
         let Some(status) = status else {
             tx.rollback().await?;
             return Ok(CancelOutcome::NotFound);
@@ -382,13 +350,11 @@ impl Store {
 
     /// Records the simulated time at which a cancelled run actually stopped.
     pub async fn set_cancel_time(&self, id: Uuid, sim_time: f64) -> Result<(), StoreError> {
-        sqlx::query(
-            "UPDATE experiments SET error_sim_time = ? WHERE id = ? AND status = 'cancelled'",
-        )
-        .bind(Some(sim_time).filter(|t| t.is_finite()))
-        .bind(id.to_string())
-        .execute(&self.pool)
-        .await?;
+        sqlx::query("UPDATE experiments SET error_sim_time = ? WHERE id = ? AND status = 'cancelled'")
+            .bind(Some(sim_time).filter(|t| t.is_finite()))
+            .bind(id.to_string())
+            .execute(&self.pool)
+            .await?;
         Ok(())
     }
 
@@ -409,11 +375,7 @@ impl Store {
     /// Start-up recovery after a stop of any kind: every experiment found `running` was interrupted. It is put
     /// back in the queue, unless it has been started `max_attempts` times already (it may be what crashes the
     /// process), in which case it becomes `failed` with the message `interrupted …`. Returns what to queue.
-    pub async fn recover(
-        &self,
-        max_attempts: u32,
-        now: chrono::DateTime<chrono::Utc>,
-    ) -> Result<Recovery, StoreError> {
+    pub async fn recover(&self, max_attempts: u32, now: chrono::DateTime<chrono::Utc>) -> Result<Recovery, StoreError> {
         let mut tx = self.begin_write().await?;
         let failed = sqlx::query(
             "UPDATE experiments SET status = 'failed', finished_at = ?, error_sim_time = NULL, \
@@ -431,30 +393,24 @@ impl Store {
         .execute(&mut *tx)
         .await?
         .rows_affected();
-        let ids: Vec<String> =
-            sqlx::query_scalar("SELECT id FROM experiments WHERE status = 'queued' ORDER BY id")
-                .fetch_all(&mut *tx)
-                .await?;
+        let ids: Vec<String> = sqlx::query_scalar("SELECT id FROM experiments WHERE status = 'queued' ORDER BY id")
+            .fetch_all(&mut *tx)
+            .await?;
         tx.commit().await?;
         let queued = ids
             .iter()
             .map(|s| Uuid::parse_str(s).map_err(|e| StoreError::Corrupt(format!("id {s:?}: {e}"))))
             .collect::<Result<_, _>>()?;
-        Ok(Recovery {
-            queued,
-            requeued_running: requeued,
-            failed_interrupted: failed,
-        })
+        Ok(Recovery { queued, requeued_running: requeued, failed_interrupted: failed })
     }
 
     /// Deletes a finished experiment and its trajectory.
     pub async fn delete_experiment(&self, id: Uuid) -> Result<DeleteOutcome, StoreError> {
         let mut tx = self.begin_write().await?;
-        let status: Option<String> =
-            sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
-                .bind(id.to_string())
-                .fetch_optional(&mut *tx)
-                .await?;
+        let status: Option<String> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
+            .bind(id.to_string())
+            .fetch_optional(&mut *tx)
+            .await?;
         let Some(status) = status else {
             tx.rollback().await?;
             return Ok(DeleteOutcome::NotFound);
@@ -464,14 +420,8 @@ impl Store {
             tx.rollback().await?;
             return Ok(DeleteOutcome::NotFinal(status));
         }
-        sqlx::query("DELETE FROM trajectories WHERE experiment_id = ?")
-            .bind(id.to_string())
-            .execute(&mut *tx)
-            .await?;
-        sqlx::query("DELETE FROM experiments WHERE id = ?")
-            .bind(id.to_string())
-            .execute(&mut *tx)
-            .await?;
+        sqlx::query("DELETE FROM trajectories WHERE experiment_id = ?").bind(id.to_string()).execute(&mut *tx).await?;
+        sqlx::query("DELETE FROM experiments WHERE id = ?").bind(id.to_string()).execute(&mut *tx).await?;
         tx.commit().await?;
         Ok(DeleteOutcome::Deleted)
     }

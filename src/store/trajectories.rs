@@ -22,33 +22,26 @@ pub struct StoredTrajectory {
 impl StoredTrajectory {
     /// Decompresses the columns (CPU work: call it off the async threads for big trajectories).
     pub fn decode(self) -> Result<Columns, StoreError> {
-        codec::decode(
-            &self.encoding,
-            self.row_count,
-            self.column_names,
-            &self.data,
-        )
-        .map_err(|e| StoreError::Corrupt(e.to_string()))
+        codec::decode(&self.encoding, self.row_count, self.column_names, &self.data)
+            .map_err(|e| StoreError::Corrupt(e.to_string()))
     }
 }
 
 impl Store {
     /// The stored trajectory of an experiment, if any.
     pub async fn get_trajectory(&self, id: Uuid) -> Result<Option<StoredTrajectory>, StoreError> {
-        let row = sqlx::query(
-            "SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?",
-        )
-        .bind(id.to_string())
-        .fetch_optional(self.pool())
-        .await?;
+        let row =
+            sqlx::query("SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?")
+                .bind(id.to_string())
+                .fetch_optional(self.pool())
+                .await?;
         let Some(row) = row else { return Ok(None) };
         let names: String = row.try_get("column_names")?;
         let rows: i64 = row.try_get("row_count")?;
         Ok(Some(StoredTrajectory {
             encoding: row.try_get("encoding")?,
             row_count: usize::try_from(rows).map_err(|e| StoreError::Corrupt(e.to_string()))?,
-            column_names: serde_json::from_str(&names)
-                .map_err(|e| StoreError::Corrupt(e.to_string()))?,
+            column_names: serde_json::from_str(&names).map_err(|e| StoreError::Corrupt(e.to_string()))?,
             data: row.try_get("data")?,
         }))
     }

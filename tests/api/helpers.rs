@@ -68,10 +68,7 @@ pub async fn spawn_app() -> TestApp {
 
 pub async fn spawn_app_with(opts: Options) -> TestApp {
     foftsim::telemetry::init_subscriber("warn");
-    let dir = opts
-        .dir
-        .clone()
-        .unwrap_or_else(|| Arc::new(tempfile::tempdir().expect("temp dir")));
+    let dir = opts.dir.clone().unwrap_or_else(|| Arc::new(tempfile::tempdir().expect("temp dir")));
     let db_path = dir.path().join("test.db");
     let cfg = Config {
         bind: "127.0.0.1:0".parse().expect("address"),
@@ -91,14 +88,7 @@ pub async fn spawn_app_with(opts: Options) -> TestApp {
     let state = app.state().clone();
     let stop = app.stop_token();
     let handle = tokio::spawn(app.run_until_stopped());
-    TestApp {
-        address,
-        client: reqwest::Client::builder().build().expect("client"),
-        state,
-        stop,
-        handle,
-        dir,
-    }
+    TestApp { address, client: reqwest::Client::builder().build().expect("client"), state, stop, handle, dir }
 }
 
 impl TestApp {
@@ -108,33 +98,18 @@ impl TestApp {
 
     /// POST /experiments with a JSON body.
     pub async fn submit(&self, body: &Value) -> reqwest::Response {
-        self.client
-            .post(self.url("/experiments"))
-            .json(body)
-            .send()
-            .await
-            .expect("request")
+        self.client.post(self.url("/experiments")).json(body).send().await.expect("request")
     }
 
     /// POST /experiments, expecting 202; returns the experiment.
     pub async fn submit_ok(&self, body: &Value) -> Value {
         let res = self.submit(body).await;
-        assert_eq!(
-            res.status(),
-            202,
-            "submit: {}",
-            res.text().await.unwrap_or_default()
-        );
+        assert_eq!(res.status(), 202, "submit: {}", res.text().await.unwrap_or_default());
         res.json().await.expect("json")
     }
 
     pub async fn get_json(&self, path: &str) -> (u16, Value) {
-        let res = self
-            .client
-            .get(self.url(path))
-            .send()
-            .await
-            .expect("request");
+        let res = self.client.get(self.url(path)).send().await.expect("request");
         let status = res.status().as_u16();
         (status, res.json().await.unwrap_or(Value::Null))
     }
@@ -149,9 +124,7 @@ impl TestApp {
     /// Runs queued experiments on this task until the queue is empty; returns how many were taken.
     pub async fn drain(&self) -> usize {
         let mut n = 0;
-        while let ExecutionOutcome::Completed(_) =
-            self.state.jobs.try_execute_job().await.expect("job runs")
-        {
+        while let ExecutionOutcome::Completed(_) = self.state.jobs.try_execute_job().await.expect("job runs") {
             n += 1;
         }
         n
@@ -159,24 +132,11 @@ impl TestApp {
 
     /// Opens the SSE stream of an experiment.
     pub async fn events(&self, id: &str) -> SseReader {
-        let res = self
-            .client
-            .get(self.url(&format!("/experiments/{id}/events")))
-            .send()
-            .await
-            .expect("request");
+        let res = self.client.get(self.url(&format!("/experiments/{id}/events"))).send().await.expect("request");
         assert_eq!(res.status(), 200);
-        let ct = res
-            .headers()
-            .get("content-type")
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or("")
-            .to_owned();
+        let ct = res.headers().get("content-type").and_then(|v| v.to_str().ok()).unwrap_or("").to_owned();
         assert!(ct.starts_with("text/event-stream"), "content type {ct}");
-        SseReader {
-            stream: Box::pin(res.bytes_stream()),
-            buf: String::new(),
-        }
+        SseReader { stream: Box::pin(res.bytes_stream()), buf: String::new() }
     }
 
     /// Follows the SSE stream to the final `status` event and returns its experiment.
@@ -190,9 +150,7 @@ impl TestApp {
             }
             panic!("stream ended without a status event");
         };
-        tokio::time::timeout(Duration::from_secs(60), fut)
-            .await
-            .expect("finishes within 60 s")
+        tokio::time::timeout(Duration::from_secs(60), fut).await.expect("finishes within 60 s")
     }
 
     /// Stops the application as SIGTERM would and waits for it.
@@ -225,10 +183,7 @@ impl SseReader {
                     }
                 }
                 if let Some(name) = name {
-                    return Some((
-                        name,
-                        serde_json::from_str(&data).expect("event data is JSON"),
-                    ));
+                    return Some((name, serde_json::from_str(&data).expect("event data is JSON")));
                 }
                 continue;
             }
@@ -249,33 +204,18 @@ impl SseReader {
             }
             out
         };
-        tokio::time::timeout(Duration::from_secs(60), fut)
-            .await
-            .expect("stream ends within 60 s")
+        tokio::time::timeout(Duration::from_secs(60), fut).await.expect("stream ends within 60 s")
     }
 }
 
 /// Asserts a problem+json response and returns its body.
 pub async fn assert_problem(res: reqwest::Response, status: u16) -> Value {
     assert_eq!(res.status().as_u16(), status);
-    let ct = res
-        .headers()
-        .get("content-type")
-        .and_then(|v| v.to_str().ok())
-        .unwrap_or("")
-        .to_owned();
+    let ct = res.headers().get("content-type").and_then(|v| v.to_str().ok()).unwrap_or("").to_owned();
     assert_eq!(ct, "application/problem+json");
     let body: Value = res.json().await.expect("problem body is JSON");
     assert_eq!(body["status"], status, "{body}");
-    assert!(
-        body["type"]
-            .as_str()
-            .is_some_and(|t| t.starts_with("urn:foftsim:problem:")),
-        "{body}"
-    );
-    assert!(
-        body["title"].is_string() && body["detail"].is_string(),
-        "{body}"
-    );
+    assert!(body["type"].as_str().is_some_and(|t| t.starts_with("urn:foftsim:problem:")), "{body}");
+    assert!(body["title"].is_string() && body["detail"].is_string(), "{body}");
     body
 }
