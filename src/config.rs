@@ -12,12 +12,7 @@ use crate::spec::Limits;
 
 /// Top-level command line.
 #[derive(Debug, Parser)]
-#[command(
-    name = "foftsim",
-    version,
-    about,
-    args_conflicts_with_subcommands = true
-)]
+#[command(name = "foftsim", version, about, args_conflicts_with_subcommands = true)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -54,10 +49,7 @@ pub struct SimulateCmd {
 
 impl From<SimulateCmd> for crate::cli::SimulateArgs {
     fn from(c: SimulateCmd) -> Self {
-        Self {
-            spec: c.spec,
-            format: c.format,
-        }
+        Self { spec: c.spec, format: c.format }
     }
 }
 
@@ -162,12 +154,7 @@ impl From<ServeArgs> for Config {
             },
             body_limit: a.body_limit,
             api_token: a.api_token.filter(|t| !t.is_empty()),
-            cors_origins: a
-                .cors_origin
-                .into_iter()
-                .map(|o| o.trim().to_owned())
-                .filter(|o| !o.is_empty())
-                .collect(),
+            cors_origins: a.cors_origin.into_iter().map(|o| o.trim().to_owned()).filter(|o| !o.is_empty()).collect(),
             shutdown_grace: Duration::from_secs_f64(a.shutdown_grace.max(0.0)),
             progress_interval: Duration::from_millis(a.progress_interval_ms.max(10)),
             max_attempts: a.max_attempts.max(1),
@@ -182,9 +169,7 @@ mod tests {
     #[test]
     fn no_subcommand_means_serve_with_defaults() {
         let cli = Cli::try_parse_from(["foftsim"]).expect("parses");
-        let Command::Serve(args) = cli.into_command() else {
-            panic!("expected serve")
-        };
+        let Command::Serve(args) = cli.into_command() else { panic!("expected serve") };
         let cfg = Config::from(args);
         assert_eq!(cfg.bind.to_string(), "127.0.0.1:8080");
         assert_eq!(cfg.database, "sqlite://foftsim.db");
@@ -194,22 +179,16 @@ mod tests {
 
     #[test]
     fn flags_work_without_the_serve_subcommand() {
-        let cli = Cli::try_parse_from(["foftsim", "--bind", "127.0.0.1:0", "--workers", "3"])
-            .expect("parses");
-        let Command::Serve(args) = cli.into_command() else {
-            panic!("expected serve")
-        };
+        let cli = Cli::try_parse_from(["foftsim", "--bind", "127.0.0.1:0", "--workers", "3"]).expect("parses");
+        let Command::Serve(args) = cli.into_command() else { panic!("expected serve") };
         assert_eq!(args.workers, Some(3));
         assert_eq!(args.bind.port(), 0);
     }
 
     #[test]
     fn simulate_takes_a_path_and_a_format() {
-        let cli =
-            Cli::try_parse_from(["foftsim", "simulate", "-", "--format", "csv"]).expect("parses");
-        let Command::Simulate(cmd) = cli.into_command() else {
-            panic!("expected simulate")
-        };
+        let cli = Cli::try_parse_from(["foftsim", "simulate", "-", "--format", "csv"]).expect("parses");
+        let Command::Simulate(cmd) = cli.into_command() else { panic!("expected simulate") };
         assert_eq!(cmd.spec, "-");
         assert_eq!(cmd.format, "csv");
         assert!(Cli::try_parse_from(["foftsim", "simulate", "x.json", "--format", "xml"]).is_err());

@@ -26,9 +26,7 @@ pub struct Application {
 impl Application {
     /// Opens and migrates the database, re-queues interrupted experiments, and binds the listener.
     pub async fn build(cfg: Config) -> anyhow::Result<Self> {
-        let store = Store::connect(&cfg.database)
-            .await
-            .with_context(|| format!("opening {}", cfg.database))?;
+        let store = Store::connect(&cfg.database).await.with_context(|| format!("opening {}", cfg.database))?;
         let jobs = Jobs::new(
             store.clone(),
             JobsConfig {
@@ -38,10 +36,7 @@ impl Application {
                 max_attempts: cfg.max_attempts,
             },
         );
-        let rec = jobs
-            .recover()
-            .await
-            .context("recovering interrupted experiments")?;
+        let rec = jobs.recover().await.context("recovering interrupted experiments")?;
         if rec.requeued_running > 0 || rec.failed_interrupted > 0 || !rec.queued.is_empty() {
             tracing::info!(
                 queued = rec.queued.len(),
@@ -50,27 +45,15 @@ impl Application {
                 "recovered experiments from the previous run"
             );
         }
-        let listener = TcpListener::bind(cfg.bind)
-            .await
-            .with_context(|| format!("binding {}", cfg.bind))?;
+        let listener = TcpListener::bind(cfg.bind).await.with_context(|| format!("binding {}", cfg.bind))?;
         let addr = listener.local_addr()?;
         let settings = Settings {
             api_token: cfg.api_token.clone(),
             body_limit: cfg.body_limit,
             cors_origins: cfg.cors_origins.clone(),
         };
-        let state = AppState {
-            store,
-            jobs,
-            settings: Arc::new(settings),
-        };
-        Ok(Self {
-            listener,
-            addr,
-            state,
-            stop: CancellationToken::new(),
-            cfg,
-        })
+        let state = AppState { store, jobs, settings: Arc::new(settings) };
+        Ok(Self { listener, addr, state, stop: CancellationToken::new(), cfg })
     }
 
     /// The bound port.
@@ -95,13 +78,7 @@ impl Application {
     /// Starts the workers and serves until stopped; then stops accepting, ends event streams, gives running
     /// experiments the grace period, puts the rest back in the queue, and closes the database.
     pub async fn run_until_stopped(self) -> anyhow::Result<()> {
-        let Self {
-            listener,
-            addr,
-            state,
-            stop,
-            cfg,
-        } = self;
+        let Self { listener, addr, state, stop, cfg } = self;
         state.jobs.spawn_workers(cfg.workers);
         tracing::info!(%addr, workers = cfg.workers, queue_capacity = cfg.queue_capacity, "serving");
         let app = api::router(state.clone());

@@ -30,11 +30,7 @@ pub fn min_max(columns: &[(String, Vec<f64>)], max_points: usize) -> Vec<(String
                         imax = i;
                     }
                 }
-                let (first, second) = if imin <= imax {
-                    (imin, imax)
-                } else {
-                    (imax, imin)
-                };
+                let (first, second) = if imin <= imax { (imin, imax) } else { (imax, imin) };
                 out.push(slice[first]);
                 out.push(slice[second]);
             }
@@ -50,13 +46,9 @@ mod tests {
     fn cols(n: usize) -> Vec<(String, Vec<f64>)> {
         let t: Vec<f64> = (0..n).map(|i| i as f64).collect();
         // A chattering signal: +1/-1 alternating with a single spike.
-        let mut s: Vec<f64> = (0..n)
-            .map(|i| if i % 2 == 0 { 1.0 } else { -1.0 })
-            .collect();
+        let mut s: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
         s[n / 3] = 50.0;
-        (vec![("t".into(), t), ("s1".into(), s)])
-            .into_iter()
-            .collect()
+        (vec![("t".into(), t), ("s1".into(), s)]).into_iter().collect()
     }
 
     #[test]

@@ -96,18 +96,12 @@ impl ApiError {
 
     /// A bad request of a named kind.
     pub fn bad_request(kind: &'static str, detail: impl Into<String>) -> Self {
-        Self::BadRequest {
-            kind,
-            detail: detail.into(),
-        }
+        Self::BadRequest { kind, detail: detail.into() }
     }
 
     /// A conflict of a named kind.
     pub fn conflict(kind: &'static str, detail: impl Into<String>) -> Self {
-        Self::Conflict {
-            kind,
-            detail: detail.into(),
-        }
+        Self::Conflict { kind, detail: detail.into() }
     }
 
     fn kind_and_title(&self) -> (&'static str, &'static str) {
@@ -120,10 +114,7 @@ impl ApiError {
             Self::PayloadTooLarge { .. } => ("payload-too-large", "Request body too large"),
             Self::UnsupportedMediaType => ("unsupported-media-type", "Unsupported media type"),
             Self::InvalidSpec(_) => ("invalid-spec", "The experiment spec is invalid"),
-            Self::IdempotencyKeyReused => (
-                "idempotency-key-reused",
-                "Idempotency-Key reused with a different body",
-            ),
+            Self::IdempotencyKeyReused => ("idempotency-key-reused", "Idempotency-Key reused with a different body"),
             Self::QueueFull { .. } => ("queue-full", "The queue is full"),
             Self::Unavailable(_) => ("unavailable", "Service unavailable"),
             Self::Internal(_) => ("internal", "Internal server error"),
@@ -139,14 +130,10 @@ impl ApiError {
                 many => format!("{} fields are invalid", many.len()),
             },
             Self::QueueFull { retry_after_secs } => {
-                format!(
-                    "the queue is full; nothing was accepted; try again in {retry_after_secs} s"
-                )
+                format!("the queue is full; nothing was accepted; try again in {retry_after_secs} s")
             }
             // The cause of a 500 is logged, not shown.
-            Self::Internal(_) => {
-                "the server could not complete the request; the cause is logged".to_owned()
-            }
+            Self::Internal(_) => "the server could not complete the request; the cause is logged".to_owned(),
             other => other.to_string(),
         };
         Problem {
@@ -192,14 +179,8 @@ mod tests {
     #[test]
     fn invalid_spec_lists_every_field() {
         let err = ApiError::InvalidSpec(vec![
-            FieldError {
-                pointer: "/a".into(),
-                message: "bad".into(),
-            },
-            FieldError {
-                pointer: "/b".into(),
-                message: "worse".into(),
-            },
+            FieldError { pointer: "/a".into(), message: "bad".into() },
+            FieldError { pointer: "/b".into(), message: "worse".into() },
         ]);
         let p = err.problem();
         assert_eq!(p.status, 422);

@@ -20,7 +20,7 @@ use super::AppState;
 use super::error::{ApiError, Problem};
 use super::experiments::load;
 use super::extract::ApiPath;
-use super::types::{Experiment, ProgressEvent};
+use super::types::{Experiment, ProgressEvent, ServerSentEventDoc};
 use crate::jobs::Live;
 
 pub fn router() -> OpenApiRouter<AppState> {
@@ -30,8 +30,7 @@ pub fn router() -> OpenApiRouter<AppState> {
 /// How often the stream re-reads the database when it has no live channel (or hears nothing).
 const POLL: Duration = Duration::from_millis(500);
 
-type EventStream =
-    Sse<axum::response::sse::KeepAliveStream<ReceiverStream<Result<Event, Infallible>>>>;
+type EventStream = Sse<axum::response::sse::KeepAliveStream<ReceiverStream<Result<Event, Infallible>>>>;
 
 /// Follow an experiment with Server-Sent Events.
 ///
@@ -46,17 +45,15 @@ type EventStream =
     params(("id" = Uuid, Path, description = "Experiment id.")),
     responses(
         (status = 200, description = "An event stream: `progress` events (data: ProgressEvent), then one `status` \
-            event (data: Experiment).", content_type = "text/event-stream", body = String),
+            event (data: Experiment). The schema describes one event.", content_type = "text/event-stream",
+            body = ServerSentEventDoc),
         (status = 400, description = "The id is not a UUID.", body = Problem,
             content_type = "application/problem+json"),
         (status = 404, description = "No experiment has this id.", body = Problem,
             content_type = "application/problem+json"),
     ),
 )]
-async fn experiment_events(
-    State(st): State<AppState>,
-    ApiPath(id): ApiPath<Uuid>,
-) -> Result<EventStream, ApiError> {
+async fn experiment_events(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Result<EventStream, ApiError> {
     // Subscribe before reading, so that no change between the read and the subscription is missed.
     let live = st.jobs.subscribe(id);
     let first = load(&st, id).await?;
@@ -66,17 +63,11 @@ async fn experiment_events(
 }
 
 fn progress_event(p: &ProgressEvent) -> Event {
-    Event::default()
-        .event("progress")
-        .json_data(p)
-        .unwrap_or_else(|_| Event::default().event("progress"))
+    Event::default().event("progress").json_data(p).unwrap_or_else(|_| Event::default().event("progress"))
 }
 
 fn status_event(exp: &Experiment) -> Event {
-    Event::default()
-        .event("status")
-        .json_data(exp)
-        .unwrap_or_else(|_| Event::default().event("status"))
+    Event::default().event("status").json_data(exp).unwrap_or_else(|_| Event::default().event("status"))
 }
 
 enum Wake {
@@ -97,11 +88,7 @@ async fn pump(
         return;
     }
     let stopping = st.jobs.stopping();
-    let mut last = ProgressEvent {
-        id,
-        status: first.status,
-        progress: first.progress,
-    };
+    let mut last = ProgressEvent { id, status: first.status, progress: first.progress };
     if tx.send(Ok(progress_event(&last))).await.is_err() {
         return;
     }
@@ -129,11 +116,7 @@ async fn pump(
         let current = live.as_mut().map(|rx| *rx.borrow_and_update());
         let final_now = match current {
             Some(l) if !l.status.is_final() => {
-                let next = ProgressEvent {
-                    id,
-                    status: l.status,
-                    progress: l.progress,
-                };
+                let next = ProgressEvent { id, status: l.status, progress: l.progress };
                 if next != last {
                     last = next;
                     if tx.send(Ok(progress_event(&last))).await.is_err() {
@@ -156,11 +139,7 @@ async fn pump(
         if live.is_none() {
             // The experiment is known to the database but not (yet) live here: resubscribe, report changes.
             live = st.jobs.subscribe(id);
-            let next = ProgressEvent {
-                id,
-                status: final_now.status,
-                progress: final_now.progress,
-            };
+            let next = ProgressEvent { id, status: final_now.status, progress: final_now.progress };
             if next != last {
                 last = next;
                 if tx.send(Ok(progress_event(&last))).await.is_err() {

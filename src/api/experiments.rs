@@ -12,7 +12,7 @@ use uuid::Uuid;
 use super::AppState;
 use super::error::{ApiError, Problem};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
-use super::types::{Experiment, ExperimentList, ListQuery};
+use super::types::{Experiment, ExperimentList, ListQuery, SubmitHeaders};
 use crate::spec::{self, ExperimentSpec};
 use crate::store::experiments::{CancelOutcome, DeleteOutcome};
 use crate::store::{self as db, ListFilter, NewExperiment, Status, StoreError};
@@ -37,11 +37,7 @@ pub(crate) fn not_found(id: Uuid) -> ApiError {
 
 /// Loads an experiment, with live progress if it is running.
 pub(crate) async fn load(st: &AppState, id: Uuid) -> Result<Experiment, ApiError> {
-    let row = st
-        .store
-        .get_experiment(id)
-        .await?
-        .ok_or_else(|| not_found(id))?;
+    let row = st.store.get_experiment(id).await?.ok_or_else(|| not_found(id))?;
     let mut exp = Experiment::try_from(row)?;
     if exp.status == Status::Running
         && let Some(live) = st.jobs.live(id)
@@ -80,14 +76,13 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
 
 /// Parses and validates a spec body: 400 for malformed JSON, 422 listing every invalid field.
 pub fn parse_spec(body: &[u8], limits: &spec::Limits) -> Result<ExperimentSpec, ApiError> {
-    let text = std::str::from_utf8(body).map_err(|e| {
-        ApiError::bad_request("malformed-json", format!("the body is not UTF-8: {e}"))
-    })?;
-    if let Err(e) = serde_json::from_str::<serde::de::IgnoredAny>(text) {
-        return Err(ApiError::bad_request(
-            "malformed-json",
-            format!("the body is not valid JSON: {e}"),
-        ));
+    let text = std::str::from_utf8(body)
+        .map_err(|e| ApiError::bad_request("malformed-json", format!("the body is not UTF-8: {e}")))?;
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| ApiError::bad_request("malformed-json", format!("the body is not valid JSON: {e}")))?;
+    let shape = super::schema::check_spec_shape(&value);
+    if !shape.is_empty() {
+        return Err(ApiError::InvalidSpec(shape));
     }
     let spec = spec::parse_json(text).map_err(|e| ApiError::InvalidSpec(vec![e]))?;
     spec.validate(limits).map_err(ApiError::InvalidSpec)?;
@@ -107,10 +102,7 @@ pub fn parse_spec(body: &[u8], limits: &spec::Limits) -> Result<ExperimentSpec, 
     path = "/experiments",
     tag = "experiments",
     operation_id = "submit_experiment",
-    params(
-        ("Idempotency-Key" = Option<String>, Header,
-            description = "Optional key (1 to 255 visible ASCII characters) that makes retries safe."),
-    ),
+    params(SubmitHeaders),
     request_body(
         content = ExperimentSpec,
         content_type = "application/json",
@@ -156,9 +148,7 @@ async fn submit_experiment(
     let key = idempotency_key(&headers)?;
     let spec = parse_spec(&body, st.jobs.limits())?;
     let normalised = serde_json::to_string(&spec).map_err(|e| ApiError::Internal(e.into()))?;
-    let hash = key
-        .as_ref()
-        .map(|_| hex(&Sha256::digest(normalised.as_bytes())));
+    let hash = key.as_ref().map(|_| hex(&Sha256::digest(normalised.as_bytes())));
 
     if let Some(key) = &key
         && let Some(found) = replay(&st, key, hash.as_deref()).await?
@@ -166,9 +156,7 @@ async fn submit_experiment(
         return Ok(found);
     }
     let Some(permit) = st.jobs.try_reserve() else {
-        return Err(ApiError::QueueFull {
-            retry_after_secs: st.jobs.retry_after_secs(),
-        });
+        return Err(ApiError::QueueFull { retry_after_secs: st.jobs.retry_after_secs() });
     };
     let new = NewExperiment {
         id: Uuid::now_v7(),
@@ -183,30 +171,21 @@ async fn submit_experiment(
         Ok(row) => {
             st.jobs.enqueue(permit, row.id);
             tracing::info!(experiment_id = %row.id, controller = %row.controller, "experiment accepted");
-            Ok(with_location(
-                StatusCode::ACCEPTED,
-                Experiment::try_from(row)?,
-            ))
+            Ok(with_location(StatusCode::ACCEPTED, Experiment::try_from(row)?))
         }
         // Another request with the same key won the race: answer as a replay of it.
         Err(StoreError::Duplicate) => {
             drop(permit);
             let key = key.unwrap_or_default();
-            replay(&st, &key, hash.as_deref()).await?.ok_or_else(|| {
-                ApiError::Internal(anyhow::anyhow!(
-                    "idempotency key {key:?} is taken but not found"
-                ))
-            })
+            replay(&st, &key, hash.as_deref())
+                .await?
+                .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("idempotency key {key:?} is taken but not found")))
         }
         Err(e) => Err(e.into()),
     }
 }
 
-async fn replay(
-    st: &AppState,
-    key: &str,
-    hash: Option<&str>,
-) -> Result<Option<Response>, ApiError> {
+async fn replay(st: &AppState, key: &str, hash: Option<&str>) -> Result<Option<Response>, ApiError> {
     let Some((row, stored_hash)) = st.store.find_by_idempotency_key(key).await? else {
         return Ok(None);
     };
@@ -242,19 +221,9 @@ async fn list_experiments(
 ) -> Result<Json<ExperimentList>, ApiError> {
     let limit = q.limit.unwrap_or(DEFAULT_LIMIT);
     if !(1..=MAX_LIMIT).contains(&limit) {
-        return Err(ApiError::bad_request(
-            "invalid-query",
-            format!("limit must be in [1, {MAX_LIMIT}]; got {limit}"),
-        ));
+        return Err(ApiError::bad_request("invalid-query", format!("limit must be in [1, {MAX_LIMIT}]; got {limit}")));
     }
-    let before = q
-        .cursor
-        .as_deref()
-        .map(|c| {
-            Uuid::parse_str(c)
-                .map_err(|_| ApiError::bad_request("invalid-query", "cursor is not one we issued"))
-        })
-        .transpose()?;
+    let before = q.cursor;
     let filter = ListFilter {
         status: q.status,
         controller: q.controller.map(|c| c.as_str().to_owned()),
@@ -299,10 +268,7 @@ async fn list_experiments(
             content_type = "application/problem+json"),
     ),
 )]
-async fn get_experiment(
-    State(st): State<AppState>,
-    ApiPath(id): ApiPath<Uuid>,
-) -> Result<Json<Experiment>, ApiError> {
+async fn get_experiment(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Result<Json<Experiment>, ApiError> {
     Ok(Json(load(&st, id).await?))
 }
 
@@ -339,10 +305,9 @@ async fn cancel_experiment(
             tracing::info!(experiment_id = %id, %was, "experiment cancelled by request");
             Ok(Json(load(&st, id).await?))
         }
-        CancelOutcome::AlreadyFinal(status) => Err(ApiError::conflict(
-            "already-finished",
-            format!("experiment {id} has already finished: {status}"),
-        )),
+        CancelOutcome::AlreadyFinal(status) => {
+            Err(ApiError::conflict("already-finished", format!("experiment {id} has already finished: {status}")))
+        }
         CancelOutcome::NotFound => Err(not_found(id)),
     }
 }
@@ -367,10 +332,7 @@ async fn cancel_experiment(
     ),
     security(("bearer" = [])),
 )]
-async fn delete_experiment(
-    State(st): State<AppState>,
-    ApiPath(id): ApiPath<Uuid>,
-) -> Result<StatusCode, ApiError> {
+async fn delete_experiment(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Result<StatusCode, ApiError> {
     match st.store.delete_experiment(id).await? {
         DeleteOutcome::Deleted => Ok(StatusCode::NO_CONTENT),
         DeleteOutcome::NotFinal(status) => Err(ApiError::conflict(

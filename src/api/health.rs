@@ -10,17 +10,11 @@ use super::error::{ApiError, Problem};
 use super::types::Health;
 
 pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::new()
-        .routes(routes!(healthz))
-        .routes(routes!(readyz))
+    OpenApiRouter::new().routes(routes!(healthz)).routes(routes!(readyz))
 }
 
 fn health(st: &AppState) -> Health {
-    Health {
-        status: "ok".into(),
-        queued: st.jobs.queue_len(),
-        queue_capacity: st.jobs.queue_capacity(),
-    }
+    Health { status: "ok".into(), queued: st.jobs.queue_len(), queue_capacity: st.jobs.queue_capacity() }
 }
 
 /// Liveness: the process answers.

@@ -170,11 +170,7 @@ impl Jobs {
 
     /// Start-up recovery: see [`Store::recover`]. Queues what is to run, oldest first.
     pub async fn recover(&self) -> Result<db::experiments::Recovery, StoreError> {
-        let rec = self
-            .inner
-            .store
-            .recover(self.inner.cfg.max_attempts, db::now())
-            .await?;
+        let rec = self.inner.store.recover(self.inner.cfg.max_attempts, db::now()).await?;
         for id in &rec.queued {
             self.inner.registry.entry(*id);
             self.inner.queue.push_unchecked(*id);
@@ -189,9 +185,7 @@ impl Jobs {
             let jobs = self.clone();
             workers.push(tokio::spawn(async move { jobs.worker_loop(k).await }));
         }
-        self.inner
-            .worker_count
-            .fetch_add(n as u64, Ordering::Relaxed);
+        self.inner.worker_count.fetch_add(n as u64, Ordering::Relaxed);
     }
 
     async fn worker_loop(self, k: usize) {
@@ -229,11 +223,7 @@ impl Jobs {
             return Ok(());
         };
         // A cancel that won the race between claim and now is still seen: the flag is checked first thing.
-        entry.publish(Live {
-            status: Status::Running,
-            progress: 0.0,
-            sim_time: 0.0,
-        });
+        entry.publish(Live { status: Status::Running, progress: 0.0, sim_time: 0.0 });
         tracing::info!("experiment started");
         let started = Instant::now();
 
@@ -252,27 +242,14 @@ impl Jobs {
         let limits = inner.cfg.limits;
         let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, observer))
             .await
-            .unwrap_or_else(|e| Done::Failed {
-                message: format!("internal error: {e}"),
-                sim_time: None,
-            });
+            .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
 
         let elapsed = started.elapsed();
         let now = db::now();
         let final_status = match done {
-            Done::Succeeded {
-                metrics_json,
-                trajectory,
-            } => {
-                if inner
-                    .store
-                    .finish_succeeded(id, &metrics_json, &trajectory, now)
-                    .await?
-                {
-                    tracing::info!(
-                        elapsed_ms = elapsed.as_millis() as u64,
-                        "experiment succeeded"
-                    );
+            Done::Succeeded { metrics_json, trajectory } => {
+                if inner.store.finish_succeeded(id, &metrics_json, &trajectory, now).await? {
+                    tracing::info!(elapsed_ms = elapsed.as_millis() as u64, "experiment succeeded");
                     Some(Status::Succeeded)
                 } else {
                     // Cancelled between the last progress callback and the commit: the cancel stands.
@@ -281,10 +258,7 @@ impl Jobs {
             }
             Done::Failed { message, sim_time } => {
                 tracing::info!(%message, "experiment failed");
-                inner
-                    .store
-                    .finish_failed(id, &message, sim_time, now)
-                    .await?;
+                inner.store.finish_failed(id, &message, sim_time, now).await?;
                 Some(Status::Failed)
             }
             Done::Cancelled { sim_time } => {
@@ -330,10 +304,7 @@ impl Jobs {
             std::mem::take(&mut *self.inner.workers.lock().unwrap_or_else(|p| p.into_inner()));
         let mut all = futures_util::future::join_all(workers);
         if tokio::time::timeout(grace, &mut all).await.is_err() {
-            tracing::warn!(
-                grace_s = grace.as_secs_f64(),
-                "grace period over; putting running experiments back"
-            );
+            tracing::warn!(grace_s = grace.as_secs_f64(), "grace period over; putting running experiments back");
             self.inner.abort.cancel();
             all.await;
         }
@@ -345,35 +316,21 @@ fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver) -> 
     let spec = match spec::parse_json(spec_text) {
         Ok(spec) => spec,
         Err(e) => {
-            return Done::Failed {
-                message: format!("the stored spec no longer parses: {e}"),
-                sim_time: None,
-            };
+            return Done::Failed { message: format!("the stored spec no longer parses: {e}"), sim_time: None };
         }
     };
-    let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
-        runner::run_spec(&spec, limits, &mut observer)
-    }));
+    let run = std::panic::catch_unwind(AssertUnwindSafe(|| runner::run_spec(&spec, limits, &mut observer)));
     match run {
         Ok(Ok(outcome)) => {
             let metrics_json = match serde_json::to_string(&outcome.metrics) {
                 Ok(m) => m,
                 Err(e) => {
-                    return Done::Failed {
-                        message: format!("internal error: metrics: {e}"),
-                        sim_time: None,
-                    };
+                    return Done::Failed { message: format!("internal error: metrics: {e}"), sim_time: None };
                 }
             };
             match codec::encode(&outcome.columns) {
-                Ok(trajectory) => Done::Succeeded {
-                    metrics_json,
-                    trajectory,
-                },
-                Err(e) => Done::Failed {
-                    message: format!("internal error: encoding: {e}"),
-                    sim_time: None,
-                },
+                Ok(trajectory) => Done::Succeeded { metrics_json, trajectory },
+                Err(e) => Done::Failed { message: format!("internal error: encoding: {e}"), sim_time: None },
             }
         }
         Ok(Err(RunError::Sim(SimError::Cancelled { time }))) => {
@@ -383,15 +340,9 @@ fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver) -> 
                 Done::Cancelled { sim_time: time }
             }
         }
-        Ok(Err(RunError::Sim(e))) => Done::Failed {
-            message: e.to_string(),
-            sim_time: Some(e.time()),
-        },
+        Ok(Err(RunError::Sim(e))) => Done::Failed { message: e.to_string(), sim_time: Some(e.time()) },
         // Validated at submission; the limits may have changed since (a restart with other flags).
-        Ok(Err(e @ RunError::Invalid(_))) => Done::Failed {
-            message: e.to_string(),
-            sim_time: None,
-        },
+        Ok(Err(e @ RunError::Invalid(_))) => Done::Failed { message: e.to_string(), sim_time: None },
         Err(panic) => {
             let what = panic
                 .downcast_ref::<&str>()
@@ -399,10 +350,7 @@ fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver) -> 
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown".into());
             tracing::error!(panic = %what, "simulation panicked");
-            Done::Failed {
-                message: "internal error: the simulation panicked".into(),
-                sim_time: None,
-            }
+            Done::Failed { message: "internal error: the simulation panicked".into(), sim_time: None }
         }
     }
 }
@@ -433,22 +381,12 @@ impl Observer for JobObserver {
         let now = Instant::now();
         if now.duration_since(self.last_live) >= LIVE_INTERVAL {
             self.last_live = now;
-            self.entry.publish(Live {
-                status: Status::Running,
-                progress: fraction.clamp(0.0, 1.0),
-                sim_time,
-            });
+            self.entry.publish(Live { status: Status::Running, progress: fraction.clamp(0.0, 1.0), sim_time });
         }
         // At most one progress write in flight per experiment, and at most one per interval.
-        if now.duration_since(self.last_db) >= self.db_every
-            && !self.db_write_in_flight.swap(true, Ordering::AcqRel)
-        {
+        if now.duration_since(self.last_db) >= self.db_every && !self.db_write_in_flight.swap(true, Ordering::AcqRel) {
             self.last_db = now;
-            let (store, id, flag) = (
-                self.store.clone(),
-                self.id,
-                Arc::clone(&self.db_write_in_flight),
-            );
+            let (store, id, flag) = (self.store.clone(), self.id, Arc::clone(&self.db_write_in_flight));
             self.runtime.spawn(async move {
                 if let Err(e) = store.set_progress(id, fraction).await {
                     tracing::warn!(experiment_id = %id, error = %e, "progress write failed");
