@@ -154,7 +154,7 @@ let ids = [];
 test('comparison preset: both runs reach 100 %, charts draw, metrics match the API', { timeout: 150_000 }, async () => {
   await page.getByRole('button', { name: 'Paper Scenario 1', exact: true }).click();
   await page.getByLabel('T simulated time').fill(DURATION);
-  // The steady-state window must start inside the run: the paper's 5 s would be rejected for a 2 s run.
+  // The steady-state window must start inside the run, or the "after transient" metrics are null.
   await openGroup('output');
   await page.getByLabel('t_tr start of the steady-state window').fill(TRANSIENT);
   await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
@@ -200,10 +200,12 @@ test('comparison preset: both runs reach 100 %, charts draw, metrics match the A
     const exp = await api(`/experiments/${id}`);
     assert.equal(exp.status, 'succeeded');
     for (const key of metricKeys) {
-      for (let j = 0; j < exp.metrics[key].length; j++) {
+      // A metric may be null as a whole (e.g. "after transient" ones for a run shorter than the transient time).
+      const values = exp.metrics[key] ?? [null, null];
+      for (let j = 0; j < values.length; j++) {
         const cell = page.locator(`#metrics td[data-metric="${key}"][data-joint="${j}"][data-exp-id="${id}"]`);
         const shown = (await cell.textContent()).trim();
-        const want = exp.metrics[key][j];
+        const want = values[j];
         assert.equal(shown, want === null && key === 'settling_time' ? 'never' : fmt(want), `${key}[${j}] of ${id}`);
         if (typeof want === 'number' && want !== 0) assert.ok(Math.abs(Number(shown) - want) <= Math.abs(want) * 1e-3, `${key}[${j}] ≈ API`);
       }
@@ -259,6 +261,17 @@ test('the form\'s defaults are the service\'s defaults', { timeout: 20_000 }, as
     checked += 1;
   }
   assert.ok(checked >= 40, `checked ${checked} defaults`);
+
+  // And the other way round: every field of the normalised spec has a control in the form.
+  const leaves = (v, prefix = '') => (v !== null && typeof v === 'object'
+    ? Object.entries(v).flatMap(([k, x]) => leaves(x, `${prefix}/${k}`)) : [prefix]);
+  for (const [ctl, spec] of Object.entries(specs)) {
+    const names = new Set(fields.filter((f) => !f.pointer.startsWith('/controller/') || f.ctl === ctl || f.pointer === '/controller/type').map((f) => f.pointer));
+    for (const ptr of leaves(spec)) {
+      const covered = names.has(ptr) || [...names].some((n) => n.startsWith(`${ptr}/`));
+      assert.ok(covered, `the form has a control for ${ptr} (${ctl})`);
+    }
+  }
   assert.equal(specs.foftntsm.solver.duration, Number(DURATION));
   assert.equal(specs.foftntsm.noise, null);
   assert.deepEqual(specs.foftntsm.initial_state, specs.ftsmc.initial_state);

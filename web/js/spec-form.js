@@ -10,47 +10,49 @@ const sel = (key, sym, desc, options, def) => ({ kind: 'select', key, sym, desc,
 
 /** FoFtNTSM gains, paper Table 2 (Eqs. 10 and 13). */
 const FOFTNTSM = [
-  num('k1', 'k₁', 'sliding-surface gain', '', '> 0', 28),
-  num('k2', 'k₂', 'sliding-surface gain', '', '> 0', 5),
-  num('kbar1', 'k̄₁', 'error-manifold gain', '', '> 0', 5),
-  num('kbar2', 'k̄₂', 'error-manifold gain', '', '> 0', 6),
+  num('k1', 'k₁', 'sliding-surface gain', '', '(0, 1e6]', 28),
+  num('k2', 'k₂', 'sliding-surface gain', '', '(0, 1e6]', 5),
+  num('kbar1', 'k̄₁', 'error-manifold gain', '', '(0, 1e6]', 5),
+  num('kbar2', 'k̄₂', 'error-manifold gain', '', '(0, 1e6]', 6),
   num('psi1', 'ψ₁', 'surface exponent', '', '(0, 1)', 0.7),
-  num('psi2', 'ψ₂', 'surface exponent', '', '> 1', 1.01),
+  num('psi2', 'ψ₂', 'surface exponent', '', '(1, 10]', 1.01),
   num('psi11', 'ψ₁₁', 'manifold exponent', '', '(0, 1)', 0.8),
-  num('psi22', 'ψ₂₂', 'manifold exponent', '', '> 1', 1.01),
+  num('psi22', 'ψ₂₂', 'manifold exponent', '', '(1, 10]', 1.01),
   num('beta', 'β', 'fractional order', '', '(0, 1), ω₂·β < 1', 0.9),
-  num('big_k1', 'K₁', 'reaching-law gain', '', '> 0', 0.1),
-  num('big_k2', 'K₂', 'reaching-law gain', '', '> 0', 0.1),
+  num('big_k1', 'K₁', 'reaching-law gain', '', '(0, 1e6]', 0.1),
+  num('big_k2', 'K₂', 'reaching-law gain', '', '(0, 1e6]', 0.1),
   num('omega1', 'ω₁', 'reaching-law exponent', '', '(0, 1)', 0.9),
-  num('omega2', 'ω₂', 'reaching-law exponent', '', '> 1, ω₂·β < 1', 1.01),
-  num('zeta', 'ζ', 'disturbance bound ‖M⁻¹d‖', 'rad/s²', '≥ 0', 1.3),
+  num('omega2', 'ω₂', 'reaching-law exponent', '', '(1, 10], ω₂·β < 1', 1.01),
+  num('zeta', 'ζ', 'disturbance bound ‖M⁻¹d‖', 'rad/s²', '[0, 1e6]', 1.3),
   sel('robust_term', 'ζ term', 'how ζ enters Eq. 13', [
     ['constant', 'ζ·[1, …, 1] (as printed)'], ['sign', 'ζ·sign(s)']], 'constant'),
+  sel('fractional_definition', 'D^β', 'derivative in Eq. 10', [
+    ['riemann_liouville', 'Riemann–Liouville (paper)'], ['caputo', 'Caputo D^β(e − e(0)): no start-up spike (ours)']], 'riemann_liouville'),
   sel('singular_term', '|q̄|^(ψ₁₁−1) q̄̇', 'singular term of Eq. 13', [
     ['paper', '0 only at q̄ = 0 (paper)'], ['step_averaged', 'step-averaged slope (bounded)']], 'paper'),
 ];
 
 /** FTSMC comparator gains: s = q̄ + a⌈q̄⌋^γ₁ + b⌈q̄̇⌋^γ₂. */
 const FTSMC = [
-  num('a', 'a', 'surface gain', '', '> 0', 1),
-  num('b', 'b', 'surface gain', '', '> 0', 0.3),
-  num('gamma1', 'γ₁', 'surface exponent', '', '> γ₂', 2),
+  num('a', 'a', 'surface gain', '', '(0, 1e6]', 1),
+  num('b', 'b', 'surface gain', '', '(0, 1e6]', 0.3),
+  num('gamma1', 'γ₁', 'surface exponent', '', '(γ₂, 10]', 2),
   num('gamma2', 'γ₂', 'surface exponent', '', '(1, 2)', 1.5),
-  num('eta', 'η', 'margin above ζ', 'rad/s²', '≥ 0', 0.5),
-  num('zeta', 'ζ', 'disturbance bound', 'rad/s²', '≥ 0', 1.3),
+  num('eta', 'η', 'margin above ζ', 'rad/s²', '[0, 1e6]', 0.5),
+  num('zeta', 'ζ', 'disturbance bound', 'rad/s²', '[0, 1e6]', 1.3),
 ];
 
 /** Plant parameters, paper Table 1. */
 const PLANT = [
-  ['m1', 'm₁', 'mass of link 1', 'kg', '> 0', 0.4],
-  ['m2', 'm₂', 'mass of link 2', 'kg', '> 0', 1.2],
-  ['r1', 'r₁', 'centroid distance of link 1', 'm', '> 0', 0.5],
-  ['r2', 'r₂', 'centroid distance of link 2', 'm', '> 0', 0.85],
-  ['l1', 'l₁', 'length of link 1', 'm', '> 0', 1],
-  ['l2', 'l₂', 'length of link 2 (not in the printed model)', 'm', '> 0', 1],
-  ['j1', 'J₁', 'moment of inertia 1', 'kg·m²', '> 0', 5],
-  ['j2', 'J₂', 'moment of inertia 2', 'kg·m²', '> 0', 5],
-  ['g', 'g', 'gravitational acceleration', 'm/s²', '≥ 0', 9.8],
+  ['m1', 'm₁', 'mass of link 1', 'kg', '(0, 1e6]', 0.4],
+  ['m2', 'm₂', 'mass of link 2', 'kg', '(0, 1e6]', 1.2],
+  ['r1', 'r₁', 'centroid distance of link 1', 'm', '(0, 1e6]', 0.5],
+  ['r2', 'r₂', 'centroid distance of link 2', 'm', '(0, 1e6]', 0.85],
+  ['l1', 'l₁', 'length of link 1', 'm', '(0, 1e6]', 1],
+  ['l2', 'l₂', 'length of link 2 (not in the printed model)', 'm', '(0, 1e6]', 1],
+  ['j1', 'J₁', 'moment of inertia 1', 'kg·m²', '(0, 1e6]', 5],
+  ['j2', 'J₂', 'moment of inertia 2', 'kg·m²', '(0, 1e6]', 5],
+  ['g', 'g', 'gravitational acceleration', 'm/s²', '[0, 1000]', 9.8],
 ];
 
 /** The paper's reference and disturbance written as sums of sinusoids, to start the editor from. */
@@ -106,10 +108,10 @@ export class SpecForm {
     r.append(this.plantGroup());
 
     r.append(this.group('initial', 'Initial state', 'Paper Table 2: q(0) = [0.3, 0.1] rad, q̇(0) = 0.', false, [
-      this.descField(num('q0', 'q₁(0)', 'joint 1 position', 'rad', 'any', 0.3), '/initial_state/q/0'),
-      this.descField(num('q1', 'q₂(0)', 'joint 2 position', 'rad', 'any', 0.1), '/initial_state/q/1'),
-      this.descField(num('dq0', 'q̇₁(0)', 'joint 1 velocity', 'rad/s', 'any', 0), '/initial_state/dq/0'),
-      this.descField(num('dq1', 'q̇₂(0)', 'joint 2 velocity', 'rad/s', 'any', 0), '/initial_state/dq/1'),
+      this.descField(num('q0', 'q₁(0)', 'joint 1 position', 'rad', '[−100, 100]', 0.3), '/initial_state/q/0'),
+      this.descField(num('q1', 'q₂(0)', 'joint 2 position', 'rad', '[−100, 100]', 0.1), '/initial_state/q/1'),
+      this.descField(num('dq0', 'q̇₁(0)', 'joint 1 velocity', 'rad/s', '[−1000, 1000]', 0), '/initial_state/dq/0'),
+      this.descField(num('dq1', 'q̇₂(0)', 'joint 2 velocity', 'rad/s', '[−1000, 1000]', 0), '/initial_state/dq/1'),
     ]));
 
     r.append(this.signalGroup('reference', 'Reference q_d(t)', 'rad', [
@@ -131,9 +133,9 @@ export class SpecForm {
 
     r.append(this.group('output', 'Output and metrics', null, false, [
       this.descField(int('every', 'every', 'keep every n-th step', '', 'integer ≥ 1', 1), '/output/every'),
-      this.descField(num('transient_time', 't_tr', 'start of the steady-state window', 's', '≥ 0, < T', 5), '/metrics/transient_time'),
+      this.descField(num('transient_time', 't_tr', 'start of the steady-state window', 's', '[0, 3600]; metrics after it are null if ≥ T', 5), '/metrics/transient_time'),
       this.descField(num('settling_tolerance', 'ε', 'settling-time tolerance', 'rad', '> 0', 1e-3), '/metrics/settling_tolerance'),
-      this.descField(num('hf_window', 'w_hf', 'moving-average width for HF rms of τ', 's', '> 0', 0.02), '/metrics/hf_window'),
+      this.descField(num('hf_window', 'w_hf', 'moving-average width for HF rms of τ', 's', '(0, 10]', 0.02), '/metrics/hf_window'),
     ]));
 
     const ctl = this.input('/controller/type');
@@ -265,7 +267,7 @@ export class SpecForm {
           ['amplitude', 'omega', 'phase', 'offset'].map((part) => {
             const u = part === 'omega' ? 'rad/s' : part === 'phase' ? 'rad' : unit;
             const sym = { amplitude: 'A', omega: 'ω', phase: 'φ', offset: 'c' }[part];
-            return this.descField(num(part, sym, part, u, part === 'omega' ? '[0, 1000]' : 'any', term[part] ?? 0), `${base}/${part}`);
+            return this.descField(num(part, sym, part, u, part === 'omega' ? '[0, 1000]' : part === 'phase' ? '[−1000, 1000]' : '[−1e6, 1e6]', term[part] ?? 0), `${base}/${part}`);
           }),
           h('button', { type: 'button', class: 'icon remove-term', 'aria-label': `Remove term ${k + 1} of joint ${j + 1}`,
             onclick: () => { const cur = this.readTerms(name); cur[j].splice(k, 1); this.setTerms(name, cur); } }, '×'));
@@ -294,10 +296,10 @@ export class SpecForm {
     toggle.addEventListener('change', () => this.syncToggles());
     this.noiseToggle = toggle;
     this.noiseBox = h('div', { class: 'fields' },
-      this.descField(num('ps0', 'σ_q₁', 'std of measured q₁', 'rad', '≥ 0', 1e-3), '/noise/position_std/0'),
-      this.descField(num('ps1', 'σ_q₂', 'std of measured q₂', 'rad', '≥ 0', 1e-3), '/noise/position_std/1'),
-      this.descField(num('vs0', 'σ_q̇₁', 'std of measured q̇₁', 'rad/s', '≥ 0', 1e-2), '/noise/velocity_std/0'),
-      this.descField(num('vs1', 'σ_q̇₂', 'std of measured q̇₂', 'rad/s', '≥ 0', 1e-2), '/noise/velocity_std/1'),
+      this.descField(num('ps0', 'σ_q₁', 'std of measured q₁', 'rad', '[0, 10]', 1e-3), '/noise/position_std/0'),
+      this.descField(num('ps1', 'σ_q₂', 'std of measured q₂', 'rad', '[0, 10]', 1e-3), '/noise/position_std/1'),
+      this.descField(num('vs0', 'σ_q̇₁', 'std of measured q̇₁', 'rad/s', '[0, 100]', 1e-2), '/noise/velocity_std/0'),
+      this.descField(num('vs1', 'σ_q̇₂', 'std of measured q̇₂', 'rad/s', '[0, 100]', 1e-2), '/noise/velocity_std/1'),
       this.descField(int('seed', 'seed', 'ChaCha20 noise stream', '', '0 ≤ seed < 2⁵³', 1), '/noise/seed'));
     return h('details', { class: 'group group-noise', open: true, dataset: { group: 'noise' } },
       h('summary', {}, h('span', { class: 'group-title' }, 'Measurement noise')),
