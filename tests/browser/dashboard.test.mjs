@@ -80,7 +80,11 @@ after(async () => {
 /** Hides the transient toast so that it does not cover what a screenshot is for. */
 async function shot(locator, name) {
   await page.evaluate(() => { document.querySelector('#toast').hidden = true; });
+  if (locator === page) { await page.screenshot({ path: join(ARTIFACTS, name) }); return; }
+  // The sticky top bar would cover the top of an element scrolled into view for its picture.
+  await page.evaluate(() => { document.querySelector('.topbar').style.position = 'static'; });
   await locator.screenshot({ path: join(ARTIFACTS, name) });
+  await page.evaluate(() => { document.querySelector('.topbar').style.position = ''; });
 }
 
 /** Opens a collapsed group of the form by clicking its heading, as a person would. */
