@@ -1,0 +1,84 @@
+#!/usr/bin/env bash
+# The dashboard's browser test: builds and starts the real service on a free port with a temporary database, drives
+# web/ in headless Chromium (Debian's package) with playwright-core, and stops the service. Exits non-zero on failure.
+# Installs what it needs on a fresh machine: chromium (apt) and tests/browser's npm packages (npm ci).
+#
+#   scripts/test-browser.sh            # CARGO_TARGET_DIR is respected; screenshots land in artifacts/
+set -euo pipefail
+
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+mkdir -p artifacts
+
+as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
+
+if [ ! -x /usr/bin/chromium ]; then
+  echo "test-browser: installing chromium (Debian package)"
+  as_root apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -qq chromium >/dev/null
+fi
+if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
+  echo "test-browser: installing nodejs and npm (Debian packages)"
+  as_root apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -qq nodejs npm >/dev/null
+fi
+node_major="$(node -p 'process.versions.node.split(".")[0]')"
+if [ "$node_major" -lt 20 ]; then
+  echo "test-browser: Node.js >= 20 is needed (playwright-core); found $(node --version)" >&2
+  exit 1
+fi
+
+(cd tests/browser && npm ci --no-audit --no-fund --loglevel=error)
+
+echo "test-browser: building the release binary"
+cargo build --release --locked --bin foftsim
+target_dir="${CARGO_TARGET_DIR:-$root/target}"
+bin="$target_dir/release/foftsim"
+
+tmp="$(mktemp -d)"
+port="$(node -e 'const s=require("net").createServer();s.listen(0,"127.0.0.1",()=>{console.log(s.address().port);s.close()})')"
+log="$root/artifacts/service.log"
+"$bin" serve --bind "127.0.0.1:$port" --database "sqlite://$tmp/foftsim.db" >"$log" 2>&1 &
+pid=$!
+front_pid=""
+cleanup() {
+  if [ -n "$front_pid" ]; then kill "$front_pid" 2>/dev/null || true; wait "$front_pid" 2>/dev/null || true; fi
+  kill "$pid" 2>/dev/null || true
+  wait "$pid" 2>/dev/null || true
+  rm -rf "$tmp"
+}
+trap cleanup EXIT
+
+url="http://127.0.0.1:$port"
+healthy() { node -e 'fetch(process.argv[1]).then((r) => process.exit(r.ok ? 0 : 1), () => process.exit(1))' "$url/healthz"; }
+for _ in $(seq 1 150); do
+  if healthy; then break; fi
+  if ! kill -0 "$pid" 2>/dev/null; then
+    echo "test-browser: the service exited early; its log:" >&2
+    cat "$log" >&2
+    exit 1
+  fi
+  sleep 0.2
+done
+healthy || { echo "test-browser: the service did not become healthy; log in $log" >&2; cat "$log" >&2; exit 1; }
+echo "test-browser: service up at $url (log: artifacts/service.log)"
+
+# The service serves web/ at / (ServeDir). If this build does not yet, put a same-origin front before it that serves
+# web/ and passes every API request through, so that the page still talks only to its own origin.
+page_url="$url"
+if ! node -e 'fetch(process.argv[1]).then(async (r) => process.exit(r.ok && (await r.text()).includes("foftsim dashboard") ? 0 : 1), () => process.exit(1))' "$url/"; then
+  echo "test-browser: NOTE the service does not serve the dashboard at /; using tests/browser/front.mjs in front of it"
+  front_port_file="$tmp/front.port"
+  node tests/browser/front.mjs --port 0 --backend "$url" >"$front_port_file" 2>"$root/artifacts/front.log" &
+  front_pid=$!
+  for _ in $(seq 1 50); do [ -s "$front_port_file" ] && break; sleep 0.1; done
+  page_url="http://127.0.0.1:$(head -n1 "$front_port_file")"
+fi
+
+status=0
+FOFTSIM_URL="$page_url" node --test --test-concurrency=1 --test-timeout=170000 tests/browser/dashboard.test.mjs || status=$?
+if [ "$status" -ne 0 ]; then
+  echo "test-browser: FAILED; the service log follows" >&2
+  tail -n 50 "$log" >&2 || true
+fi
+exit "$status"

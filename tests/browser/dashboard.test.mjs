@@ -1,0 +1,448 @@
+// The dashboard in a real browser: headless Chromium from Debian's package, driven by playwright-core.
+//
+// Run through scripts/test-browser.sh, which builds and starts the real service and sets FOFTSIM_URL.
+// For work on the page alone, FOFTSIM_MOCK=1 starts the contract mock (mock-server.mjs) instead.
+//
+// It does what a person would do (apply a preset, shorten the run, compare both controllers, wait, look) and checks
+// what they would see: the progress bars at 100 %, drawn charts, the metrics the API reports, a field error next to
+// its field, and a console free of errors. Screenshots go to artifacts/ (and docs/screenshot-comparison.png).
+
+import { after, before, test } from 'node:test';
+import assert from 'node:assert/strict';
+import { copyFile, mkdir, mkdtemp, readFile, rm } from 'node:fs/promises';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+import { fmt } from '../../web/js/format.js';
+
+const ROOT = fileURLToPath(new URL('../../', import.meta.url));
+const ARTIFACTS = join(ROOT, 'artifacts');
+const DOCS_SHOT = join(ROOT, 'docs', 'screenshot-comparison.png');
+const EXECUTABLE = process.env.CHROMIUM ?? '/usr/bin/chromium';
+const DURATION = '2';
+const TRANSIENT = '1';
+
+let base = process.env.FOFTSIM_URL;
+let mock = null;
+let context;
+let page;
+let userDataDir;
+const consoleErrors = [];
+const foreignRequests = [];
+let expected422 = 0;
+
+before(async () => {
+  if (!base) {
+    if (!process.env.FOFTSIM_MOCK) throw new Error('FOFTSIM_URL is not set: run scripts/test-browser.sh (or set FOFTSIM_MOCK=1)');
+    const { createMock } = await import('./mock-server.mjs');
+    mock = createMock();
+    await new Promise((r) => mock.listen(0, '127.0.0.1', r));
+    base = `http://127.0.0.1:${mock.address().port}`;
+  }
+  base = base.replace(/\/$/, '');
+  await mkdir(ARTIFACTS, { recursive: true });
+  userDataDir = await mkdtemp(join(tmpdir(), 'foftsim-chromium-'));
+  context = await chromium.launchPersistentContext(userDataDir, {
+    executablePath: EXECUTABLE,
+    headless: true,
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
+      '--disable-sync', '--no-first-run', '--disable-quic',
+      // Containers often have a tiny /dev/shm; Chromium then crashes without this.
+      '--disable-dev-shm-usage'],
+    viewport: { width: 1440, height: 960 },
+    deviceScaleFactor: 1,
+    acceptDownloads: true,
+  });
+  page = context.pages()[0] ?? await context.newPage();
+  const origin = new URL(base).origin;
+  page.on('console', (msg) => {
+    if (msg.type() !== 'error') return;
+    const text = msg.text();
+    // The one error a person causes on purpose below: the service answers 422 to β = 1.5, and Chromium logs every
+    // non-2xx response as "Failed to load resource". Anything else fails the test.
+    if (expected422 > 0 && /status of 422/.test(text)) { expected422 -= 1; return; }
+    consoleErrors.push(`${text} (${msg.location()?.url ?? ''})`);
+  });
+  page.on('pageerror', (err) => consoleErrors.push(`uncaught: ${err.message}`));
+  page.on('request', (req) => {
+    const u = req.url();
+    if (!u.startsWith('data:') && !u.startsWith('blob:') && new URL(u).origin !== origin) foreignRequests.push(u);
+  });
+});
+
+after(async () => {
+  await context?.close();
+  if (userDataDir) await rm(userDataDir, { recursive: true, force: true });
+  await new Promise((r) => (mock ? mock.close(r) : r()));
+});
+
+/** Hides the transient toast so that it does not cover what a screenshot is for. */
+async function shot(locator, name) {
+  await page.evaluate(() => { document.querySelector('#toast').hidden = true; });
+  if (locator === page) { await page.screenshot({ path: join(ARTIFACTS, name) }); return; }
+  // The sticky top bar would cover the top of an element scrolled into view for its picture.
+  await page.evaluate(() => { document.querySelector('.topbar').style.position = 'static'; });
+  await locator.screenshot({ path: join(ARTIFACTS, name) });
+  await page.evaluate(() => { document.querySelector('.topbar').style.position = ''; });
+}
+
+/** Opens a collapsed group of the form by clicking its heading, as a person would. */
+async function openGroup(name) {
+  const group = page.locator(`details.group-${name}`);
+  if (!(await group.evaluate((d) => d.open))) await group.locator('summary').click();
+}
+
+async function api(path) {
+  const res = await fetch(`${base}${path}`, { headers: { accept: 'application/json' } });
+  assert.equal(res.status, 200, `GET ${path}`);
+  return res.json();
+}
+
+/** Counts, per colour, the pixels of a chart's canvas that are drawn in that colour (series lines). */
+async function chartPixels() {
+  return page.$$eval('#charts .chart-card', (cards) => cards.map((card) => {
+    const canvas = card.querySelector('canvas');
+    const ctx = canvas.getContext('2d');
+    const { data } = ctx.getImageData(0, 0, canvas.width, canvas.height);
+    const colors = [...JSON.parse(card.dataset.colors), '#343a40'].map((hex) => [1, 3, 5].map((i) => parseInt(hex.slice(i, i + 2), 16)));
+    const counts = colors.map(() => 0);
+    let drawn = 0;
+    for (let p = 0; p < data.length; p += 4) {
+      if (data[p + 3] < 200) continue;
+      drawn += 1;
+      colors.forEach(([r, g, b], k) => {
+        if (Math.abs(data[p] - r) + Math.abs(data[p + 1] - g) + Math.abs(data[p + 2] - b) < 40) counts[k] += 1;
+      });
+    }
+    return { quantity: card.dataset.quantity, joint: card.dataset.joint, drawn, counts, width: canvas.width, height: canvas.height };
+  }));
+}
+
+test('the page loads with the paper defaults and labelled fields', async () => {
+  await page.goto(`${base}/`);
+  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  assert.equal(await page.getByLabel('k₁ sliding-surface gain').inputValue(), '28');
+  assert.equal(await page.getByLabel('β fractional order').inputValue(), '0.9');
+  assert.equal(await page.getByLabel('T simulated time').inputValue(), '20');
+  assert.ok(await page.getByRole('button', { name: 'Paper Scenario 1', exact: true }).isVisible());
+  await page.getByRole('button', { name: 'Paper Scenario 2 (noise)', exact: true }).click();
+  assert.equal(await page.getByLabel('Add Gaussian noise').isChecked(), true);
+  assert.equal(await page.getByLabel('σ_q₁ std of measured q₁').inputValue(), '0.001');
+  assert.equal(await page.getByLabel('σ_q̇₂ std of measured q̇₂').inputValue(), '0.01');
+  await page.getByRole('button', { name: 'Paper Scenario 1', exact: true }).click();
+  assert.equal(await page.getByLabel('Add Gaussian noise').isChecked(), false);
+  assert.equal(await page.getByLabel('σ_q₁ std of measured q₁').isDisabled(), true);
+});
+
+test('every control has an accessible name and the form is reachable from the keyboard', async () => {
+  const unnamed = await page.$$eval('input, select, button, a[href], summary', (els) => els.filter((el) => {
+    if (el.closest('[hidden]') || el.type === 'hidden') return false;
+    const name = (el.getAttribute('aria-label') || (el.labels && [...el.labels].map((l) => l.textContent).join(' ')) || el.textContent || '').trim();
+    return name.length === 0;
+  }).map((el) => el.outerHTML.slice(0, 120)));
+  assert.deepEqual(unnamed, []);
+  // Tab from the top reaches the presets before anything else in the form.
+  await page.goto(`${base}/`);
+  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  let reached = false;
+  for (let i = 0; i < 15 && !reached; i++) {
+    await page.keyboard.press('Tab');
+    reached = await page.evaluate(() => document.activeElement?.dataset?.preset === 'scenario1');
+  }
+  assert.ok(reached, 'the first preset is reachable with Tab');
+});
+
+let ids = [];
+
+test('comparison preset: both runs reach 100 %, charts draw, metrics match the API', { timeout: 150_000 }, async () => {
+  await page.getByRole('button', { name: 'Paper Scenario 1', exact: true }).click();
+  await page.getByLabel('T simulated time').fill(DURATION);
+  // The steady-state window must start inside the run, or the "after transient" metrics are null.
+  await openGroup('output');
+  await page.getByLabel('t_tr start of the steady-state window').fill(TRANSIENT);
+  await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
+
+  // Wait through the page: two runs, each ending in a terminal status shown by its row.
+  await page.locator('#runs-list .run').nth(1).waitFor({ timeout: 15_000 });
+  await page.waitForFunction(() => {
+    const runs = [...document.querySelectorAll('#runs-list .run')];
+    return runs.length >= 2 && runs.every((r) => ['succeeded', 'failed', 'cancelled'].includes(r.dataset.status));
+  }, null, { timeout: 120_000, polling: 200 });
+  const runs = await page.$$eval('#runs-list .run', (els) => els.map((el) => ({
+    id: el.dataset.id, status: el.dataset.status, controller: el.dataset.controller,
+    value: el.querySelector('progress').value, max: el.querySelector('progress').max, text: el.querySelector('.pct').textContent,
+  })));
+  assert.deepEqual(runs.map((r) => r.status), ['succeeded', 'succeeded'], JSON.stringify(runs));
+  assert.deepEqual(runs.map((r) => r.controller).sort(), ['foftntsm', 'ftsmc']);
+  for (const r of runs) {
+    assert.equal(r.value, r.max, `progress bar of ${r.controller} full`);
+    assert.equal(r.text.trim(), '100 %');
+  }
+  ids = runs.map((r) => r.id);
+
+  // The permalink names both experiments.
+  await page.waitForFunction((n) => document.location.hash.startsWith('#/compare/') && document.location.hash.split(',').length === n, 2);
+
+  // Charts: 4 quantities × 2 joints, each with series drawn in the experiments' colours.
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 30_000 });
+  await page.locator('#charts .chart-card').nth(7).waitFor();
+  const pixels = await chartPixels();
+  assert.equal(pixels.length, 8);
+  const perColour = [0, 0];
+  for (const c of pixels) {
+    const series = c.counts.reduce((a, b) => a + b, 0);
+    assert.ok(series > 100, `chart ${c.quantity} joint ${c.joint} has drawn series (${JSON.stringify(c)})`);
+    perColour[0] += c.counts[0];
+    perColour[1] += c.counts[1];
+  }
+  assert.ok(perColour[0] > 500 && perColour[1] > 500, `both experiments' colours appear: ${perColour}`);
+
+  // The metrics table shows the API's numbers.
+  const metricKeys = ['iae', 'itae', 'rms_error_after_transient', 'settling_time', 'control_tv_rate', 'control_hf_rms', 'max_abs_torque'];
+  for (const id of ids) {
+    const exp = await api(`/experiments/${id}`);
+    assert.equal(exp.status, 'succeeded');
+    for (const key of metricKeys) {
+      // A metric may be null as a whole (e.g. "after transient" ones for a run shorter than the transient time).
+      const values = exp.metrics[key] ?? [null, null];
+      for (let j = 0; j < values.length; j++) {
+        const cell = page.locator(`#metrics td[data-metric="${key}"][data-joint="${j}"][data-exp-id="${id}"]`);
+        const shown = (await cell.textContent()).trim();
+        const want = values[j];
+        assert.equal(shown, want === null && key === 'settling_time' ? 'never' : fmt(want), `${key}[${j}] of ${id}`);
+        if (typeof want === 'number' && want !== 0) assert.ok(Math.abs(Number(shown) - want) <= Math.abs(want) * 1e-3, `${key}[${j}] ≈ API`);
+      }
+    }
+    const b = exp.metrics.fixed_time_bounds;
+    for (const key of ['t1', 't2', 't3', 'total']) {
+      const shown = (await page.locator(`#metrics td[data-metric="bound_${key}"][data-exp-id="${id}"]`).textContent()).trim();
+      assert.equal(shown, b ? fmt(b[key]) : '—', `bound ${key} of ${id}`);
+    }
+  }
+
+  // The history lists both, newest first.
+  await page.waitForFunction((want) => want.every((id) => document.querySelector(`#history-body tr[data-id="${id}"]`)), ids, { timeout: 10_000 });
+
+  await page.evaluate(() => { document.querySelector('#toast').hidden = true; });
+  await page.screenshot({ path: join(ARTIFACTS, 'comparison-full.png'), fullPage: true });
+  await shot(page.locator('.charts-panel'), 'comparison-charts.png');
+  await shot(page.locator('.metrics-panel'), 'comparison-metrics.png');
+  // The README's picture: a tall laptop-width window scrolled to the results, so all eight charts fit.
+  await page.setViewportSize({ width: 1440, height: 1600 });
+  await page.evaluate(() => window.scrollTo(0, document.querySelector('.runs').getBoundingClientRect().top + window.scrollY - 64));
+  await page.waitForTimeout(300);
+  await shot(page, 'comparison-view.png');
+  await page.setViewportSize({ width: 1440, height: 960 });
+  await mkdir(join(ROOT, 'docs'), { recursive: true });
+  await copyFile(join(ARTIFACTS, 'comparison-view.png'), DOCS_SHOT);
+});
+
+/** Reads a value at a JSON pointer. */
+function at(obj, pointer) {
+  return pointer.split('/').slice(1).reduce((o, k) => (o === undefined || o === null ? undefined : o[k.replace(/~1/g, '/').replace(/~0/g, '~')]), obj);
+}
+
+test('the form\'s defaults are the service\'s defaults', { timeout: 20_000 }, async () => {
+  const specs = {};
+  for (const id of ids) {
+    const exp = await api(`/experiments/${id}`);
+    specs[exp.spec.controller.type] = exp.spec;
+  }
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+  const fields = await page.$$eval('#form-fields [data-pointer] input, #form-fields [data-pointer] select', (els) => els.map((el) => ({
+    pointer: el.name, kind: el.dataset.kind, def: el.dataset.default, value: el.value,
+    ctl: el.closest('.group-ftsmc') ? 'ftsmc' : 'foftntsm',
+  })).filter((f) => f.pointer && f.pointer.startsWith('/')));
+  let checked = 0;
+  const skip = new Set(['/name', '/solver/duration', '/metrics/transient_time', '/controller/type']);
+  for (const f of fields) {
+    if (skip.has(f.pointer) || f.kind === 'optnum' || f.pointer.startsWith('/noise/') || f.pointer.startsWith('/plant/torque_limit')) continue;
+    const want = at(specs[f.ctl], f.pointer);
+    assert.notEqual(want, undefined, `the normalised spec has ${f.pointer}`);
+    if (f.kind === 'num' || f.kind === 'int') assert.equal(Number(f.value), want, `default of ${f.pointer} (${f.ctl})`);
+    else assert.equal(f.value, want, `default of ${f.pointer} (${f.ctl})`);
+    checked += 1;
+  }
+  assert.ok(checked >= 40, `checked ${checked} defaults`);
+
+  // And the other way round: every field of the normalised spec has a control in the form.
+  const leaves = (v, prefix = '') => (v !== null && typeof v === 'object'
+    ? Object.entries(v).flatMap(([k, x]) => leaves(x, `${prefix}/${k}`)) : [prefix]);
+  for (const [ctl, spec] of Object.entries(specs)) {
+    const names = new Set(fields.filter((f) => !f.pointer.startsWith('/controller/') || f.ctl === ctl || f.pointer === '/controller/type').map((f) => f.pointer));
+    for (const ptr of leaves(spec)) {
+      const covered = names.has(ptr) || [...names].some((n) => n.startsWith(`${ptr}/`));
+      assert.ok(covered, `the form has a control for ${ptr} (${ctl})`);
+    }
+  }
+  assert.equal(specs.foftntsm.solver.duration, Number(DURATION));
+  assert.equal(specs.foftntsm.noise, null);
+  assert.deepEqual(specs.foftntsm.initial_state, specs.ftsmc.initial_state);
+  assert.deepEqual(specs.foftntsm.disturbance, specs.ftsmc.disturbance);
+});
+
+test('the legend shows values at the cursor; a mouse drag zooms every chart together', { timeout: 30_000 }, async () => {
+  const over = page.locator('#charts .chart-card').first().locator('.u-over');
+  const box = await over.boundingBox();
+  await over.hover({ position: { x: box.width * 0.5, y: box.height * 0.5 } });
+  const legend = (await page.locator('#charts .chart-card').first().locator('.u-legend').textContent());
+  assert.match(legend, /^\s*t:?\s*[0-9.]+ s/, `legend shows the time at the cursor: ${legend}`);
+  assert.match(legend, /FoFtNTSM: q₁:?\s*-?[0-9.]+/, `legend shows FoFtNTSM's q₁ at the cursor: ${legend}`);
+  assert.match(legend, /FTSMC: q₁:?\s*-?[0-9.]+/, `legend shows FTSMC's q₁ at the cursor: ${legend}`);
+  await page.mouse.move(box.x + box.width * 0.2, box.y + box.height * 0.5);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width * 0.4, box.y + box.height * 0.5, { steps: 5 });
+  await page.mouse.up();
+  const ranges = await page.$$eval('#charts .chart-card', (cards) => cards.map((c) => [Number(c.dataset.xMin), Number(c.dataset.xMax)]));
+  const [a, b] = ranges[0];
+  assert.ok(a > 0.2 && b < 1.2 && b > a, `zoomed range ${a}..${b}`);
+  for (const r of ranges) assert.deepEqual(r, ranges[0], 'x axes are synced');
+  await shot(page.locator('.charts-panel'), 'mouse-zoom.png');
+  await page.getByRole('button', { name: 'Reset zoom' }).click();
+});
+
+test('log |q̄| and asinh options redraw the charts', { timeout: 30_000 }, async () => {
+  await page.getByLabel('log |q̄|').check();
+  await page.getByLabel('asinh scale for τ and s').check();
+  await page.waitForFunction(() => document.querySelector('#charts .chart-card[data-quantity="q_err"] figcaption').textContent.includes('|q̄'));
+  const pixels = await chartPixels();
+  for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 100, `chart ${c.quantity}/${c.joint} drawn on its log/asinh axis`);
+  await shot(page.locator('.charts-panel'), 'log-asinh-charts.png');
+  await page.getByLabel('log |q̄|').uncheck();
+  await page.getByLabel('asinh scale for τ and s').uncheck();
+});
+
+test('zooming in refetches finer data and keeps the charts in sync', { timeout: 30_000 }, async () => {
+  await page.getByRole('button', { name: 'Zoom in' }).click();
+  await page.getByRole('button', { name: 'Zoom in' }).click();
+  await page.getByRole('button', { name: 'Zoom in' }).click();
+  await page.waitForFunction(() => /full resolution/.test(document.querySelector('#resolution').textContent) &&
+    !/Loading/.test(document.querySelector('#resolution').textContent), null, { timeout: 20_000 });
+  const pixels = await chartPixels();
+  for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 50, `zoomed chart ${c.quantity}/${c.joint} drawn`);
+  await shot(page.locator('.charts-panel'), 'zoomed-charts.png');
+  await page.getByRole('button', { name: 'Reset zoom' }).click();
+});
+
+test('export downloads the metrics as CSV', { timeout: 20_000 }, async () => {
+  const item = page.locator('#overlay-list .overlay-item').first();
+  await item.getByText('Export').click();
+  const [download] = await Promise.all([page.waitForEvent('download'), item.getByRole('button', { name: 'Metrics (CSV)' }).click()]);
+  const path = join(ARTIFACTS, download.suggestedFilename());
+  await download.saveAs(path);
+  const text = await readFile(path, 'utf8');
+  assert.match(text, /^metric,joint_1,joint_2\n/);
+  assert.match(text, /\niae,[-0-9.e]+,[-0-9.e]+\n/);
+});
+
+test('an invalid field shows the service error next to it', { timeout: 30_000 }, async () => {
+  const beta = page.getByLabel('β fractional order');
+  await beta.fill('1.5');
+  expected422 = 1;
+  await page.getByRole('button', { name: 'Run', exact: true }).click();
+  const field = page.locator('.field', { has: beta });
+  const error = field.locator('.error');
+  await error.waitFor({ state: 'visible', timeout: 10_000 });
+  const text = (await error.textContent()).trim();
+  assert.ok(text.length > 3, `error text next to β: "${text}"`);
+  assert.equal(await beta.getAttribute('aria-invalid'), 'true');
+  const described = await beta.getAttribute('aria-describedby');
+  assert.ok(described.includes(await error.getAttribute('id')), 'the error describes the input');
+  await shot(page.locator('.group-foftntsm'), 'invalid-beta.png');
+  await beta.fill('0.9');
+  assert.equal(await error.isVisible(), false, 'typing clears the error');
+
+  // In a comparison each controller's errors land in its own group.
+  await beta.fill('1.5');
+  await openGroup('ftsmc');
+  const gamma2 = page.locator('.group-ftsmc').getByLabel('γ₂ surface exponent');
+  await gamma2.fill('0.5');
+  expected422 += 2;
+  await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
+  await field.locator('.error').waitFor({ state: 'visible', timeout: 10_000 });
+  const gField = page.locator('.group-ftsmc .field', { has: page.getByLabel('γ₂ surface exponent') });
+  await gField.locator('.error').waitFor({ state: 'visible', timeout: 10_000 });
+  assert.equal(await page.locator('.group-foftntsm .field.invalid').count(), 1, 'one FoFtNTSM field marked');
+  assert.equal(await page.locator('.group-ftsmc .field.invalid').count(), 1, 'one FTSMC field marked');
+  await shot(page.locator('.group-ftsmc'), 'invalid-gamma2.png');
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+  assert.equal(await page.locator('.field.invalid').count(), 0);
+});
+
+test('a long run can be cancelled from its progress bar', { timeout: 60_000 }, async () => {
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+  // Full-memory Grünwald–Letnikov over 200 000 steps takes long enough (O(n²)) to be caught running.
+  await page.getByLabel('T simulated time').fill('200');
+  await page.getByLabel('D^α method fractional operators').selectOption('exact');
+  await page.getByLabel('Name label shown in lists and charts').fill('to be cancelled');
+  await page.getByRole('button', { name: 'Run', exact: true }).click();
+  const run = page.locator('#runs-list .run', { hasText: 'to be cancelled' });
+  await run.waitFor();
+  await run.getByRole('button', { name: /^Cancel/ }).click();
+  await page.waitForFunction(() => [...document.querySelectorAll('#runs-list .run')].some((r) => r.textContent.includes('to be cancelled') && r.dataset.status === 'cancelled'), null, { timeout: 30_000 });
+  const id = await run.getAttribute('data-id');
+  const exp = await api(`/experiments/${id}`);
+  assert.equal(exp.status, 'cancelled');
+  await shot(page.locator('.runs'), 'cancelled.png');
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+});
+
+test('history: filters by status and controller, deletes an experiment', { timeout: 30_000 }, async () => {
+  await page.locator('#filter-controller').selectOption('ftsmc');
+  await page.waitForFunction(() => {
+    const rows = [...document.querySelectorAll('#history-body tr')];
+    return rows.length > 0 && rows.every((r) => r.querySelector('.ctl').textContent === 'FTSMC');
+  }, null, { timeout: 10_000 });
+  await page.locator('#filter-controller').selectOption('');
+  await page.locator('#filter-status').selectOption('cancelled');
+  await page.waitForFunction(() => {
+    const rows = [...document.querySelectorAll('#history-body tr')];
+    return rows.length > 0 && rows.every((r) => r.dataset.status === 'cancelled');
+  }, null, { timeout: 10_000 });
+  const row = page.locator('#history-body tr').first();
+  const id = await row.getAttribute('data-id');
+  page.once('dialog', (d) => d.accept());
+  await row.getByRole('button', { name: /^Delete/ }).click();
+  await page.waitForFunction((gone) => !document.querySelector(`#history-body tr[data-id="${gone}"]`), id, { timeout: 10_000 });
+  const res = await fetch(`${base}/experiments/${id}`);
+  assert.equal(res.status, 404, 'deleted on the service too');
+  await page.locator('#filter-status').selectOption('');
+});
+
+test('a permalink opens the experiment; the page reads well on a phone', { timeout: 30_000 }, async () => {
+  await page.goto(`${base}/#/experiments/${ids[0]}`);
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '1', null, { timeout: 15_000 });
+  assert.equal(await page.locator('#overlay-list .overlay-item').count(), 1);
+  await page.setViewportSize({ width: 390, height: 844 });
+  await page.waitForTimeout(300);
+  const overflow = await page.evaluate(() => document.documentElement.scrollWidth - document.documentElement.clientWidth);
+  assert.ok(overflow <= 1, `no horizontal scrolling on a phone (overflow ${overflow}px)`);
+  await shot(page, 'phone-top.png');
+  await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
+  await shot(page, 'phone-charts.png');
+  await page.setViewportSize({ width: 1440, height: 960 });
+});
+
+test('Scenario 2 (noise) comparison runs and draws', { timeout: 90_000 }, async () => {
+  await page.goto(`${base}/`);
+  await page.getByRole('button', { name: 'Paper Scenario 2 (noise)', exact: true }).click();
+  await page.getByLabel('T simulated time').fill(DURATION);
+  await openGroup('output');
+  await page.getByLabel('t_tr start of the steady-state window').fill(TRANSIENT);
+  await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 60_000 });
+  const specs = await Promise.all((await page.$$eval('#overlay-list .overlay-item', (els) => els.map((e) => e.dataset.id)))
+    .map(async (id) => (await api(`/experiments/${id}`)).spec));
+  for (const spec of specs) assert.deepEqual(spec.noise, { position_std: [1e-3, 1e-3], velocity_std: [1e-2, 1e-2], seed: 1 });
+  const pixels = await chartPixels();
+  for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 100, `noisy chart ${c.quantity}/${c.joint} drawn`);
+  await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
+  await shot(page.locator('.charts-panel'), 'scenario2-charts.png');
+});
+
+test('no console errors and no request left the origin', () => {
+  assert.deepEqual(consoleErrors, []);
+  assert.deepEqual(foreignRequests, []);
+  assert.equal(expected422, 0, 'the 422 for β = 1.5 was seen');
+});
