@@ -99,7 +99,13 @@ pub struct ServeArgs {
     /// with reason `interrupted`.
     #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3)]
     pub max_attempts: u32,
+    /// Folder of the static dashboard served at `/`. Default: the repository's `web/`.
+    #[arg(long, env = "FOFTSIM_WEB_DIR", default_value = DEFAULT_WEB_DIR)]
+    pub web_dir: std::path::PathBuf,
 }
+
+/// The dashboard folder of the source tree this binary was built from.
+pub const DEFAULT_WEB_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/web");
 
 /// The resolved configuration of the service.
 #[derive(Debug, Clone)]
@@ -115,6 +121,8 @@ pub struct Config {
     pub shutdown_grace: Duration,
     pub progress_interval: Duration,
     pub max_attempts: u32,
+    /// Folder served at `/` (the dashboard); `None`: no static files.
+    pub web_dir: Option<std::path::PathBuf>,
 }
 
 impl Default for Config {
@@ -131,6 +139,7 @@ impl Default for Config {
             shutdown_grace: Duration::from_secs(10),
             progress_interval: Duration::from_millis(500),
             max_attempts: 3,
+            web_dir: None,
         }
     }
 }
@@ -158,6 +167,7 @@ impl From<ServeArgs> for Config {
             shutdown_grace: Duration::from_secs_f64(a.shutdown_grace.max(0.0)),
             progress_interval: Duration::from_millis(a.progress_interval_ms.max(10)),
             max_attempts: a.max_attempts.max(1),
+            web_dir: Some(a.web_dir),
         }
     }
 }

@@ -51,6 +51,13 @@ impl Application {
             api_token: cfg.api_token.clone(),
             body_limit: cfg.body_limit,
             cors_origins: cfg.cors_origins.clone(),
+            web_dir: cfg.web_dir.clone().filter(|dir| {
+                let ok = dir.join("index.html").is_file();
+                if !ok {
+                    tracing::warn!(dir = %dir.display(), "no index.html in the web folder: the dashboard is not served");
+                }
+                ok
+            }),
         };
         let state = AppState { store, jobs, settings: Arc::new(settings) };
         Ok(Self { listener, addr, state, stop: CancellationToken::new(), cfg })

@@ -53,6 +53,8 @@ pub struct Settings {
     pub body_limit: usize,
     /// Origins allowed by CORS; empty: CORS off. `*`: any.
     pub cors_origins: Vec<String>,
+    /// Folder of the static dashboard served at `/`; `None`: none.
+    pub web_dir: Option<std::path::PathBuf>,
 }
 
 #[derive(OpenApi)]
@@ -129,9 +131,16 @@ pub fn router(state: AppState) -> Router {
     let settings = Arc::clone(&state.settings);
     let x_request_id = HeaderName::from_static("x-request-id");
 
+    let routes = routes.merge(SwaggerUi::new("/docs").url("/openapi.json", doc));
+    // The dashboard's files are the fallback: every path no API route claims, and a problem+json 404 past them.
+    let routes = match &settings.web_dir {
+        Some(dir) => routes.fallback_service(
+            tower_http::services::ServeDir::new(dir)
+                .not_found_service(axum::handler::HandlerWithoutStateExt::into_service(not_found)),
+        ),
+        None => routes.fallback(not_found),
+    };
     let mut app = routes
-        .merge(SwaggerUi::new("/docs").url("/openapi.json", doc))
-        .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_token))
         .layer(DefaultBodyLimit::max(settings.body_limit))
