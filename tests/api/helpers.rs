@@ -82,6 +82,7 @@ pub async fn spawn_app_with(opts: Options) -> TestApp {
         shutdown_grace: opts.shutdown_grace,
         progress_interval: Duration::from_millis(100),
         max_attempts: opts.max_attempts,
+        web_dir: Some(foftsim::config::DEFAULT_WEB_DIR.into()),
     };
     let app = Application::build(cfg).await.expect("application builds");
     let address = format!("http://127.0.0.1:{}", app.port());

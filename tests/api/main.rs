@@ -765,3 +765,20 @@ fn committed_openapi_document_is_current() {
         "openapi/openapi.json is stale: regenerate it with `cargo run --bin gen-openapi` and commit it"
     );
 }
+
+#[tokio::test]
+async fn the_dashboard_is_served_at_the_root() {
+    let app = spawn_app().await;
+    let res = app.client.get(app.url("/")).send().await.expect("request");
+    assert_eq!(res.status().as_u16(), 200);
+    assert!(res.headers()["content-type"].to_str().unwrap_or_default().starts_with("text/html"));
+    let body = res.text().await.expect("body");
+    assert!(body.contains("<html") && body.contains("foftsim"), "{}", &body[..body.len().min(200)]);
+    let js = app.client.get(app.url("/js/main.js")).send().await.expect("request");
+    assert_eq!(js.status().as_u16(), 200);
+    assert!(js.headers()["content-type"].to_str().unwrap_or_default().contains("javascript"));
+    // Past the files, an unknown path is still a problem document.
+    let missing = app.client.get(app.url("/no/such/file")).send().await.expect("request");
+    assert_eq!(missing.status().as_u16(), 404);
+    assert_eq!(missing.headers()["content-type"], "application/problem+json");
+}
