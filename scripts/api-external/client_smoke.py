@@ -10,6 +10,7 @@ import time
 from foftsim_client import AuthenticatedClient, Client
 from foftsim_client.api.experiments import (
     get_experiment,
+    get_trajectory,
     list_experiments,
     submit_experiment,
 )
@@ -25,17 +26,12 @@ from foftsim_client.models import (
 
 
 def read_trajectory(client: Client, experiment_id, max_points=None) -> Trajectory:
-    """GET the trajectory and build the generated `Trajectory` model.
-
-    openapi-python-client 0.29.1 generates `Trajectory.from_dict` with a local variable `d` that the property
-    `d` (the disturbance) overwrites, so the generated parse crashes; `to_dict`/the model are fine. Until the
-    generator is fixed, parse the JSON here, through the same httpx client, and build the model directly.
-    """
-    params = {} if max_points is None else {"max_points": max_points}
-    response = client.get_httpx_client().get(f"/experiments/{experiment_id}/trajectory", params=params)
+    """GET the trajectory through the generated `get_trajectory` and its generated `Trajectory` model."""
+    kwargs = {} if max_points is None else {"max_points": max_points}
+    response = get_trajectory.sync_detailed(client=client, id=experiment_id, **kwargs)
     assert response.status_code == 200, response.status_code
-    body = response.json()
-    return Trajectory(**{key: body[key] for key in ("t", "q", "dq", "q_d", "q_err", "tau", "s", "d")})
+    assert isinstance(response.parsed, Trajectory), type(response.parsed)
+    return response.parsed
 
 
 def main() -> int:
@@ -74,7 +70,7 @@ def main() -> int:
 
     traj = read_trajectory(anonymous, exp.id)
     assert len(traj.t) == 1001 and len(traj.q) == 2 and len(traj.tau[0]) == 1001
-    assert len(traj.d) == 2 and len(traj.d[0]) == 1001
+    assert len(traj.disturbance) == 2 and len(traj.disturbance[0]) == 1001
     small = read_trajectory(anonymous, exp.id, max_points=100)
     assert len(small.t) == 100
     assert max(small.tau[0]) == max(traj.tau[0]) and min(small.tau[0]) == min(traj.tau[0])

@@ -69,7 +69,7 @@ async fn trajectory_json_and_csv_full_and_decimated() {
     assert_eq!(t.len(), 501);
     assert_eq!(t[0], 0.0);
     assert!((t[500].as_f64().expect("f64") - 0.5).abs() < 1e-12);
-    for key in ["q", "dq", "q_d", "q_err", "tau", "s", "d"] {
+    for key in ["q", "dq", "q_d", "q_err", "tau", "s", "disturbance"] {
         let joints = full[key].as_array().unwrap_or_else(|| panic!("{key}"));
         assert_eq!(joints.len(), 2, "{key}");
         assert!(joints.iter().all(|j| j.as_array().map(Vec::len) == Some(501)), "{key}");
@@ -96,7 +96,7 @@ async fn trajectory_json_and_csv_full_and_decimated() {
     assert_eq!(dt[0], 0.0);
     assert_eq!(dt[99], t[500]);
     let values = |v: &Value| -> Vec<f64> { v.as_array().expect("array").iter().filter_map(Value::as_f64).collect() };
-    for key in ["q", "tau", "s", "d"] {
+    for key in ["q", "tau", "s", "disturbance"] {
         for j in 0..2 {
             let (f, d) = (values(&full[key][j]), values(&dec[key][j]));
             assert_eq!(d.len(), 100);
