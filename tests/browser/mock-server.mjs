@@ -50,7 +50,7 @@ function trajectory(exp, maxPoints) {
   const { dt, duration } = exp.spec.solver;
   const n = Math.floor(duration / dt) + 1;
   const ft = exp.spec.controller.type === 'ftsmc';
-  const cols = { t: [], q: [[], []], dq: [[], []], q_d: [[], []], q_err: [[], []], tau: [[], []], s: [[], []], d: [[], []] };
+  const cols = { t: [], q: [[], []], dq: [[], []], q_d: [[], []], q_err: [[], []], tau: [[], []], s: [[], []], disturbance: [[], []] };
   const stride = maxPoints && maxPoints < n ? Math.ceil(n / maxPoints) : 1;
   for (let i = 0; i < n; i += stride) {
     const t = i * dt;
@@ -64,7 +64,7 @@ function trajectory(exp, maxPoints) {
       cols.dq[j].push(0);
       cols.tau[j].push(20 * Math.sin(t + j) + (ft ? 3 * Math.sin(400 * t) : 0.3 * Math.sin(10 * t)));
       cols.s[j].push(e[j] * 10);
-      cols.d[j].push(2 * Math.sin(t));
+      cols.disturbance[j].push(2 * Math.sin(t));
     }
   }
   return cols;
@@ -90,7 +90,7 @@ function decimate(traj, maxPoints) {
   }
   const pick = (col) => rows.map((i) => col[i]);
   const out = { t: pick(traj.t) };
-  for (const k of ['q', 'dq', 'q_d', 'q_err', 'tau', 's', 'd']) out[k] = traj[k].map(pick);
+  for (const k of ['q', 'dq', 'q_d', 'q_err', 'tau', 's', 'disturbance']) out[k] = traj[k].map(pick);
   return out;
 }
 
