@@ -131,6 +131,28 @@ fn scenario_one_reproduces_the_papers_qualitative_claims() {
     assert!(ft.metrics.fixed_time_bounds.is_none());
 }
 
+/// The default ζ = 1.3 is documented as just above sup‖M⁻¹(q)d(t)‖ for the paper's plant and disturbance
+/// (Assumption 1). M depends on q₂ only, and d has the common period 2π.
+#[test]
+fn default_zeta_bounds_the_lumped_disturbance() {
+    use foftsim::sim::control::FoftntsmParams;
+    use foftsim::sim::plant::Plant;
+    let arm = TwoLink::paper();
+    let dist = foftsim::sim::signals::paper_disturbance();
+    let mut sup = 0.0f64;
+    for a in 0..=720 {
+        let q = SVector::<f64, 2>::new(0.0, std::f64::consts::TAU * f64::from(a) / 720.0);
+        let chol = arm.mass(&q).cholesky().expect("M is positive definite");
+        for k in 0..=4000 {
+            let d = dist.value(std::f64::consts::TAU * f64::from(k) / 4000.0);
+            sup = sup.max(chol.solve(&d).norm());
+        }
+    }
+    let zeta = FoftntsmParams::default().zeta;
+    eprintln!("sup ‖M⁻¹d‖ = {sup:.4}, ζ = {zeta}");
+    assert!(sup < zeta && sup > 0.95 * zeta, "sup ‖M⁻¹d‖ = {sup}, ζ = {zeta}");
+}
+
 /// Measurement noise: a seed reproduces a run bit for bit; another seed changes it.
 #[test]
 fn noise_is_reproducible_from_its_seed() {

@@ -129,19 +129,6 @@ impl TwoLink {
         let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
         SVector::<f64, 2>::new((m[(1, 1)] * r[0] - m[(0, 1)] * r[1]) / det, (m[(0, 0)] * r[1] - m[(1, 0)] * r[0]) / det)
     }
-
-    /// Smallest eigenvalue of M(q) over q₂ (M depends on q₂ only): used to bound ‖M⁻¹d‖.
-    pub fn min_mass_eigenvalue(&self) -> f64 {
-        let mut lo = f64::INFINITY;
-        for k in 0..=3600 {
-            let q2 = std::f64::consts::TAU * f64::from(k) / 3600.0;
-            let m = self.mass(&SVector::<f64, 2>::new(0.0, q2));
-            let tr = m[(0, 0)] + m[(1, 1)];
-            let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
-            lo = lo.min(0.5 * tr - (0.25 * tr * tr - det).max(0.0).sqrt());
-        }
-        lo
-    }
 }
 
 impl Plant<2> for TwoLink {

@@ -91,11 +91,6 @@ impl<const N: usize> SumOfSinusoids<N> {
         }
         v
     }
-
-    /// sup over t of the Euclidean norm, sampled finely over one common period or 100 s.
-    pub fn sup_norm(&self) -> f64 {
-        (0..=200_000).map(|k| self.value(k as f64 * 5e-4).norm()).fold(0.0, f64::max)
-    }
 }
 
 /// One term of a sampled signal: amplitude·(sin or cos)(ωt + φ) + offset, with (sin, cos) of ωt from phasor `idx`.
