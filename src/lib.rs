@@ -15,7 +15,7 @@ pub mod result;
 /// One call from a spec to a result, used by the CLI and the service workers.
 pub mod runner;
 /// Numerical core: plant, fractional operators, controllers, time stepping, metrics. No I/O, no JSON.
-pub mod sim;
+pub use foftsim_sim as sim;
 /// The JSON experiment spec: defaults, validation, conversion into core types.
 pub mod spec;
 /// Building, running and stopping the service.

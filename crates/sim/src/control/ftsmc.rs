@@ -12,7 +12,7 @@
 use nalgebra::SVector;
 
 use super::{ControlOutput, Controller, RefSample, sig, sign};
-use crate::sim::plant::TwoLink;
+use crate::plant::TwoLink;
 
 /// FTSMC gains. Defaults a = 1, b = 0.3, γ₁ = 2, γ₂ = 1.5, η = 0.5, ζ = 1.3.
 #[derive(Debug, Clone, PartialEq)]

@@ -7,11 +7,11 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use foftsim::sim::control::{ControllerConfig, FtsmcParams};
-use foftsim::sim::fractional::Method;
-use foftsim::sim::run::{NoObserver, Scenario, rk4_step};
-use foftsim::sim::signals::Sampler;
-use foftsim::sim::{self};
+use foftsim_sim as sim;
+use foftsim_sim::control::{ControllerConfig, FtsmcParams};
+use foftsim_sim::fractional::Method;
+use foftsim_sim::run::{NoObserver, Scenario, rk4_step};
+use foftsim_sim::signals::Sampler;
 use nalgebra::SVector;
 
 fn median(mut v: Vec<Duration>) -> Duration {

@@ -1,4 +1,4 @@
-//! FoFtNTSM, the paper's controller (Eqs. 10 and 13), with Riemann–Liouville operators from [`crate::sim::fractional`]:
+//! FoFtNTSM, the paper's controller (Eqs. 10 and 13), with Riemann–Liouville operators from [`crate::fractional`]:
 //!
 //! ```text
 //!   e = q̄̇ + k̄₁⌈q̄⌋^ψ₁₁ + k̄₂⌈q̄⌋^ψ₂₂,                        q̄ = q − q_d,
@@ -23,8 +23,8 @@
 use nalgebra::SVector;
 
 use super::{ControlOutput, Controller, RefSample};
-use crate::sim::fractional::{FracOp, Method};
-use crate::sim::plant::TwoLink;
+use crate::fractional::{FracOp, Method};
+use crate::plant::TwoLink;
 
 /// How ζ enters Eq. 13.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
