@@ -17,6 +17,11 @@ use foftsim::jobs::ExecutionOutcome;
 use foftsim::spec::Limits;
 use foftsim::startup::Application;
 
+/// The id of an experiment as returned by the API.
+pub fn id_of(exp: &Value) -> String {
+    exp["id"].as_str().expect("id").to_owned()
+}
+
 /// A short experiment: 500 steps.
 pub fn short_spec() -> Value {
     json!({"name": "short", "solver": {"duration": 0.5}, "metrics": {"transient_time": 0.2}})
