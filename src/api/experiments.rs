@@ -226,7 +226,7 @@ async fn list_experiments(
     let before = q.cursor;
     let filter = ListFilter {
         status: q.status,
-        controller: q.controller.map(|c| c.as_str().to_owned()),
+        controller: q.controller.map(|c| <&str>::from(c).to_owned()),
         before,
         limit: limit + 1,
     };

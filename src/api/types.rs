@@ -122,21 +122,14 @@ pub struct ProgressEvent {
     pub progress: f64,
 }
 
+// The names are those of the spec's `controller.type`, as stored in the `controller` column.
 /// Controller types, for filtering.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema, strum::IntoStaticStr)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum ControllerType {
     Foftntsm,
     Ftsmc,
-}
-
-impl ControllerType {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Foftntsm => "foftntsm",
-            Self::Ftsmc => "ftsmc",
-        }
-    }
 }
 
 /// Query of `GET /experiments`.

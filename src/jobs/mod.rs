@@ -22,8 +22,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use tokio::task::JoinHandle;
 use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
 use uuid::Uuid;
 
 use crate::runner::{self, RunError};
@@ -74,7 +74,8 @@ struct Inner {
     abort: CancellationToken,
     /// Exponential moving average of the wall time of one run, in µs (for Retry-After).
     avg_run_micros: AtomicU64,
-    workers: std::sync::Mutex<Vec<JoinHandle<()>>>,
+    /// The worker tasks; shutdown closes it and waits for them to end.
+    workers: TaskTracker,
     worker_count: AtomicU64,
 }
 
@@ -107,7 +108,7 @@ impl Jobs {
                 stopping: CancellationToken::new(),
                 abort: CancellationToken::new(),
                 avg_run_micros: AtomicU64::new(0),
-                workers: std::sync::Mutex::new(Vec::new()),
+                workers: TaskTracker::new(),
                 worker_count: AtomicU64::new(0),
             }),
         }
@@ -180,10 +181,9 @@ impl Jobs {
 
     /// Starts `n` workers on the current runtime.
     pub fn spawn_workers(&self, n: usize) {
-        let mut workers = self.inner.workers.lock().unwrap_or_else(|p| p.into_inner());
         for k in 0..n {
             let jobs = self.clone();
-            workers.push(tokio::spawn(async move { jobs.worker_loop(k).await }));
+            self.inner.workers.spawn(async move { jobs.worker_loop(k).await });
         }
         self.inner.worker_count.fetch_add(n as u64, Ordering::Relaxed);
     }
@@ -300,13 +300,13 @@ impl Jobs {
     /// Waits up to `grace` for running simulations, then stops the rest and puts them back in the queue.
     pub async fn shutdown(&self, grace: Duration) {
         self.begin_shutdown();
-        let workers: Vec<JoinHandle<()>> =
-            std::mem::take(&mut *self.inner.workers.lock().unwrap_or_else(|p| p.into_inner()));
-        let mut all = futures_util::future::join_all(workers);
-        if tokio::time::timeout(grace, &mut all).await.is_err() {
+        // Closed, the tracker's wait ends once every worker has returned; workers started later would still be
+        // tracked, but nothing starts them after shutdown.
+        self.inner.workers.close();
+        if tokio::time::timeout(grace, self.inner.workers.wait()).await.is_err() {
             tracing::warn!(grace_s = grace.as_secs_f64(), "grace period over; putting running experiments back");
             self.inner.abort.cancel();
-            all.await;
+            self.inner.workers.wait().await;
         }
     }
 }

@@ -4,17 +4,33 @@
 //! finishes at the same moment cannot both win: whichever commits first decides, and the other sees zero rows.
 
 use serde::{Deserialize, Serialize};
-use sqlx::Row;
-use sqlx::sqlite::SqliteRow;
 use utoipa::ToSchema;
 use uuid::Uuid;
+use uuid::fmt::Hyphenated;
 
 use super::codec::EncodedTrajectory;
-use super::{Store, StoreError, fmt_time, parse_time};
+use super::{Store, StoreError, fmt_time};
 
+// One spelling, snake_case, derived for every form: the JSON (serde), the database column (sqlx, checked by the
+// table's `CHECK` constraint) and the text of messages (strum). The doc comment is the schema's description.
 /// Where an experiment is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    Serialize,
+    Deserialize,
+    ToSchema,
+    sqlx::Type,
+    strum::Display,
+    strum::IntoStaticStr,
+)]
 #[serde(rename_all = "snake_case")]
+#[sqlx(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum Status {
     /// Accepted and waiting for a worker.
     Queued,
@@ -29,44 +45,17 @@ pub enum Status {
 }
 
 impl Status {
-    pub const ALL: [Status; 5] = [Self::Queued, Self::Running, Self::Succeeded, Self::Failed, Self::Cancelled];
-
-    /// The name stored in the database and shown in JSON.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Queued => "queued",
-            Self::Running => "running",
-            Self::Succeeded => "succeeded",
-            Self::Failed => "failed",
-            Self::Cancelled => "cancelled",
-        }
-    }
-
     /// Whether the experiment will not change any more.
     pub fn is_final(self) -> bool {
         matches!(self, Self::Succeeded | Self::Failed | Self::Cancelled)
     }
 }
 
-impl std::str::FromStr for Status {
-    type Err = StoreError;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Self::ALL
-            .into_iter()
-            .find(|st| st.as_str() == s)
-            .ok_or_else(|| StoreError::Corrupt(format!("unknown status {s:?}")))
-    }
-}
-
-impl std::fmt::Display for Status {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// One row of `experiments`, as read.
-#[derive(Debug, Clone, PartialEq)]
+/// One row of `experiments`, as read. Ids are stored as hyphenated text and timestamps as RFC 3339 text, which
+/// sqlx decodes into `Uuid` (through `Hyphenated`) and `DateTime<Utc>`.
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
 pub struct ExperimentRow {
+    #[sqlx(try_from = "Hyphenated")]
     pub id: Uuid,
     pub name: Option<String>,
     pub controller: String,
@@ -141,26 +130,12 @@ pub struct Recovery {
 const COLUMNS: &str = "id, name, controller, status, progress, spec, metrics, error_message, error_sim_time, \
                        attempts, created_at, started_at, finished_at";
 
-fn row_to_experiment(row: &SqliteRow) -> Result<ExperimentRow, StoreError> {
-    let id: String = row.try_get("id")?;
-    let status: String = row.try_get("status")?;
-    let started: Option<String> = row.try_get("started_at")?;
-    let finished: Option<String> = row.try_get("finished_at")?;
-    Ok(ExperimentRow {
-        id: Uuid::parse_str(&id).map_err(|e| StoreError::Corrupt(format!("id {id:?}: {e}")))?,
-        name: row.try_get("name")?,
-        controller: row.try_get("controller")?,
-        status: status.parse()?,
-        progress: row.try_get("progress")?,
-        spec: row.try_get("spec")?,
-        metrics: row.try_get("metrics")?,
-        error_message: row.try_get("error_message")?,
-        error_sim_time: row.try_get("error_sim_time")?,
-        attempts: row.try_get("attempts")?,
-        created_at: parse_time(&row.try_get::<String, _>("created_at")?)?,
-        started_at: started.as_deref().map(parse_time).transpose()?,
-        finished_at: finished.as_deref().map(parse_time).transpose()?,
-    })
+/// A row read together with the hash of the request that created it (idempotent replays compare it).
+#[derive(sqlx::FromRow)]
+struct RowWithHash {
+    #[sqlx(flatten)]
+    row: ExperimentRow,
+    request_hash: Option<String>,
 }
 
 fn is_unique_violation(err: &sqlx::Error) -> bool {
@@ -174,7 +149,7 @@ impl Store {
             "INSERT INTO experiments (id, name, controller, status, progress, spec, idempotency_key, request_hash, \
              attempts, created_at) VALUES (?, ?, ?, 'queued', 0, ?, ?, ?, 0, ?) RETURNING {COLUMNS}"
         );
-        let res = sqlx::query(sqlx::AssertSqlSafe(sql))
+        let res = sqlx::query_as::<_, ExperimentRow>(sqlx::AssertSqlSafe(sql))
             .bind(new.id.to_string())
             .bind(&new.name)
             .bind(&new.controller)
@@ -185,7 +160,7 @@ impl Store {
             .fetch_one(&self.pool)
             .await;
         match res {
-            Ok(row) => row_to_experiment(&row),
+            Ok(row) => Ok(row),
             Err(e) if is_unique_violation(&e) => Err(StoreError::Duplicate),
             Err(e) => Err(e.into()),
         }
@@ -194,8 +169,7 @@ impl Store {
     /// One experiment by id.
     pub async fn get_experiment(&self, id: Uuid) -> Result<Option<ExperimentRow>, StoreError> {
         let sql = format!("SELECT {COLUMNS} FROM experiments WHERE id = ?");
-        let row = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(id.to_string()).fetch_optional(&self.pool).await?;
-        row.as_ref().map(row_to_experiment).transpose()
+        Ok(sqlx::query_as(sqlx::AssertSqlSafe(sql)).bind(id.to_string()).fetch_optional(&self.pool).await?)
     }
 
     /// The experiment submitted with this idempotency key, with the hash of its request.
@@ -204,11 +178,9 @@ impl Store {
         key: &str,
     ) -> Result<Option<(ExperimentRow, Option<String>)>, StoreError> {
         let sql = format!("SELECT {COLUMNS}, request_hash FROM experiments WHERE idempotency_key = ?");
-        let row = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(key).fetch_optional(&self.pool).await?;
-        match row {
-            Some(row) => Ok(Some((row_to_experiment(&row)?, row.try_get("request_hash")?))),
-            None => Ok(None),
-        }
+        let found: Option<RowWithHash> =
+            sqlx::query_as(sqlx::AssertSqlSafe(sql)).bind(key).fetch_optional(&self.pool).await?;
+        Ok(found.map(|f| (f.row, f.request_hash)))
     }
 
     /// Newest first, at most `filter.limit` rows.
@@ -218,19 +190,17 @@ impl Store {
              WHERE (? IS NULL OR status = ?) AND (? IS NULL OR controller = ?) AND (? IS NULL OR id < ?) \
              ORDER BY id DESC LIMIT ?"
         );
-        let status = filter.status.map(Status::as_str);
         let before = filter.before.map(|u| u.to_string());
-        let rows = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(status)
-            .bind(status)
+        Ok(sqlx::query_as(sqlx::AssertSqlSafe(sql))
+            .bind(filter.status)
+            .bind(filter.status)
             .bind(&filter.controller)
             .bind(&filter.controller)
             .bind(&before)
             .bind(&before)
             .bind(i64::from(filter.limit))
             .fetch_all(&self.pool)
-            .await?;
-        rows.iter().map(row_to_experiment).collect()
+            .await?)
     }
 
     /// Moves a `queued` experiment to `running` and returns its spec, or `None` if it is no longer queued
@@ -281,7 +251,6 @@ impl Store {
             tx.rollback().await?;
             return Ok(false);
         }
-        let names = serde_json::to_string(&trajectory.column_names).map_err(|e| StoreError::Corrupt(e.to_string()))?;
         sqlx::query(
             "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data) \
              VALUES (?, ?, ?, ?, ?, ?)",
@@ -289,7 +258,7 @@ impl Store {
         .bind(id.to_string())
         .bind(&trajectory.encoding)
         .bind(i64::try_from(trajectory.row_count).unwrap_or(i64::MAX))
-        .bind(names)
+        .bind(sqlx::types::Json(&trajectory.column_names))
         .bind(i64::try_from(trajectory.raw_bytes).unwrap_or(i64::MAX))
         .bind(&trajectory.data)
         .execute(&mut *tx)
@@ -323,7 +292,7 @@ impl Store {
     /// Cancels a queued or running experiment.
     pub async fn cancel(&self, id: Uuid, now: chrono::DateTime<chrono::Utc>) -> Result<CancelOutcome, StoreError> {
         let mut tx = self.begin_write().await?;
-        let status: Option<String> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
+        let status: Option<Status> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
             .bind(id.to_string())
             .fetch_optional(&mut *tx)
             .await?;
@@ -331,7 +300,6 @@ impl Store {
             tx.rollback().await?;
             return Ok(CancelOutcome::NotFound);
         };
-        let status: Status = status.parse()?;
         if status.is_final() {
             tx.rollback().await?;
             return Ok(CancelOutcome::AlreadyFinal(status));
@@ -393,21 +361,18 @@ impl Store {
         .execute(&mut *tx)
         .await?
         .rows_affected();
-        let ids: Vec<String> = sqlx::query_scalar("SELECT id FROM experiments WHERE status = 'queued' ORDER BY id")
+        let ids: Vec<Hyphenated> = sqlx::query_scalar("SELECT id FROM experiments WHERE status = 'queued' ORDER BY id")
             .fetch_all(&mut *tx)
             .await?;
         tx.commit().await?;
-        let queued = ids
-            .iter()
-            .map(|s| Uuid::parse_str(s).map_err(|e| StoreError::Corrupt(format!("id {s:?}: {e}"))))
-            .collect::<Result<_, _>>()?;
+        let queued = ids.into_iter().map(Hyphenated::into_uuid).collect();
         Ok(Recovery { queued, requeued_running: requeued, failed_interrupted: failed })
     }
 
     /// Deletes a finished experiment and its trajectory.
     pub async fn delete_experiment(&self, id: Uuid) -> Result<DeleteOutcome, StoreError> {
         let mut tx = self.begin_write().await?;
-        let status: Option<String> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
+        let status: Option<Status> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
             .bind(id.to_string())
             .fetch_optional(&mut *tx)
             .await?;
@@ -415,7 +380,6 @@ impl Store {
             tx.rollback().await?;
             return Ok(DeleteOutcome::NotFound);
         };
-        let status: Status = status.parse()?;
         if !status.is_final() {
             tx.rollback().await?;
             return Ok(DeleteOutcome::NotFinal(status));

@@ -1,7 +1,6 @@
 //! The `trajectories` table: the columns of a succeeded experiment as one compressed blob (see [`super::codec`]).
 //! Rows are written by [`Store::finish_succeeded`] in the same transaction as the status.
 
-use sqlx::Row;
 use uuid::Uuid;
 
 use super::codec;
@@ -10,11 +9,13 @@ use super::{Store, StoreError};
 /// Named columns of a stored trajectory, decoded.
 pub type Columns = Vec<(String, Vec<f64>)>;
 
-/// A stored trajectory, still encoded.
-#[derive(Debug, Clone)]
+/// A stored trajectory, still encoded. `column_names` is stored as a JSON array of text.
+#[derive(Debug, Clone, sqlx::FromRow)]
 pub struct StoredTrajectory {
     pub encoding: String,
+    #[sqlx(try_from = "i64")]
     pub row_count: usize,
+    #[sqlx(json)]
     pub column_names: Vec<String>,
     pub data: Vec<u8>,
 }
@@ -30,19 +31,9 @@ impl StoredTrajectory {
 impl Store {
     /// The stored trajectory of an experiment, if any.
     pub async fn get_trajectory(&self, id: Uuid) -> Result<Option<StoredTrajectory>, StoreError> {
-        let row =
-            sqlx::query("SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?")
-                .bind(id.to_string())
-                .fetch_optional(self.pool())
-                .await?;
-        let Some(row) = row else { return Ok(None) };
-        let names: String = row.try_get("column_names")?;
-        let rows: i64 = row.try_get("row_count")?;
-        Ok(Some(StoredTrajectory {
-            encoding: row.try_get("encoding")?,
-            row_count: usize::try_from(rows).map_err(|e| StoreError::Corrupt(e.to_string()))?,
-            column_names: serde_json::from_str(&names).map_err(|e| StoreError::Corrupt(e.to_string()))?,
-            data: row.try_get("data")?,
-        }))
+        Ok(sqlx::query_as("SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?")
+            .bind(id.to_string())
+            .fetch_optional(self.pool())
+            .await?)
     }
 }
