@@ -4,22 +4,14 @@ use std::io::{Read, Write};
 
 use anyhow::Context;
 
+use crate::config::SimulateCmd;
 use crate::result::{Metrics, SimulationResult, Trajectory, write_csv};
 use crate::runner::{RunError, run_spec};
 use crate::sim::run::NoObserver;
 use crate::spec::{self, Limits};
 
-/// Arguments of `foftsim simulate`.
-#[derive(Debug, Clone)]
-pub struct SimulateArgs {
-    /// Path of the JSON spec, or `-` for standard input.
-    pub spec: String,
-    /// `json` (default: normalised spec, metrics, trajectory) or `csv` (the trajectory with a header row).
-    pub format: String,
-}
-
 /// Runs the command; returns the process exit code (0 success, 2 invalid spec, 1 simulation failure).
-pub fn simulate(args: &SimulateArgs) -> anyhow::Result<i32> {
+pub fn simulate(args: &SimulateCmd) -> anyhow::Result<i32> {
     let text = if args.spec == "-" {
         let mut s = String::new();
         std::io::stdin().read_to_string(&mut s).context("reading the spec from standard input")?;

@@ -6,7 +6,7 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, FromArgMatches, Parser, Subcommand};
 
 use crate::spec::Limits;
 
@@ -37,7 +37,7 @@ pub enum Command {
     Simulate(SimulateCmd),
 }
 
-/// `foftsim simulate SPEC.json|- [--format json|csv]`.
+/// `foftsim simulate SPEC.json|- [--format json|csv]`: the arguments [`crate::cli::simulate`] takes.
 #[derive(Debug, Clone, Args)]
 pub struct SimulateCmd {
     /// Path of a JSON experiment spec, or `-` for standard input.
@@ -45,12 +45,6 @@ pub struct SimulateCmd {
     /// Output format: `json` (spec, metrics, trajectory) or `csv` (the trajectory columns).
     #[arg(long, default_value = "json", value_parser = ["json", "csv"])]
     pub format: String,
-}
-
-impl From<SimulateCmd> for crate::cli::SimulateArgs {
-    fn from(c: SimulateCmd) -> Self {
-        Self { spec: c.spec, format: c.format }
-    }
 }
 
 /// Options of the HTTP service. Every option has an environment variable fallback.
@@ -104,6 +98,22 @@ pub struct ServeArgs {
     pub web_dir: std::path::PathBuf,
 }
 
+impl ServeArgs {
+    /// The options of `foftsim serve` given no flags, as the `default_value` attributes above say, and without
+    /// reading the environment: a `FOFTSIM_*` variable of whoever runs the tests must not change the defaults.
+    pub fn defaults() -> Self {
+        let matches = defaults_command()
+            .try_get_matches_from(["foftsim"])
+            .expect("every option of `serve` has a default or is optional");
+        Self::from_arg_matches(&matches).expect("the matches come from the same arguments")
+    }
+}
+
+/// The `serve` options with their environment fallbacks removed.
+fn defaults_command() -> clap::Command {
+    ServeArgs::augment_args(clap::Command::new("foftsim")).mut_args(|arg| arg.env(None::<&str>))
+}
+
 /// The dashboard folder of the source tree this binary was built from.
 pub const DEFAULT_WEB_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/web");
 
@@ -125,22 +135,11 @@ pub struct Config {
     pub web_dir: Option<std::path::PathBuf>,
 }
 
+/// `foftsim serve` with no flags and no environment: every default is written once, on [`ServeArgs`]. Tests and
+/// benches change what they need with `Config { …, ..Config::default() }`.
 impl Default for Config {
     fn default() -> Self {
-        Self {
-            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
-            database: "sqlite://foftsim.db".into(),
-            workers: default_workers(),
-            queue_capacity: 1024,
-            limits: Limits::default(),
-            body_limit: 1024 * 1024,
-            api_token: None,
-            cors_origins: Vec::new(),
-            shutdown_grace: Duration::from_secs(10),
-            progress_interval: Duration::from_millis(500),
-            max_attempts: 3,
-            web_dir: None,
-        }
+        Self::from(ServeArgs::defaults())
     }
 }
 
@@ -185,6 +184,31 @@ mod tests {
         assert_eq!(cfg.database, "sqlite://foftsim.db");
         assert_eq!(cfg.body_limit, 1024 * 1024);
         assert!(cfg.api_token.is_none());
+    }
+
+    #[test]
+    fn the_default_config_is_what_serve_without_flags_gets() {
+        let cfg = Config::default();
+        assert_eq!(cfg.bind.to_string(), "127.0.0.1:8080");
+        assert_eq!(cfg.database, "sqlite://foftsim.db");
+        assert_eq!(cfg.workers, default_workers());
+        assert_eq!(cfg.queue_capacity, 1024);
+        assert_eq!(cfg.body_limit, 1024 * 1024);
+        assert_eq!(cfg.shutdown_grace, Duration::from_secs(10));
+        assert_eq!(cfg.progress_interval, Duration::from_millis(500));
+        assert_eq!(cfg.max_attempts, 3);
+        assert_eq!(cfg.limits.max_steps, Limits::default().max_steps);
+        assert!(cfg.api_token.is_none() && cfg.cors_origins.is_empty());
+        assert_eq!(cfg.web_dir.as_deref(), Some(std::path::Path::new(DEFAULT_WEB_DIR)));
+    }
+
+    #[test]
+    fn the_defaults_do_not_read_the_environment() {
+        // Checked on the command rather than by setting variables, which would race with the other tests.
+        let cmd = defaults_command();
+        let with_env: Vec<_> = cmd.get_arguments().filter(|a| a.get_env().is_some()).map(|a| a.get_id()).collect();
+        assert!(with_env.is_empty(), "{with_env:?}");
+        assert!(ServeArgs::augment_args(clap::Command::new("foftsim")).get_arguments().all(|a| a.get_env().is_some()));
     }
 
     #[test]

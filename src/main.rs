@@ -11,7 +11,7 @@ use foftsim::telemetry;
 fn main() -> anyhow::Result<ExitCode> {
     match Cli::parse().into_command() {
         Command::Simulate(cmd) => {
-            let code = foftsim::cli::simulate(&cmd.into())?;
+            let code = foftsim::cli::simulate(&cmd)?;
             Ok(ExitCode::from(u8::try_from(code).unwrap_or(1)))
         }
         Command::Serve(args) => {

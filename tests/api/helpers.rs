@@ -14,7 +14,6 @@ use tokio_util::sync::CancellationToken;
 use foftsim::api::AppState;
 use foftsim::config::Config;
 use foftsim::jobs::ExecutionOutcome;
-use foftsim::spec::Limits;
 use foftsim::startup::Application;
 
 /// The id of an experiment as returned by the API.
@@ -75,19 +74,17 @@ pub async fn spawn_app_with(opts: Options) -> TestApp {
     foftsim::telemetry::init_subscriber("warn");
     let dir = opts.dir.clone().unwrap_or_else(|| Arc::new(tempfile::tempdir().expect("temp dir")));
     let db_path = dir.path().join("test.db");
+    // Limits, body limit, CORS (off) and the dashboard folder are those of `foftsim serve` without flags.
     let cfg = Config {
         bind: "127.0.0.1:0".parse().expect("address"),
         database: format!("sqlite://{}", db_path.display()),
         workers: opts.workers,
         queue_capacity: opts.queue_capacity,
-        limits: Limits::default(),
-        body_limit: 1024 * 1024,
         api_token: opts.api_token.clone(),
-        cors_origins: vec![],
         shutdown_grace: opts.shutdown_grace,
         progress_interval: Duration::from_millis(100),
         max_attempts: opts.max_attempts,
-        web_dir: Some(foftsim::config::DEFAULT_WEB_DIR.into()),
+        ..Config::default()
     };
     let app = Application::build(cfg).await.expect("application builds");
     let address = format!("http://127.0.0.1:{}", app.port());
