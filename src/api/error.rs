@@ -5,7 +5,7 @@
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
+use utoipa::{ToResponse, ToSchema};
 
 use crate::spec::FieldError;
 use crate::store::StoreError;
@@ -39,6 +39,27 @@ pub struct Problem {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub errors: Option<Vec<FieldError>>,
 }
+
+// The problem responses that several routes share, declared once as components (`#/components/responses/…`) and
+// referenced from each route's `responses(...)`; a route with its own wording of a status keeps it inline.
+
+/// `400` of a route with an `{id}` path segment that is not a UUID.
+#[derive(ToResponse)]
+#[response(description = "The id is not a UUID.", content_type = "application/problem+json")]
+pub struct InvalidId(pub Problem);
+
+/// `401` of the mutating routes when a token is configured.
+#[derive(ToResponse)]
+#[response(
+    description = "A token is configured and the request has no valid `Authorization: Bearer`.",
+    content_type = "application/problem+json"
+)]
+pub struct Unauthorized(pub Problem);
+
+/// `404` of the routes of one experiment.
+#[derive(ToResponse)]
+#[response(description = "No experiment has this id.", content_type = "application/problem+json")]
+pub struct ExperimentNotFound(pub Problem);
 
 /// Every way a request can fail.
 #[derive(Debug, thiserror::Error)]

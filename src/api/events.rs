@@ -17,7 +17,7 @@ use utoipa_axum::routes;
 use uuid::Uuid;
 
 use super::AppState;
-use super::error::{ApiError, Problem};
+use super::error::{ApiError, ExperimentNotFound, InvalidId};
 use super::experiments::load;
 use super::extract::ApiPath;
 use super::types::{Experiment, ProgressEvent, ServerSentEventDoc};
@@ -47,10 +47,8 @@ type EventStream = Sse<axum::response::sse::KeepAliveStream<ReceiverStream<Resul
         (status = 200, description = "An event stream: `progress` events (data: ProgressEvent), then one `status` \
             event (data: Experiment). The schema describes one event.", content_type = "text/event-stream",
             body = ServerSentEventDoc),
-        (status = 400, description = "The id is not a UUID.", body = Problem,
-            content_type = "application/problem+json"),
-        (status = 404, description = "No experiment has this id.", body = Problem,
-            content_type = "application/problem+json"),
+        (status = 400, response = InvalidId),
+        (status = 404, response = ExperimentNotFound),
     ),
 )]
 async fn experiment_events(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Result<EventStream, ApiError> {

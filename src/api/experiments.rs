@@ -10,7 +10,7 @@ use utoipa_axum::routes;
 use uuid::Uuid;
 
 use super::AppState;
-use super::error::{ApiError, Problem};
+use super::error::{ApiError, ExperimentNotFound, InvalidId, Problem, Unauthorized};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
 use super::types::{Experiment, ExperimentList, ListQuery, SubmitHeaders};
 use crate::spec::{self, ExperimentSpec};
@@ -125,8 +125,7 @@ pub fn parse_spec(body: &[u8], limits: &spec::Limits) -> Result<ExperimentSpec, 
             body = Experiment, headers(("Location" = String, description = "Path of the experiment."))),
         (status = 400, description = "Malformed JSON or a bad Idempotency-Key.", body = Problem,
             content_type = "application/problem+json"),
-        (status = 401, description = "A token is configured and the request has no valid `Authorization: Bearer`.",
-            body = Problem, content_type = "application/problem+json"),
+        (status = 401, response = Unauthorized),
         (status = 413, description = "The body is larger than the limit (default 1 MiB).", body = Problem,
             content_type = "application/problem+json"),
         (status = 415, description = "The body is not `application/json`.", body = Problem,
@@ -262,10 +261,8 @@ async fn list_experiments(
     params(("id" = Uuid, Path, description = "Experiment id.")),
     responses(
         (status = 200, description = "The experiment.", body = Experiment),
-        (status = 400, description = "The id is not a UUID.", body = Problem,
-            content_type = "application/problem+json"),
-        (status = 404, description = "No experiment has this id.", body = Problem,
-            content_type = "application/problem+json"),
+        (status = 400, response = InvalidId),
+        (status = 404, response = ExperimentNotFound),
     ),
 )]
 async fn get_experiment(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Result<Json<Experiment>, ApiError> {
@@ -284,12 +281,9 @@ async fn get_experiment(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) 
     params(("id" = Uuid, Path, description = "Experiment id.")),
     responses(
         (status = 200, description = "Cancelled.", body = Experiment),
-        (status = 400, description = "The id is not a UUID.", body = Problem,
-            content_type = "application/problem+json"),
-        (status = 401, description = "A token is configured and the request has no valid `Authorization: Bearer`.",
-            body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No experiment has this id.", body = Problem,
-            content_type = "application/problem+json"),
+        (status = 400, response = InvalidId),
+        (status = 401, response = Unauthorized),
+        (status = 404, response = ExperimentNotFound),
         (status = 409, description = "The experiment has already finished.", body = Problem,
             content_type = "application/problem+json"),
     ),
@@ -321,12 +315,9 @@ async fn cancel_experiment(
     params(("id" = Uuid, Path, description = "Experiment id.")),
     responses(
         (status = 204, description = "Deleted with its metrics and trajectory."),
-        (status = 400, description = "The id is not a UUID.", body = Problem,
-            content_type = "application/problem+json"),
-        (status = 401, description = "A token is configured and the request has no valid `Authorization: Bearer`.",
-            body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No experiment has this id.", body = Problem,
-            content_type = "application/problem+json"),
+        (status = 400, response = InvalidId),
+        (status = 401, response = Unauthorized),
+        (status = 404, response = ExperimentNotFound),
         (status = 409, description = "The experiment is still queued or running: cancel it first.", body = Problem,
             content_type = "application/problem+json"),
     ),

@@ -73,7 +73,10 @@ pub struct Settings {
         (name = "experiments", description = "Submit, list, follow, cancel and delete experiments; read results."),
         (name = "health", description = "Liveness and readiness."),
     ),
-    components(schemas(types::ControllerType, types::TrajectoryFormat, types::ProgressEvent)),
+    components(
+        schemas(types::ControllerType, types::TrajectoryFormat, types::ProgressEvent),
+        responses(error::InvalidId, error::Unauthorized, error::ExperimentNotFound),
+    ),
     modifiers(&BearerAuth),
 )]
 struct ApiDoc;

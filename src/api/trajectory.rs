@@ -8,7 +8,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 use uuid::Uuid;
 
-use super::error::{ApiError, Problem};
+use super::error::{ApiError, ExperimentNotFound, Problem};
 use super::experiments::not_found;
 use super::extract::{ApiPath, ApiQuery};
 use super::types::{MAX_POINTS_LIMIT, TrajectoryFormat, TrajectoryQuery};
@@ -39,8 +39,7 @@ pub fn router() -> OpenApiRouter<AppState> {
         )),
         (status = 400, description = "The id is not a UUID or a query parameter is invalid.", body = Problem,
             content_type = "application/problem+json"),
-        (status = 404, description = "No experiment has this id.", body = Problem,
-            content_type = "application/problem+json"),
+        (status = 404, response = ExperimentNotFound),
         (status = 409, description = "The experiment has not succeeded (yet), so it has no trajectory.",
             body = Problem, content_type = "application/problem+json"),
     ),
