@@ -68,10 +68,6 @@ impl Application {
         self.addr.port()
     }
 
-    pub fn local_addr(&self) -> SocketAddr {
-        self.addr
-    }
-
     /// The shared state (tests reach the job system and the store through it).
     pub fn state(&self) -> &AppState {
         &self.state

@@ -87,12 +87,4 @@ impl Registry {
     pub fn forget(&self, id: Uuid) {
         self.lock().remove(&id);
     }
-
-    pub fn len(&self) -> usize {
-        self.lock().len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
 }
