@@ -89,8 +89,13 @@ fn main() {
             continue;
         }
         let sc = scenario(dt, method, ftsmc);
-        let d = time_it(r, || {
-            black_box(sim::run(&sc, &mut NoObserver).map(|o| o.metrics.steps).unwrap_or(0));
+        // A run that fails must stop the benchmark, never be timed as if it had succeeded.
+        let d = time_it(r, || match sim::run(&sc, &mut NoObserver) {
+            Ok(out) => {
+                assert_eq!(out.metrics.steps as usize, sc.steps, "{name}: wrong number of steps");
+                black_box(out.metrics.steps);
+            }
+            Err(e) => panic!("{name}: the timed run failed: {e}"),
         });
         let us = d.as_secs_f64() * 1e6 / sc.steps as f64;
         println!("{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}", name, sc.steps, d.as_secs_f64() * 1e3, us, us / base_us);

@@ -8,27 +8,25 @@
 
 use nalgebra::{SMatrix, SVector};
 
-/// An n-DOF Euler–Lagrange plant.
+/// An n-DOF Euler–Lagrange plant, as the integrator and the controllers see it. They are generic over it (static
+/// dispatch), so a plant's closed forms inline into the hot loop.
 pub trait Plant<const N: usize> {
-    /// Inertia matrix M(q), symmetric positive definite.
-    fn mass(&self, q: &SVector<f64, N>) -> SMatrix<f64, N, N>;
-    /// The Coriolis and centripetal vector C(q, q̇) q̇.
-    fn coriolis(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> SVector<f64, N>;
-    /// Gravity vector G(q) = ∂P/∂q.
-    fn gravity(&self, q: &SVector<f64, N>) -> SVector<f64, N>;
-    /// Potential energy P(q), with G = ∂P/∂q.
+    /// M(q) (symmetric positive definite), the Coriolis and centripetal vector C(q, q̇) q̇ and the gravity vector
+    /// G(q) = ∂P/∂q, at once, so that a plant can share work (trigonometry, recursions) between them: what a
+    /// model-based controller needs at each control step.
+    fn terms(
+        &self,
+        q: &SVector<f64, N>,
+        dq: &SVector<f64, N>,
+    ) -> (SMatrix<f64, N, N>, SVector<f64, N>, SVector<f64, N>);
+
+    /// q̈ = M⁻¹(q) (f − C(q, q̇) q̇ − G(q)) for the generalised force f = τ + d: what the integrator calls at each
+    /// RK4 stage. M is positive definite for a valid plant; were it not, the result is non-finite and the run ends
+    /// with [`crate::SimError::NonFinite`].
+    fn acceleration(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>, f: &SVector<f64, N>) -> SVector<f64, N>;
+
+    /// Potential energy P(q), with G = ∂P/∂q: for the energy balance of [`crate::run::energy`].
     fn potential_energy(&self, q: &SVector<f64, N>) -> f64;
-
-    /// Kinetic energy ½ q̇ᵀ M(q) q̇.
-    fn kinetic_energy(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> f64 {
-        0.5 * dq.dot(&(self.mass(q) * dq))
-    }
-
-    /// q̈ = M⁻¹(q) (f − C(q, q̇) q̇ − G(q)) for the generalised force f = τ + d. `None` if M is singular.
-    fn acceleration(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>, f: &SVector<f64, N>) -> Option<SVector<f64, N>> {
-        let rhs = f - self.coriolis(q, dq) - self.gravity(q);
-        self.mass(q).cholesky().map(|c| c.solve(&rhs))
-    }
 }
 
 /// Which M₁₁ the two-link model uses.
@@ -101,10 +99,12 @@ impl TwoLink {
     pub fn paper() -> Self {
         Self::new(TwoLinkParams::default(), InertiaModel::AsPrinted)
     }
+}
 
-    /// M, C q̇ and G at once, sharing the trigonometry: the hot path of the time stepping.
+impl Plant<2> for TwoLink {
+    /// M, C q̇ and G sharing the trigonometry: the hot path of the controllers.
     #[inline]
-    pub fn terms(
+    fn terms(
         &self,
         q: &SVector<f64, 2>,
         dq: &SVector<f64, 2>,
@@ -121,32 +121,18 @@ impl TwoLink {
         (m, cq, g)
     }
 
-    /// q̈ for generalised force f, by the closed-form 2×2 solve (M is positive definite, so det > 0).
+    /// The closed-form 2×2 solve (M is positive definite, so det > 0): the hot path of the integrator.
     #[inline]
-    pub fn accel(&self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, f: &SVector<f64, 2>) -> SVector<f64, 2> {
+    fn acceleration(&self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, f: &SVector<f64, 2>) -> SVector<f64, 2> {
         let (m, cq, g) = self.terms(q, dq);
         let r = f - cq - g;
         let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
         SVector::<f64, 2>::new((m[(1, 1)] * r[0] - m[(0, 1)] * r[1]) / det, (m[(0, 0)] * r[1] - m[(1, 0)] * r[0]) / det)
     }
-}
 
-impl Plant<2> for TwoLink {
-    fn mass(&self, q: &SVector<f64, 2>) -> SMatrix<f64, 2, 2> {
-        self.terms(q, &SVector::zeros()).0
-    }
-    fn coriolis(&self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>) -> SVector<f64, 2> {
-        self.terms(q, dq).1
-    }
-    fn gravity(&self, q: &SVector<f64, 2>) -> SVector<f64, 2> {
-        self.terms(q, &SVector::zeros()).2
-    }
     /// P = (m₁r₁ + m₂l₁) g sin q₁ + m₂r₂ g sin(q₁ + q₂): the potential whose gradient is the printed G.
     fn potential_energy(&self, q: &SVector<f64, 2>) -> f64 {
-        self.g1 * q[0].sin() + self.g2 * (q[0] + q[1]).sin()
-    }
-    fn acceleration(&self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, f: &SVector<f64, 2>) -> Option<SVector<f64, 2>> {
-        Some(self.accel(q, dq, f))
+        self.g1 * libm::sin(q[0]) + self.g2 * libm::sin(q[0] + q[1])
     }
 }
 
@@ -155,12 +141,22 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    fn mass(arm: &TwoLink, q: &SVector<f64, 2>) -> SMatrix<f64, 2, 2> {
+        arm.terms(q, &SVector::zeros()).0
+    }
+    fn coriolis(arm: &TwoLink, q: &SVector<f64, 2>, dq: &SVector<f64, 2>) -> SVector<f64, 2> {
+        arm.terms(q, dq).1
+    }
+    fn gravity(arm: &TwoLink, q: &SVector<f64, 2>) -> SVector<f64, 2> {
+        arm.terms(q, &SVector::zeros()).2
+    }
+
     proptest! {
         #[test]
         fn mass_is_symmetric_positive_definite(q1 in -10.0..10.0f64, q2 in -10.0..10.0f64, textbook in any::<bool>()) {
             let model = if textbook { InertiaModel::Textbook } else { InertiaModel::AsPrinted };
             let arm = TwoLink::new(TwoLinkParams::default(), model);
-            let m = arm.mass(&SVector::<f64, 2>::new(q1, q2));
+            let m = mass(&arm, &SVector::<f64, 2>::new(q1, q2));
             prop_assert_eq!(m[(0, 1)], m[(1, 0)]);
             prop_assert!(m[(0, 0)] > 0.0);
             prop_assert!(m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] > 0.0);
@@ -173,9 +169,9 @@ mod tests {
             let q = SVector::<f64, 2>::new(0.3, q2);
             let dq = SVector::<f64, 2>::new(dq1, dq2);
             let eps = 1e-6;
-            let mdot = (arm.mass(&(q + dq * eps)) - arm.mass(&(q - dq * eps))) / (2.0 * eps);
+            let mdot = (mass(&arm, &(q + dq * eps)) - mass(&arm, &(q - dq * eps))) / (2.0 * eps);
             let lhs = 0.5 * dq.dot(&(mdot * dq));
-            let rhs = dq.dot(&arm.coriolis(&q, &dq));
+            let rhs = dq.dot(&coriolis(&arm, &q, &dq));
             prop_assert!((lhs - rhs).abs() < 1e-6 * (1.0 + lhs.abs()));
         }
 
@@ -189,7 +185,7 @@ mod tests {
                 let mut e = SVector::<f64, 2>::zeros();
                 e[i] = eps;
                 let num = (arm.potential_energy(&(q + e)) - arm.potential_energy(&(q - e))) / (2.0 * eps);
-                prop_assert!((num - arm.gravity(&q)[i]).abs() < 1e-6);
+                prop_assert!((num - gravity(&arm, &q)[i]).abs() < 1e-6);
             }
         }
 
@@ -199,11 +195,11 @@ mod tests {
             let q = SVector::<f64, 2>::new(q1, q2);
             let dq = SVector::<f64, 2>::new(0.7, -1.1);
             let f = SVector::<f64, 2>::new(f1, f2);
-            let rhs = f - arm.coriolis(&q, &dq) - arm.gravity(&q);
-            let reference = arm.mass(&q).cholesky().map(|c| c.solve(&rhs));
+            let rhs = f - coriolis(&arm, &q, &dq) - gravity(&arm, &q);
+            let reference = mass(&arm, &q).cholesky().map(|c| c.solve(&rhs));
             prop_assert!(reference.is_some());
             if let Some(reference) = reference {
-                prop_assert!((arm.accel(&q, &dq, &f) - reference).norm() < 1e-12 * (1.0 + reference.norm()));
+                prop_assert!((arm.acceleration(&q, &dq, &f) - reference).norm() < 1e-12 * (1.0 + reference.norm()));
             }
         }
     }
@@ -211,8 +207,8 @@ mod tests {
     #[test]
     fn textbook_and_printed_differ_by_the_documented_constant() {
         let p = TwoLinkParams::default();
-        let a = TwoLink::new(p, InertiaModel::AsPrinted).mass(&SVector::<f64, 2>::new(0.0, 0.4));
-        let b = TwoLink::new(p, InertiaModel::Textbook).mass(&SVector::<f64, 2>::new(0.0, 0.4));
+        let a = mass(&TwoLink::new(p, InertiaModel::AsPrinted), &SVector::<f64, 2>::new(0.0, 0.4));
+        let b = mass(&TwoLink::new(p, InertiaModel::Textbook), &SVector::<f64, 2>::new(0.0, 0.4));
         let expected = p.m2 * (p.l1 * p.l1 + p.r2 * p.r2) - p.m1 * (p.r1 * p.r1 + p.l1 * p.l1);
         assert!((b[(0, 0)] - a[(0, 0)] - expected).abs() < 1e-12);
         assert_eq!(a[(0, 1)], b[(0, 1)]);

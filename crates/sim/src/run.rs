@@ -183,11 +183,21 @@ const REPORT_PERIOD: Duration = Duration::from_millis(5);
 
 /// Runs the scenario to the end, or until the observer stops it.
 pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimError> {
+    simulate(sc, sc.nominal, &sc.actual, observer)
+}
+
+/// The time-stepping loop of [`run`] for any plant: `nominal` is the model the controller uses, `plant` the one
+/// that is integrated. Generic, so the plant's closed forms inline into the RK4 stages.
+fn simulate<P: Plant<2> + Send + 'static>(
+    sc: &Scenario,
+    nominal: P,
+    plant: &P,
+    observer: &mut dyn Observer,
+) -> Result<RunOutput, SimError> {
     let h = sc.dt;
     let n_steps = sc.steps;
-    let mut ctrl = sc.controller.build(sc.nominal, h, n_steps, sc.method);
+    let mut ctrl = sc.controller.build(nominal, h, n_steps, sc.method);
     let mut noise = sc.noise.as_ref().map(|n| Noise::<2>::new(n.seed, n.position_std, n.velocity_std));
-    let plant = sc.actual;
     let mut q = SVector::<f64, 2>::from(sc.q0);
     let mut dq = SVector::<f64, 2>::from(sc.dq0);
 
@@ -255,7 +265,7 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
         let d_mid = dist.value();
         dist.advance();
         let d_end = dist.value();
-        (q, dq) = rk4_step(&plant, h, q, dq, &tau, &d_now, &d_mid, &d_end);
+        (q, dq) = rk4_step(plant, h, q, dq, &tau, &d_now, &d_mid, &d_end);
         d_now = d_end;
         if !(q.iter().chain(dq.iter()).all(|x| x.is_finite())) {
             return Err(SimError::NonFinite { time: t + h, quantity: "plant state" });
@@ -272,33 +282,33 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
 /// One classical RK4 step of the plant with τ held; `d0`, `d_mid`, `d1` are d at t, t + h/2 and t + h.
 #[inline]
 #[allow(clippy::too_many_arguments)]
-pub fn rk4_step(
-    plant: &TwoLink,
+pub fn rk4_step<P: Plant<N>, const N: usize>(
+    plant: &P,
     h: f64,
-    q: SVector<f64, 2>,
-    dq: SVector<f64, 2>,
-    tau: &SVector<f64, 2>,
-    d0: &SVector<f64, 2>,
-    d_mid: &SVector<f64, 2>,
-    d1: &SVector<f64, 2>,
-) -> (SVector<f64, 2>, SVector<f64, 2>) {
+    q: SVector<f64, N>,
+    dq: SVector<f64, N>,
+    tau: &SVector<f64, N>,
+    d0: &SVector<f64, N>,
+    d_mid: &SVector<f64, N>,
+    d1: &SVector<f64, N>,
+) -> (SVector<f64, N>, SVector<f64, N>) {
     let half = 0.5 * h;
     let f_mid = tau + d_mid;
-    let k1v = plant.accel(&q, &dq, &(tau + d0));
+    let k1v = plant.acceleration(&q, &dq, &(tau + d0));
     let k1x = dq;
     let v2 = dq + k1v * half;
-    let k2v = plant.accel(&(q + k1x * half), &v2, &f_mid);
+    let k2v = plant.acceleration(&(q + k1x * half), &v2, &f_mid);
     let k2x = v2;
     let v3 = dq + k2v * half;
-    let k3v = plant.accel(&(q + k2x * half), &v3, &f_mid);
+    let k3v = plant.acceleration(&(q + k2x * half), &v3, &f_mid);
     let k3x = v3;
     let v4 = dq + k3v * h;
-    let k4v = plant.accel(&(q + k3x * h), &v4, &(tau + d1));
+    let k4v = plant.acceleration(&(q + k3x * h), &v4, &(tau + d1));
     let k4x = v4;
     (q + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0), dq + (k1v + (k2v + k3v) * 2.0 + k4v) * (h / 6.0))
 }
 
 /// Total mechanical energy ½q̇ᵀMq̇ + P(q) of a plant: for the energy-balance test.
-pub fn energy(plant: &TwoLink, q: &SVector<f64, 2>, dq: &SVector<f64, 2>) -> f64 {
-    plant.kinetic_energy(q, dq) + plant.potential_energy(q)
+pub fn energy<P: Plant<N>, const N: usize>(plant: &P, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> f64 {
+    0.5 * dq.dot(&(plant.terms(q, dq).0 * dq)) + plant.potential_energy(q)
 }

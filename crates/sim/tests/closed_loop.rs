@@ -141,7 +141,7 @@ fn default_zeta_bounds_the_lumped_disturbance() {
     let mut sup = 0.0f64;
     for a in 0..=720 {
         let q = SVector::<f64, 2>::new(0.0, std::f64::consts::TAU * f64::from(a) / 720.0);
-        let chol = arm.mass(&q).cholesky().expect("M is positive definite");
+        let chol = arm.terms(&q, &SVector::zeros()).0.cholesky().expect("M is positive definite");
         for k in 0..=4000 {
             let d = dist.value(std::f64::consts::TAU * f64::from(k) / 4000.0);
             sup = sup.max(chol.solve(&d).norm());

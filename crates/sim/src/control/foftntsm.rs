@@ -24,7 +24,7 @@ use nalgebra::SVector;
 
 use super::{ControlOutput, Controller, RefSample};
 use crate::fractional::{FracOp, Method};
-use crate::plant::TwoLink;
+use crate::plant::Plant;
 
 /// How ζ enters Eq. 13.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -114,9 +114,9 @@ fn powers(x: f64, a: f64, b: f64) -> (f64, f64, f64, f64) {
     (pa.copysign(x), pb.copysign(x), pa, pb)
 }
 
-pub struct Foftntsm {
+pub struct Foftntsm<P> {
     p: FoftntsmParams,
-    plant: TwoLink,
+    plant: P,
     h: f64,
     /// D^β e, per joint.
     d_beta: [FracOp; 2],
@@ -130,8 +130,8 @@ pub struct Foftntsm {
     e0: Option<[f64; 2]>,
 }
 
-impl Foftntsm {
-    pub fn new(p: FoftntsmParams, plant: TwoLink, h: f64, max_len: usize, method: Method) -> Self {
+impl<P: Plant<2>> Foftntsm<P> {
+    pub fn new(p: FoftntsmParams, plant: P, h: f64, max_len: usize, method: Method) -> Self {
         let op = |alpha: f64| -> [FracOp; 2] {
             let first = FracOp::new(method, alpha, h, max_len);
             [first.clone(), first]
@@ -149,7 +149,7 @@ impl Foftntsm {
     }
 }
 
-impl Controller<2> for Foftntsm {
+impl<P: Plant<2>> Controller<2> for Foftntsm<P> {
     fn step(&mut self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, r: &RefSample<2>) -> ControlOutput<2> {
         let p = &self.p;
         let (m, cq, g) = self.plant.terms(q, dq);

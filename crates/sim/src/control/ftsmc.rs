@@ -12,7 +12,7 @@
 use nalgebra::SVector;
 
 use super::{ControlOutput, Controller, RefSample, sig, sign};
-use crate::plant::TwoLink;
+use crate::plant::Plant;
 
 /// FTSMC gains. Defaults a = 1, b = 0.3, γ₁ = 2, γ₂ = 1.5, η = 0.5, ζ = 1.3.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,18 +31,18 @@ impl Default for FtsmcParams {
     }
 }
 
-pub struct Ftsmc {
+pub struct Ftsmc<P> {
     p: FtsmcParams,
-    plant: TwoLink,
+    plant: P,
 }
 
-impl Ftsmc {
-    pub fn new(p: FtsmcParams, plant: TwoLink) -> Self {
+impl<P: Plant<2>> Ftsmc<P> {
+    pub fn new(p: FtsmcParams, plant: P) -> Self {
         Self { p, plant }
     }
 }
 
-impl Controller<2> for Ftsmc {
+impl<P: Plant<2>> Controller<2> for Ftsmc<P> {
     fn step(&mut self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, r: &RefSample<2>) -> ControlOutput<2> {
         let p = &self.p;
         let (m, cq, g) = self.plant.terms(q, dq);

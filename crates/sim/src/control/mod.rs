@@ -10,7 +10,7 @@ pub use foftntsm::{Definition, Foftntsm, FoftntsmParams, RobustTerm, SingularTer
 pub use ftsmc::{Ftsmc, FtsmcParams};
 
 use super::fractional::Method;
-use super::plant::TwoLink;
+use super::plant::Plant;
 
 /// The reference at one control instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,7 +55,14 @@ pub enum ControllerConfig {
 
 impl ControllerConfig {
     /// Builds the controller for a run of `steps` steps of size h on the nominal plant.
-    pub fn build(&self, nominal: TwoLink, h: f64, steps: usize, method: Method) -> Box<dyn Controller<2> + Send> {
+    /// One virtual call per control step; inside it the plant's closed forms are statically dispatched.
+    pub fn build<P: Plant<2> + Send + 'static>(
+        &self,
+        nominal: P,
+        h: f64,
+        steps: usize,
+        method: Method,
+    ) -> Box<dyn Controller<2> + Send> {
         match self {
             Self::Foftntsm(p) => Box::new(Foftntsm::new(p.clone(), nominal, h, steps + 1, method)),
             Self::Ftsmc(p) => Box::new(Ftsmc::new(p.clone(), nominal)),
