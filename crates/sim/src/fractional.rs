@@ -20,10 +20,12 @@
 //!   ```
 //!
 //!   and the trapezoidal rule in x = ln σ turns it into Σ_k c_k e^(−λ_k j), exponentially accurate in the node
-//!   spacing (Beylkin–Monzón; the same idea as Jiang et al. 2017 and Baffet–Hesthaven 2017). Nodes with λ_k j ≪ 1
-//!   for every j of the run are lumped into one λ = 0 mode (a running sum). Each mode updates recursively,
-//!   V_k ← e^(−λ_k) V_k + c_k e^(−λ_k J) f_{n−J}. With J = 32, node spacing 0.3 and lumping below σ·n = 1e-10 the tail weights
-//!   match the exact ones to a few 1e-12 relative (about 115 modes for a 200 000-step run).
+//!   spacing (Beylkin–Monzón; the same idea as Jiang et al. 2017 and Baffet–Hesthaven 2017). The nodes with
+//!   σ·max_len < 1, where e^(−σj) is a low-degree polynomial in σ for every lag j of the run, are not kept one by one:
+//!   an 8-point Gauss rule of their discrete measure replaces them (exact to degree 15 in σ). Each mode updates
+//!   recursively, V_k ← e^(−λ_k) V_k + c_k e^(−λ_k J) f_{n−J}. With J = 8 and node spacing 0.3 the tail weights match
+//!   the exact ones to a few 1e-12 relative with 48 modes for the paper's 20 000-step run (56 for 2e5 steps, 64 for
+//!   2e6; tested). A pair of signals with one kernel ([`FracPair`]) is advanced in one pass over the kernel.
 
 use std::sync::Arc;
 
@@ -194,6 +196,68 @@ fn update_and_sum_dispatch(avx: bool, modes: &mut [f64], decay: &[f64], inflow: 
     update_and_sum(modes, decay, inflow, x)
 }
 
+/// [`update_and_sum`] of two signals that share a kernel: the same operations per signal, so the same bits as two
+/// separate calls.
+#[inline(always)]
+fn update_and_sum2(m: [&mut [f64]; 2], decay: &[f64], inflow: &[f64], x: [f64; 2]) -> [f64; 2] {
+    let [m0, m1] = m;
+    [update_and_sum(m0, decay, inflow, x[0]), update_and_sum(m1, decay, inflow, x[1])]
+}
+
+/// AVX version of [`update_and_sum2`]: one pass over the kernel for both signals (the decay and inflow loads are
+/// shared), each signal with the lanes and the order of [`update_and_sum_avx`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn update_and_sum2_avx(m: [&mut [f64]; 2], decay: &[f64], inflow: &[f64], x: [f64; 2]) -> [f64; 2] {
+    use std::arch::x86_64::*;
+    let [m0, m1] = m;
+    let n = m0.len().min(m1.len()).min(decay.len()).min(inflow.len());
+    let n8 = n / 8 * 8;
+    let (mut lo0, mut hi0, mut lo1, mut hi1) =
+        (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
+    let (x0, x1) = (_mm256_set1_pd(x[0]), _mm256_set1_pd(x[1]));
+    let mut i = 0;
+    while i < n8 {
+        // SAFETY: i + 8 ≤ n8 ≤ the length of each slice, so every 4-lane load and store is in bounds.
+        unsafe {
+            let (a0, a1) = (_mm256_loadu_pd(decay.as_ptr().add(i)), _mm256_loadu_pd(decay.as_ptr().add(i + 4)));
+            let (b0, b1) = (_mm256_loadu_pd(inflow.as_ptr().add(i)), _mm256_loadu_pd(inflow.as_ptr().add(i + 4)));
+            let v00 = _mm256_add_pd(_mm256_mul_pd(a0, _mm256_loadu_pd(m0.as_ptr().add(i))), _mm256_mul_pd(b0, x0));
+            let v01 = _mm256_add_pd(_mm256_mul_pd(a1, _mm256_loadu_pd(m0.as_ptr().add(i + 4))), _mm256_mul_pd(b1, x0));
+            let v10 = _mm256_add_pd(_mm256_mul_pd(a0, _mm256_loadu_pd(m1.as_ptr().add(i))), _mm256_mul_pd(b0, x1));
+            let v11 = _mm256_add_pd(_mm256_mul_pd(a1, _mm256_loadu_pd(m1.as_ptr().add(i + 4))), _mm256_mul_pd(b1, x1));
+            _mm256_storeu_pd(m0.as_mut_ptr().add(i), v00);
+            _mm256_storeu_pd(m0.as_mut_ptr().add(i + 4), v01);
+            _mm256_storeu_pd(m1.as_mut_ptr().add(i), v10);
+            _mm256_storeu_pd(m1.as_mut_ptr().add(i + 4), v11);
+            lo0 = _mm256_add_pd(lo0, v00);
+            hi0 = _mm256_add_pd(hi0, v01);
+            lo1 = _mm256_add_pd(lo1, v10);
+            hi1 = _mm256_add_pd(hi1, v11);
+        }
+        i += 8;
+    }
+    for k in n8..n {
+        m0[k] = decay[k] * m0[k] + inflow[k] * x[0];
+        m1[k] = decay[k] * m1[k] + inflow[k] * x[1];
+    }
+    let rest0: f64 = m0[n8..n].iter().sum();
+    let rest1: f64 = m1[n8..n].iter().sum();
+    [reduce(lanes(lo0), lanes(hi0)) + rest0, reduce(lanes(lo1), lanes(hi1)) + rest1]
+}
+
+/// `update_and_sum2`, on AVX where available.
+#[inline]
+fn update_and_sum2_dispatch(avx: bool, m: [&mut [f64]; 2], decay: &[f64], inflow: &[f64], x: [f64; 2]) -> [f64; 2] {
+    #[cfg(target_arch = "x86_64")]
+    if avx {
+        // SAFETY: `avx` is true only when the CPU supports AVX (checked by `has_avx`).
+        return unsafe { update_and_sum2_avx(m, decay, inflow, x) };
+    }
+    let _ = avx;
+    update_and_sum2(m, decay, inflow, x)
+}
+
 /// Sum with eight independent accumulators (vectorisable, fixed association order).
 #[inline(always)]
 fn sum(a: &[f64]) -> f64 {
@@ -230,7 +294,7 @@ impl ExactGl {
         Self {
             alpha,
             avx: has_avx(),
-            scale: h.powf(-alpha),
+            scale: libm::pow(h, -alpha),
             rev: Arc::new(w),
             hist: Vec::with_capacity(capacity.max(1)),
         }
@@ -258,7 +322,7 @@ pub struct FastKernel {
     pub alpha: f64,
     scale: f64,
     /// w₀..w_{J−1}.
-    recent: Vec<f64>,
+    recent: [f64; FAST_WINDOW],
     /// e^(−λ_k).
     decay: Vec<f64>,
     /// c_k e^(−λ_k J).
@@ -266,23 +330,76 @@ pub struct FastKernel {
     avx: bool,
 }
 
-/// Number of lags with exact weights in the fast method.
-pub const FAST_WINDOW: usize = 32;
+/// Number of lags with exact weights in the fast method. Small, because one more exponential mode (a node at
+/// larger σ) costs less than the lags it replaces; eight is one SIMD-friendly chunk.
+pub const FAST_WINDOW: usize = 8;
+
 /// Quadrature settings of the fast kernel.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Tuning {
     /// Node spacing of the trapezoidal rule in x = ln σ.
     pub spacing: f64,
-    /// Nodes with σ·max_len below this are lumped into the λ = 0 mode.
+    /// Trapezoid nodes with σ·max_len below this are not kept one by one but compressed into `gauss` modes.
     pub lump: f64,
     /// The largest node is σ = upper / J (e^(−upper) is negligible).
     pub upper: f64,
+    /// Number of Gauss nodes that replace the trapezoid nodes below `lump / max_len`.
+    pub gauss: usize,
 }
 
 impl Default for Tuning {
+    /// Every tail weight within a few 1e-12 relative of the recursive GL weight for runs of 2e4 to 2e5 steps, and
+    /// within 1e-10 up to 2e6 (where the recursion's own round-off dominates): tested. The trapezoid error in
+    /// x = ln σ is about e^(−π²/spacing); a wider spacing per order (0.33–0.37) gives 1e-11 and saves fewer modes
+    /// than one SIMD chunk of eight, so one spacing serves every order. The compressed nodes have σ·j ≤ 1 for every
+    /// lag j of the run, where eight Gauss nodes (exact to degree 15 in σ) leave an error far below the trapezoid's.
     fn default() -> Self {
-        Self { spacing: 0.3, lump: 1e-10, upper: 40.0 }
+        Self { spacing: 0.3, lump: 1.0, upper: 40.0, gauss: 8 }
     }
+}
+
+/// The m-point Gauss rule of the discrete positive measure Σ wₖ δ(t − tₖ): nodes and weights that integrate every
+/// polynomial of degree ≤ 2m − 1 exactly against it. The orthonormal polynomials come from the Stieltjes procedure
+/// with full re-orthogonalisation (Lanczos on the diagonal matrix of the tₖ, stable for the m ≤ 10 used here), their
+/// recurrence coefficients form the Jacobi matrix, and its eigen-decomposition gives the rule (Golub–Welsch).
+fn discrete_gauss(t: &[f64], w: &[f64], m: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = t.len();
+    let m = m.min(n);
+    let mass: f64 = w.iter().sum();
+    let inner = |u: &[f64], v: &[f64]| -> f64 { (0..n).map(|i| w[i] * u[i] * v[i]).sum() };
+    let mut basis: Vec<Vec<f64>> = vec![vec![1.0 / mass.sqrt(); n]];
+    let (mut diag, mut off) = (Vec::with_capacity(m), Vec::with_capacity(m));
+    for k in 0..m {
+        let tq: Vec<f64> = (0..n).map(|i| t[i] * basis[k][i]).collect();
+        diag.push(inner(&tq, &basis[k]));
+        if k + 1 == m {
+            break;
+        }
+        let mut r = tq;
+        // Against every previous polynomial, not only the last two of the recurrence: keeps them orthogonal to
+        // round-off for the few m used here.
+        for q in &basis {
+            let proj = inner(&r, q);
+            for i in 0..n {
+                r[i] -= proj * q[i];
+            }
+        }
+        let beta = inner(&r, &r).sqrt();
+        off.push(beta);
+        basis.push(r.into_iter().map(|x| x / beta).collect());
+    }
+    let mut jac = nalgebra::DMatrix::<f64>::zeros(m, m);
+    for k in 0..m {
+        jac[(k, k)] = diag[k];
+        if k + 1 < m {
+            jac[(k, k + 1)] = off[k];
+            jac[(k + 1, k)] = off[k];
+        }
+    }
+    let eig = jac.symmetric_eigen();
+    let nodes = eig.eigenvalues.iter().copied().collect();
+    let weights = (0..m).map(|i| mass * eig.eigenvectors[(0, i)] * eig.eigenvectors[(0, i)]).collect();
+    (nodes, weights)
 }
 
 impl FastKernel {
@@ -294,44 +411,57 @@ impl FastKernel {
     /// As [`FastKernel::new`] with explicit quadrature settings.
     pub fn with_tuning(alpha: f64, h: f64, max_len: usize, tuning: Tuning) -> Self {
         let window = FAST_WINDOW;
-        let recent = gl_weights(alpha, window);
+        let mut recent = [0.0; FAST_WINDOW];
+        recent.copy_from_slice(&gl_weights(alpha, window));
         let (mut decay, mut inflow) = (Vec::new(), Vec::new());
-        // C = −sin(πα)/π; zero for integer α (then the tail weights vanish: α = 1 has w_j = 0 for j ≥ 2).
-        let c = -(std::f64::consts::PI * alpha).sin() / std::f64::consts::PI;
+        let pi = std::f64::consts::PI;
+        // C = −sin(πα)/π; zero for integer α (then the tail weights vanish: α = 1 has w_j = 0 for j ≥ 2). The
+        // pure-Rust libm makes the weights the same bits on every machine.
+        let c = -libm::sin(pi * alpha) / pi;
         if c.abs() > 1e-300 {
-            let g = |sigma: f64| c * (alpha * sigma).exp() * (-(-sigma).exp_m1()).powf(alpha);
-            // Upper end: e^(−Jσ) negligible. Lower end: σ·j ≤ 1e-12 for every j of the run, lumped into λ = 0.
+            let g = |sigma: f64| c * libm::exp(alpha * sigma) * libm::pow(-libm::expm1(-sigma), alpha);
+            // Upper end: e^(−Jσ) negligible. Below σ_split every lag of the run has σ·j ≤ lump.
             let sigma_hi = tuning.upper / window as f64;
-            let sigma_lo = tuning.lump / max_len.max(window) as f64;
+            let sigma_split = tuning.lump / max_len.max(window) as f64;
             let dx = tuning.spacing;
-            let x_hi = sigma_hi.ln();
-            let n_nodes = ((x_hi - sigma_lo.ln()) / dx).ceil() as i64;
+            let x_hi = libm::log(sigma_hi);
+            let n_nodes = ((x_hi - libm::log(sigma_split)) / dx).ceil() as i64;
             let x_lo = x_hi - n_nodes as f64 * dx;
             let jf = window as f64;
+            let mut push = |lambda: f64, weight: f64| {
+                decay.push(libm::exp(-lambda));
+                inflow.push(weight * libm::exp(-lambda * jf));
+            };
             for k in 0..=n_nodes {
-                let x = x_lo + k as f64 * dx;
-                let lambda = x.exp();
-                let weight = dx * lambda * g(lambda);
-                decay.push((-lambda).exp());
-                inflow.push(weight * (-lambda * jf).exp());
+                let lambda = libm::exp(x_lo + k as f64 * dx);
+                push(lambda, dx * lambda * g(lambda));
             }
-            // The nodes below x_lo, continued to −∞ with e^(−λj) ≈ 1: the λ = 0 mode. The terms decay like
-            // e^((1+α)x), so sum until they no longer change the total.
-            let mut lump = 0.0;
-            let mut k = 1i64;
-            loop {
-                let lambda = (x_lo - k as f64 * dx).exp();
+            // The trapezoid nodes below x_lo, continued to −∞: their terms decay like e^((1+α)x), so collect them
+            // until they no longer change the total, then replace them by a Gauss rule of the same discrete
+            // measure in λ (all weights share the sign of C).
+            let (mut t, mut w) = (Vec::new(), Vec::new());
+            let mut total = 0.0;
+            for k in 1..=1_000_000i64 {
+                let lambda = libm::exp(x_lo - k as f64 * dx);
                 let term = dx * lambda * g(lambda);
-                lump += term;
-                if term.abs() <= 1e-17 * lump.abs() || k > 1_000_000 {
+                total += term;
+                t.push(lambda / sigma_split);
+                w.push(term / c);
+                if term.abs() <= 1e-17 * total.abs() {
                     break;
                 }
-                k += 1;
             }
-            decay.push(1.0);
-            inflow.push(lump);
+            let (nodes, weights) = discrete_gauss(&t, &w, tuning.gauss);
+            for (node, weight) in nodes.iter().zip(&weights) {
+                push(node * sigma_split, c * weight);
+            }
+            // Padding to whole SIMD chunks: modes that decay to and stay at exactly 0, so the sum is unchanged.
+            while decay.len() % 8 != 0 {
+                decay.push(0.0);
+                inflow.push(0.0);
+            }
         }
-        Self { alpha, scale: h.powf(-alpha), recent, decay, inflow, avx: has_avx() }
+        Self { alpha, scale: libm::pow(h, -alpha), recent, decay, inflow, avx: has_avx() }
     }
 
     /// The tail weight w_j (j ≥ J) that the modes represent: for tests.
@@ -340,10 +470,28 @@ impl FastKernel {
         self.decay.iter().zip(&self.inflow).map(|(a, b)| b * a.powi(extra)).sum()
     }
 
-    /// Number of exponential modes.
+    /// Number of exponential modes (including the zero padding to whole SIMD chunks).
     pub fn modes(&self) -> usize {
         self.decay.len()
     }
+}
+
+const _: () = assert!(FAST_WINDOW == 8, "window_dot is written for one chunk of eight lags");
+
+/// Σ_{k<J} w_k f_{n−k} over the ring buffer's newest-first slice at `head`: fixed sizes, so it inlines into a few
+/// SIMD instructions of the baseline target, with the same association order everywhere.
+#[inline(always)]
+fn window_dot(recent: &[f64; FAST_WINDOW], buf: &[f64; 2 * FAST_WINDOW], head: usize) -> f64 {
+    // head < J always; the mask lets the compiler drop the bounds checks.
+    let h = head % FAST_WINDOW;
+    let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
+    for k in 0..4 {
+        lo[k] += recent[k] * buf[h + k];
+    }
+    for k in 0..4 {
+        hi[k] += recent[k + 4] * buf[h + k + 4];
+    }
+    reduce(lo, hi)
 }
 
 /// The streaming fast operator for one signal.
@@ -351,7 +499,7 @@ impl FastKernel {
 pub struct FastGl {
     kernel: Arc<FastKernel>,
     /// Ring buffer of the last J samples, stored twice so that newest-first is one contiguous slice.
-    buf: Vec<f64>,
+    buf: [f64; 2 * FAST_WINDOW],
     head: usize,
     count: usize,
     modes: Vec<f64>,
@@ -360,7 +508,7 @@ pub struct FastGl {
 impl FastGl {
     pub fn new(kernel: Arc<FastKernel>) -> Self {
         let m = kernel.modes();
-        Self { kernel, buf: vec![0.0; 2 * FAST_WINDOW], head: 0, count: 0, modes: vec![0.0; m] }
+        Self { kernel, buf: [0.0; 2 * FAST_WINDOW], head: 0, count: 0, modes: vec![0.0; m] }
     }
 
     /// Pushes fₙ and returns the approximation of D^α f(tₙ).
@@ -379,7 +527,52 @@ impl FastGl {
         } else {
             0.0
         };
-        k.scale * (dot_dispatch(k.avx, &k.recent, &self.buf[self.head..self.head + j]) + tail)
+        k.scale * (window_dot(&k.recent, &self.buf, self.head) + tail)
+    }
+}
+
+/// Two streaming fast operators with one kernel, advanced together: the signal pair of a two-joint controller. The
+/// same values, bit for bit, as two [`FastGl`] (tested), with one pass over the kernel per step.
+#[derive(Debug, Clone)]
+pub struct FastGlPair {
+    kernel: Arc<FastKernel>,
+    /// Per signal, the ring buffer of [`FastGl`], inline so that its indexing needs no bounds checks.
+    buf: [[f64; 2 * FAST_WINDOW]; 2],
+    head: usize,
+    count: usize,
+    modes: [Vec<f64>; 2],
+}
+
+impl FastGlPair {
+    pub fn new(kernel: Arc<FastKernel>) -> Self {
+        let m = kernel.modes();
+        Self { kernel, buf: [[0.0; 2 * FAST_WINDOW]; 2], head: 0, count: 0, modes: [vec![0.0; m], vec![0.0; m]] }
+    }
+
+    /// Pushes the newest sample of each signal and returns the approximations of D^α at its time.
+    #[inline]
+    pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
+        let j = FAST_WINDOW;
+        self.head = if self.head == 0 { j - 1 } else { self.head - 1 };
+        let mut leaving = [0.0; 2];
+        for i in 0..2 {
+            leaving[i] = self.buf[i][self.head];
+            self.buf[i][self.head] = x[i];
+            self.buf[i][self.head + j] = x[i];
+        }
+        self.count += 1;
+        let k = &*self.kernel;
+        let tail = if self.count > j {
+            let [m0, m1] = &mut self.modes;
+            update_and_sum2_dispatch(k.avx, [m0, m1], &k.decay, &k.inflow, leaving)
+        } else {
+            [0.0; 2]
+        };
+        let h = self.head;
+        [
+            k.scale * (window_dot(&k.recent, &self.buf[0], h) + tail[0]),
+            k.scale * (window_dot(&k.recent, &self.buf[1], h) + tail[1]),
+        ]
     }
 }
 
@@ -404,6 +597,37 @@ impl FracOp {
     pub fn push(&mut self, x: f64) -> f64 {
         match self {
             Self::Exact(op) => op.push(x),
+            Self::Fast(op) => op.push(x),
+        }
+    }
+}
+
+/// A pair of streaming RL operators of one order, exact or fast, advanced together.
+// A controller holds two of these, so the fast variant's inline ring buffers are cheaper than a box's indirection.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug, Clone)]
+pub enum FracPair {
+    Exact([ExactGl; 2]),
+    Fast(FastGlPair),
+}
+
+impl FracPair {
+    /// Two operators of order α at step h, for runs of up to `max_len` samples, as [`FracOp::new`].
+    pub fn new(method: Method, alpha: f64, h: f64, max_len: usize) -> Self {
+        match method {
+            Method::Exact => {
+                let op = ExactGl::new(alpha, h, max_len);
+                Self::Exact([op.clone(), op])
+            }
+            Method::Fast => Self::Fast(FastGlPair::new(Arc::new(FastKernel::new(alpha, h, max_len)))),
+        }
+    }
+
+    /// Pushes the newest sample of each signal and returns the operators' values at its time.
+    #[inline]
+    pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
+        match self {
+            Self::Exact([a, b]) => [a.push(x[0]), b.push(x[1])],
             Self::Fast(op) => op.push(x),
         }
     }
@@ -484,19 +708,53 @@ mod tests {
         }
     }
 
-    /// The exponential modes reproduce the exact tail weights over the longest allowed run (2e6 steps); part of the
-    /// 1e-10 budget is the round-off of the recursive weights themselves.
+    /// The exponential modes reproduce the exact tail weights, every lag up to 8J and then geometrically sampled:
+    /// to 5e-12 relative over the paper's 20 000-step run and 5e-11 over the longest allowed run (2e6 steps), where
+    /// part of the budget is the round-off of the 2e6-term recursion of the reference weights themselves.
     #[test]
     fn fast_kernel_tail_weights_match_exact() {
-        for &alpha in &[0.9, 0.5, 0.1, -0.1, -0.5, -0.9] {
-            let len = 2_000_000;
-            let kernel = FastKernel::new(alpha, 1e-3, len);
-            let w = gl_weights(alpha, len);
-            let mut j = FAST_WINDOW;
-            while j < len {
-                let rel = (kernel.tail_weight(j) - w[j]).abs() / w[j].abs();
-                assert!(rel < 1e-10, "alpha={alpha} j={j}: rel err {rel:e} with {} modes", kernel.modes());
-                j = j * 5 / 4 + 1;
+        for (len, tol) in [(20_001, 5e-12), (2_000_000, 5e-11)] {
+            for &alpha in &[0.9, 0.5, 0.1, -0.1, -0.5, -0.9] {
+                let kernel = FastKernel::new(alpha, 1e-3, len);
+                let w = gl_weights(alpha, len);
+                let mut j = FAST_WINDOW;
+                while j < len {
+                    let rel = (kernel.tail_weight(j) - w[j]).abs() / w[j].abs();
+                    assert!(rel < tol, "alpha={alpha} len={len} j={j}: rel err {rel:e} with {} modes", kernel.modes());
+                    j = if j < 8 * FAST_WINDOW { j + 1 } else { j * 5 / 4 + 1 };
+                }
+            }
+        }
+    }
+
+    /// The number of modes grows like the logarithm of the run length: 48 for the paper's run, 64 for 2e6 steps
+    /// (it was 111–131 with one λ = 0 lump and a 32-lag window).
+    #[test]
+    fn mode_count_is_logarithmic_in_the_run_length() {
+        for (len, modes) in [(20_001, 48), (200_001, 56), (2_000_000, 64)] {
+            for &alpha in &[0.9, -0.1, -0.9] {
+                assert_eq!(FastKernel::new(alpha, 1e-3, len).modes(), modes, "alpha={alpha} len={len}");
+            }
+        }
+    }
+
+    /// The discrete Gauss rule integrates t^k exactly for k ≤ 2m − 1 against a discrete measure (here, weights
+    /// e^(−tᵢ) on 200 points of (0, 1]), and not t^(2m), whose error is positive (the Gauss remainder's sign).
+    #[test]
+    fn discrete_gauss_rule_is_exact_to_degree_2m_minus_1() {
+        let t: Vec<f64> = (1..=200).map(|i| f64::from(i) / 200.0).collect();
+        let w: Vec<f64> = t.iter().map(|x| (-x).exp()).collect();
+        let m = 6;
+        let (nodes, weights) = discrete_gauss(&t, &w, m);
+        assert!(nodes.iter().all(|&x| x > 0.0 && x <= 1.0) && weights.iter().all(|&v| v > 0.0));
+        for k in 0..=2 * m as i32 {
+            let exact: f64 = t.iter().zip(&w).map(|(x, v)| v * x.powi(k)).sum();
+            let rule: f64 = nodes.iter().zip(&weights).map(|(x, v)| v * x.powi(k)).sum();
+            let rel = (rule - exact) / exact;
+            if k < 2 * m as i32 {
+                assert!(rel.abs() < 1e-13, "degree {k}: rel err {rel:e}");
+            } else {
+                assert!(rel < -1e-8, "degree {k} should not be exact: rel err {rel:e}");
             }
         }
     }
@@ -516,25 +774,56 @@ mod tests {
             assert_eq!(s1.to_bits(), s2.to_bits());
         }
         assert_eq!(m1, m2);
+        let (mut p0, mut p1, mut q0, mut q1) = (b.clone(), a.clone(), b.clone(), a.clone());
+        for step in 0..10 {
+            let x = [step as f64 * 0.3 - 1.0, 0.7 - step as f64];
+            let pair = update_and_sum2_dispatch(has_avx(), [&mut p0, &mut p1], &a, &b, x);
+            let single = [update_and_sum(&mut q0, &a, &b, x[0]), update_and_sum(&mut q1, &a, &b, x[1])];
+            assert_eq!(pair.map(f64::to_bits), single.map(f64::to_bits));
+        }
+        assert_eq!((p0, p1), (q0, q1));
+    }
+
+    /// A pair of fast operators gives the bits of two single ones, and so does a pair of exact ones.
+    #[test]
+    fn pairs_match_single_operators_bit_for_bit() {
+        let n = 3000;
+        for method in [Method::Fast, Method::Exact] {
+            let mut pair = FracPair::new(method, -0.9, 1e-3, n);
+            let (mut a, mut b) = (FracOp::new(method, -0.9, 1e-3, n), FracOp::new(method, -0.9, 1e-3, n));
+            for k in 0..n {
+                let x = [(k as f64 * 0.01).sin(), 1.0 / (1.0 + k as f64)];
+                assert_eq!(pair.push(x).map(f64::to_bits), [a.push(x[0]).to_bits(), b.push(x[1]).to_bits()]);
+            }
+        }
     }
 
     #[test]
     #[ignore = "exploration: prints the tail-weight error for quadrature settings"]
     fn explore_tuning() {
         let len = 200_000;
-        let spacing: f64 = std::env::var("SP").ok().and_then(|v| v.parse().ok()).unwrap_or(0.25);
-        let lump: f64 = std::env::var("LUMP").ok().and_then(|v| v.parse().ok()).unwrap_or(1e-12);
-        let upper: f64 = std::env::var("UP").ok().and_then(|v| v.parse().ok()).unwrap_or(50.0);
-        for &alpha in &[0.9, 0.1, -0.1, -0.9] {
-            let kernel = FastKernel::with_tuning(alpha, 1e-3, len, Tuning { spacing, lump, upper });
+        let var = |name: &str| std::env::var(name).ok().and_then(|v| v.parse::<f64>().ok());
+        let len = var("LEN").map_or(len, |v| v as usize);
+        for &alpha in &[0.9, 0.5, 0.1, -0.1, -0.5, -0.9] {
+            let d = Tuning::default();
+            let tuning = Tuning {
+                spacing: var("SP").unwrap_or(d.spacing),
+                lump: var("LUMP").unwrap_or(d.lump),
+                upper: var("UP").unwrap_or(d.upper),
+                gauss: var("GAUSS").map_or(d.gauss, |v| v as usize),
+            };
+            let kernel = FastKernel::with_tuning(alpha, 1e-3, len, tuning);
             let w = gl_weights(alpha, len);
-            let mut worst = 0.0f64;
+            let (mut worst, mut at) = (0.0f64, 0);
             let mut j = FAST_WINDOW;
             while j < len {
-                worst = worst.max((kernel.tail_weight(j) - w[j]).abs() / w[j].abs());
-                j = j * 9 / 8 + 1;
+                let rel = (kernel.tail_weight(j) - w[j]).abs() / w[j].abs();
+                if rel > worst {
+                    (worst, at) = (rel, j);
+                }
+                j = if j < 8 * FAST_WINDOW { j + 1 } else { j * 9 / 8 + 1 };
             }
-            println!("alpha={alpha} modes={} worst={worst:e}", kernel.modes());
+            println!("alpha={alpha} modes={} worst={worst:e} at j={at}", kernel.modes());
         }
     }
 
@@ -553,6 +842,7 @@ mod tests {
                 let (a, b) = (exact.push(x), fast.push(x));
                 worst = worst.max((a - b).abs() / a.abs().max(1.0));
             }
+            eprintln!("alpha={alpha}: worst relative difference {worst:.2e} over {n} steps");
             assert!(worst < 1e-9, "alpha={alpha}: worst relative difference {worst:e}");
         }
     }

@@ -7,5 +7,6 @@ pub mod metrics;
 pub mod plant;
 pub mod run;
 pub mod signals;
+pub mod sigpow;
 
 pub use run::{Flow, Observer, RunOutput, Scenario, SimError, Trajectory, run};

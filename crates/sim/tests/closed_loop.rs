@@ -67,22 +67,45 @@ fn unforced_plant_conserves_energy_with_fourth_order_drift() {
     assert!(order > 3.5, "observed order {order} (drifts {a:e}, {b:e})");
 }
 
-/// The fast operators give the same closed loop as full-memory GL over the paper's 20 s run.
+/// The fast operators give the same closed loop as full-memory GL over the paper's 20 s run, sample by sample: the
+/// error of every sample relative to |exact|, with a floor per column below which it counts as absolute (q: 1e-3
+/// rad; τ: 1e-3 N·m; s: 1e-4, its level late in the run; s starts near 560, so a scale of the column's maximum would
+/// hold late samples only to a few 1e-4 relative). Two tiers, because the paper's singular term
+/// k̄₁ψ₁₁|q̄|^(ψ₁₁−1)q̄̇ has the sensitivity (1 − ψ₁₁)/|q̄| to q̄: where q̄ passes within 1e-8 rad of zero (q̄₂ = 7.7e-11
+/// at step 12 894) a 1e-17 rad difference in q becomes a few 1e-10 in τ, and s follows one step later. Elsewhere τ
+/// agrees to a few 1e-12; s, a small late value that still carries the start-up's large memory, to an absolute
+/// few 1e-14 (2e-9 of the floor). Measured: q 2.0e-14; τ 3.6e-10 (2.9e-12 away from q̄ = 0); s 1.2e-8 (1.7e-9).
 #[test]
 fn fast_and_exact_closed_loops_agree() {
+    // (column, every sample, samples more than 20 steps after a near-zero crossing of q̄).
+    const TOLERANCES: [(&str, f64, f64); 3] = [("q", 1e-13, 1e-13), ("tau", 1e-9, 1e-11), ("s", 3e-8, 3e-9)];
     let fast = run(&Scenario::paper(), &mut NoObserver).expect("fast run");
     let mut sc = Scenario::paper();
     sc.method = Method::Exact;
     let exact = run(&sc, &mut NoObserver).expect("exact run");
-    for i in 0..2 {
-        for (col_f, col_e, name) in [
-            (&fast.trajectory.q[i], &exact.trajectory.q[i], "q"),
-            (&fast.trajectory.tau[i], &exact.trajectory.tau[i], "tau"),
-            (&fast.trajectory.s[i], &exact.trajectory.s[i], "s"),
-        ] {
-            let scale = col_e.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            let worst = col_f.iter().zip(col_e).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-            assert!(worst <= 1e-9 * scale, "{name}{i}: worst {worst:e}, scale {scale}");
+    let (tf, te) = (&fast.trajectory, &exact.trajectory);
+    let n = te.t.len();
+    let mut quiet = vec![true; n];
+    for k in 0..n {
+        if te.q_err[0][k].abs() < 1e-8 || te.q_err[1][k].abs() < 1e-8 {
+            quiet[k..(k + 21).min(n)].iter_mut().for_each(|x| *x = false);
+        }
+    }
+    assert!(quiet.iter().filter(|&&x| x).count() > 9 * n / 10, "the near-zero windows are a small part of the run");
+    for (name, all_tol, quiet_tol) in TOLERANCES {
+        let (cf, ce, floor) = match name {
+            "q" => (&tf.q, &te.q, 1e-3),
+            "tau" => (&tf.tau, &te.tau, 1e-3),
+            _ => (&tf.s, &te.s, 1e-4),
+        };
+        for i in 0..2 {
+            assert_eq!(cf[i].len(), n);
+            let rel = |k: usize| (cf[i][k] - ce[i][k]).abs() / ce[i][k].abs().max(floor);
+            let worst_all = (0..n).map(rel).fold(0.0, f64::max);
+            let worst_quiet = (0..n).filter(|&k| quiet[k]).map(rel).fold(0.0, f64::max);
+            eprintln!("{name}{}: worst relative difference {worst_all:.2e} (all), {worst_quiet:.2e} (quiet)", i + 1);
+            assert!(worst_all <= all_tol, "{name}{}: {worst_all:e} > {all_tol:e}", i + 1);
+            assert!(worst_quiet <= quiet_tol, "{name}{}: {worst_quiet:e} > {quiet_tol:e} away from q̄ = 0", i + 1);
         }
     }
 }
@@ -200,6 +223,18 @@ fn observer_sees_progress_and_can_cancel() {
         other => panic!("expected cancellation, got {:?}", other.map(|o| o.metrics)),
     }
     assert!(obs.0.len() >= 2 && obs.0.windows(2).all(|w| w[1] >= w[0]));
+}
+
+/// Thinning the trajectory output leaves the metrics alone: they are computed on every grid point either way.
+#[test]
+fn output_thinning_does_not_change_the_metrics() {
+    let full = run(&paper(3000, 1e-3), &mut NoObserver).expect("run");
+    let mut sc = paper(3000, 1e-3);
+    sc.output_every = 7;
+    let thin = run(&sc, &mut NoObserver).expect("run");
+    assert_eq!(thin.metrics, full.metrics);
+    assert_eq!(thin.trajectory.t.len(), 3000 / 7 + 1);
+    assert_eq!(thin.trajectory.tau[1][100], full.trajectory.tau[1][700]);
 }
 
 /// Torque limits clip the applied torque.

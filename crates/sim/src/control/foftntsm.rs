@@ -8,8 +8,13 @@
 //!   N = −q̈_d − M⁻¹(q)(C(q, q̇)q̇ + G(q))   with the nominal M, C, G at the measured state.
 //! ```
 //!
-//! By linearity the two I^(1−β) terms of s share one operator. Each control step pushes one sample into each of the
-//! three operators per joint (D^β, I^(1−β), I^β), so s and the reaching integral include the current sample.
+//! By linearity the two I^(1−β) terms of s share one operator, and D^β e joins them: the GL weights of order β are
+//! those of order β − 1 convolved with (1, −1) (the generating functions (1 − z)^β = (1 − z)^(β−1)(1 − z)), so
+//! h^(−β) Σ w_j^(β) e_{n−j} = h^(1−β) Σ w_j^(β−1) (e_{n−j} − e_{n−j−1})/h with e₋₁ = 0, the same zero pre-history.
+//! Hence s = I^(1−β)[∇e/h + k₁⌈e⌋^ψ₁ + k₂⌈e⌋^ψ₂] exactly in exact arithmetic, for both methods, with one operator
+//! where three were pushed before. Each control step pushes one sample into each of the two operators per joint
+//! (I^(1−β), I^β), so s and the reaching integral include the current sample. Both joints advance in lockstep so
+//! that the six signed powers of a step take three two-lane logarithms and three four-lane exponentials.
 //!
 //! Choices where the paper is silent or inconsistent (all selectable):
 //! * ζ is a scalar added to a vector in Eq. 13: [`RobustTerm::Constant`] adds ζ·[1, …, 1] (as printed, default);
@@ -23,8 +28,9 @@
 use nalgebra::SVector;
 
 use super::{ControlOutput, Controller, RefSample};
-use crate::fractional::{FracOp, Method};
+use crate::fractional::{FracPair, Method};
 use crate::plant::Plant;
+use crate::sigpow;
 
 /// How ζ enters Eq. 13.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -103,27 +109,16 @@ impl Default for FoftntsmParams {
     }
 }
 
-/// (⌈x⌋^a, ⌈x⌋^b, |x|^a, |x|^b) sharing one logarithm.
-#[inline]
-fn powers(x: f64, a: f64, b: f64) -> (f64, f64, f64, f64) {
-    if x == 0.0 {
-        return (0.0, 0.0, 0.0, 0.0);
-    }
-    let l = x.abs().ln();
-    let (pa, pb) = ((a * l).exp(), (b * l).exp());
-    (pa.copysign(x), pb.copysign(x), pa, pb)
-}
-
 pub struct Foftntsm<P> {
     p: FoftntsmParams,
     plant: P,
     h: f64,
-    /// D^β e, per joint.
-    d_beta: [FracOp; 2],
-    /// I^(1−β)(k₁⌈e⌋^ψ₁ + k₂⌈e⌋^ψ₂), per joint.
-    i_surface: [FracOp; 2],
+    /// I^(1−β)(∇e/h + k₁⌈e⌋^ψ₁ + k₂⌈e⌋^ψ₂) = D^β e + I^(1−β)(k₁⌈e⌋^ψ₁ + k₂⌈e⌋^ψ₂) = s, per joint.
+    i_surface: FracPair,
+    /// The previous sample of the signal under D^β (e, or e − e(0) for Caputo); 0 before the first step.
+    prev_e: [f64; 2],
     /// I^β(K₁⌈s⌋^ω₁ + K₂⌈s⌋^ω₂), per joint.
-    i_reach: [FracOp; 2],
+    i_reach: FracPair,
     /// ⌈q̄ₙ₋₁⌋^ψ₁₁ for the step-averaged singular term.
     prev_sig: Option<[f64; 2]>,
     /// e(0), subtracted before D^β for the Caputo definition.
@@ -132,13 +127,10 @@ pub struct Foftntsm<P> {
 
 impl<P: Plant<2>> Foftntsm<P> {
     pub fn new(p: FoftntsmParams, plant: P, h: f64, max_len: usize, method: Method) -> Self {
-        let op = |alpha: f64| -> [FracOp; 2] {
-            let first = FracOp::new(method, alpha, h, max_len);
-            [first.clone(), first]
-        };
+        let op = |alpha: f64| FracPair::new(method, alpha, h, max_len);
         Self {
-            d_beta: op(p.beta),
             i_surface: op(p.beta - 1.0),
+            prev_e: [0.0; 2],
             i_reach: op(-p.beta),
             p,
             plant,
@@ -153,49 +145,39 @@ impl<P: Plant<2>> Controller<2> for Foftntsm<P> {
     fn step(&mut self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, r: &RefSample<2>) -> ControlOutput<2> {
         let p = &self.p;
         let (m, cq, g) = self.plant.terms(q, dq);
-        let mut s = SVector::<f64, 2>::zeros();
+        let qb = [q[0] - r.q[0], q[1] - r.q[1]];
+        let dqb = [dq[0] - r.dq[0], dq[1] - r.dq[1]];
+        let [s11, s22, a11, a22] = sigpow::powers2(qb, p.psi11, p.psi22);
+        let e: [f64; 2] = std::array::from_fn(|i| dqb[i] + p.kbar1 * s11[i] + p.kbar2 * s22[i]);
+        let [se1, se2, _, _] = sigpow::powers2(e, p.psi1, p.psi2);
+        // Caputo takes e(0) from this first measurement, so e − e(0) is exactly 0 at t = 0.
+        let e0 = match p.definition {
+            Definition::RiemannLiouville => [0.0; 2],
+            Definition::Caputo => *self.e0.get_or_insert(e),
+        };
+        let surface: [f64; 2] = std::array::from_fn(|i| p.k1 * se1[i] + p.k2 * se2[i]);
+        let x: [f64; 2] = std::array::from_fn(|i| e[i] - e0[i]);
+        let s = self.i_surface.push(std::array::from_fn(|i| (x[i] - self.prev_e[i]) / self.h + surface[i]));
+        self.prev_e = x;
+        let [ss1, ss2, _, _] = sigpow::powers2(s, p.omega1, p.omega2);
+        let reach = self.i_reach.push(std::array::from_fn(|i| p.big_k1 * ss1[i] + p.big_k2 * ss2[i]));
         let mut v = SVector::<f64, 2>::zeros();
-        let mut sig11 = [0.0; 2];
-        if self.e0.is_none() && p.definition == Definition::Caputo {
-            // Caputo needs e(0) before the first push: compute it from this first measurement.
-            let mut e0 = [0.0; 2];
-            for i in 0..2 {
-                let (qb, dqb) = (q[i] - r.q[i], dq[i] - r.dq[i]);
-                e0[i] = dqb + p.kbar1 * super::sig(qb, p.psi11) + p.kbar2 * super::sig(qb, p.psi22);
-            }
-            self.e0 = Some(e0);
-        }
         for i in 0..2 {
-            let qb = q[i] - r.q[i];
-            let dqb = dq[i] - r.dq[i];
-            let (s11, s22, a11, a22) = powers(qb, p.psi11, p.psi22);
-            sig11[i] = s11;
-            let e = dqb + p.kbar1 * s11 + p.kbar2 * s22;
-            let (se1, se2, _, _) = powers(e, p.psi1, p.psi2);
-            let surface = p.k1 * se1 + p.k2 * se2;
-            let e_for_derivative = match (p.definition, self.e0) {
-                (Definition::RiemannLiouville, _) => e,
-                (Definition::Caputo, Some(e0)) => e - e0[i],
-                (Definition::Caputo, None) => 0.0,
-            };
-            s[i] = self.d_beta[i].push(e_for_derivative) + self.i_surface[i].push(surface);
-            let (ss1, ss2, _, _) = powers(s[i], p.omega1, p.omega2);
-            let reach = self.i_reach[i].push(p.big_k1 * ss1 + p.big_k2 * ss2);
             // |q̄|^(ψ−1) q̄̇ = (|q̄|^ψ / |q̄|) q̄̇, 0 where q̄ = 0.
-            let paper_11 = if qb == 0.0 { 0.0 } else { p.kbar1 * p.psi11 * a11 / qb.abs() * dqb };
+            let paper_11 = if qb[i] == 0.0 { 0.0 } else { p.kbar1 * p.psi11 * a11[i] / qb[i].abs() * dqb[i] };
             let singular_11 = match (p.singular_term, self.prev_sig) {
-                (SingularTerm::StepAveraged, Some(prev)) => p.kbar1 * (s11 - prev[i]) / self.h,
+                (SingularTerm::StepAveraged, Some(prev)) => p.kbar1 * (s11[i] - prev[i]) / self.h,
                 _ => paper_11,
             };
-            let singular_22 = if qb == 0.0 { 0.0 } else { p.kbar2 * p.psi22 * a22 / qb.abs() * dqb };
+            let singular_22 = if qb[i] == 0.0 { 0.0 } else { p.kbar2 * p.psi22 * a22[i] / qb[i].abs() * dqb[i] };
             let robust = match p.robust_term {
                 RobustTerm::Constant => p.zeta,
                 RobustTerm::Sign => p.zeta * super::sign(s[i]),
             };
-            v[i] = robust - r.ddq[i] + singular_11 + singular_22 + surface + reach;
+            v[i] = robust - r.ddq[i] + singular_11 + singular_22 + surface[i] + reach[i];
         }
-        self.prev_sig = Some(sig11);
+        self.prev_sig = Some(s11);
         // τ = −M[ζ + N + …] with N = −q̈_d − M⁻¹(Cq̇ + G): τ = Cq̇ + G − M v, where v holds ζ − q̈_d + ….
-        ControlOutput { tau: cq + g - m * v, s }
+        ControlOutput { tau: cq + g - m * v, s: SVector::<f64, 2>::from(s) }
     }
 }
