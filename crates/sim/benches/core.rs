@@ -1,8 +1,9 @@
 //! Core benchmark: µs per step of the closed loop, with ratios to a plant-only baseline measured in the same run.
 //!
-//! `cargo bench --bench core` (add `-- --quick` for fewer repetitions). Each figure is the median of several runs,
-//! measured on one thread. Targets (issue 2): FoFtNTSM fast ≤ 0.5 µs/step; 10× steps → ≤ 11× time; exact at
-//! h = 1e-3 over 20 s ≤ 0.5 s.
+//! `cargo bench -p foftsim-sim --bench core` (add `-- --quick` for fewer repetitions; `BENCH_ONLY=<part of a case
+//! name>` for one case). Each time is the median of several runs on one thread; each ratio is the median over
+//! back-to-back (baseline, case) pairs. Targets: FoFtNTSM fast ≤ 2× the plant-only baseline (issue 7); 10× steps →
+//! ≤ 11× time; exact at h = 1e-3 over 20 s ≤ 0.5 s (issue 2).
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -43,36 +44,41 @@ fn scenario(dt: f64, method: Method, ftsmc: bool) -> Scenario {
     sc
 }
 
+/// The plant-only baseline: the plant alone under RK4 with the paper's disturbance and a constant torque, through
+/// the same generic `rk4_step` as the closed loop, for 20 000 steps.
+fn baseline(base: &Scenario) {
+    let (mut q, mut dq) = (SVector::<f64, 2>::new(0.3, 0.1), SVector::<f64, 2>::zeros());
+    let tau = SVector::<f64, 2>::new(30.0, 10.0);
+    let h = 1e-3;
+    let mut dist = Sampler::new(&base.disturbance, 0.5 * h);
+    let mut d0 = dist.value();
+    for _ in 0..BASELINE_STEPS {
+        dist.advance();
+        let d_mid = dist.value();
+        dist.advance();
+        let d1 = dist.value();
+        (q, dq) = rk4_step(&base.actual, h, q, dq, &tau, &d0, &d_mid, &d1);
+        d0 = d1;
+    }
+    black_box((q, dq));
+}
+
+const BASELINE_STEPS: usize = 20_000;
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
     let reps = if quick { 3 } else { 11 };
 
-    // Baseline: the plant alone under RK4 with the paper's disturbance and a constant torque, 20 000 steps.
     let base = Scenario::paper();
-    let baseline = time_it(reps, || {
-        let (mut q, mut dq) = (SVector::<f64, 2>::new(0.3, 0.1), SVector::<f64, 2>::zeros());
-        let tau = SVector::<f64, 2>::new(30.0, 10.0);
-        let h = 1e-3;
-        let mut dist = Sampler::new(&base.disturbance, 0.5 * h);
-        let mut d0 = dist.value();
-        for _ in 0..20_000 {
-            dist.advance();
-            let d_mid = dist.value();
-            dist.advance();
-            let d1 = dist.value();
-            (q, dq) = rk4_step(&base.actual, h, q, dq, &tau, &d0, &d_mid, &d1);
-            d0 = d1;
-        }
-        black_box((q, dq));
-    });
-    let base_us = baseline.as_secs_f64() * 1e6 / 20_000.0;
+    let base_time = time_it(reps, || baseline(&base));
+    let base_us = base_time.as_secs_f64() * 1e6 / BASELINE_STEPS as f64;
 
     println!("{:<44} {:>10} {:>12} {:>12} {:>14}", "case", "steps", "run time", "µs/step", "× plant-only");
     println!(
         "{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}",
         "baseline: plant-only RK4 (no controller)",
-        20_000,
-        baseline.as_secs_f64() * 1e3,
+        BASELINE_STEPS,
+        base_time.as_secs_f64() * 1e3,
         base_us,
         1.0
     );
@@ -90,15 +96,33 @@ fn main() {
         }
         let sc = scenario(dt, method, ftsmc);
         // A run that fails must stop the benchmark, never be timed as if it had succeeded.
-        let d = time_it(r, || match sim::run(&sc, &mut NoObserver) {
+        let run_once = || match sim::run(&sc, &mut NoObserver) {
             Ok(out) => {
                 assert_eq!(out.metrics.steps as usize, sc.steps, "{name}: wrong number of steps");
                 black_box(out.metrics.steps);
             }
             Err(e) => panic!("{name}: the timed run failed: {e}"),
-        });
+        };
+        run_once();
+        // The ratio is the median over back-to-back pairs (baseline, case), so that load from other processes,
+        // which changes over seconds, affects both members of a pair alike.
+        let mut times = Vec::new();
+        let mut ratios = Vec::new();
+        for _ in 0..r {
+            let t = Instant::now();
+            baseline(&base);
+            let b = t.elapsed().as_secs_f64() / BASELINE_STEPS as f64;
+            let t = Instant::now();
+            run_once();
+            let d = t.elapsed();
+            times.push(d);
+            ratios.push(d.as_secs_f64() / sc.steps as f64 / b);
+        }
+        ratios.sort_by(f64::total_cmp);
+        let d = median(times);
         let us = d.as_secs_f64() * 1e6 / sc.steps as f64;
-        println!("{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}", name, sc.steps, d.as_secs_f64() * 1e3, us, us / base_us);
+        let ratio = ratios[ratios.len() / 2];
+        println!("{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}", name, sc.steps, d.as_secs_f64() * 1e3, us, ratio);
         if method == Method::Fast && !ftsmc {
             fast.push(d);
         }

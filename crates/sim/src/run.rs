@@ -204,8 +204,12 @@ fn simulate<P: Plant<2> + Send + 'static>(
     let every = sc.output_every.max(1);
     let mut traj = Trajectory::default();
     traj.reserve(n_steps / every + 1);
-    let mut err: [Vec<f64>; 2] = [Vec::with_capacity(n_steps + 1), Vec::with_capacity(n_steps + 1)];
-    let mut taus: [Vec<f64>; 2] = [Vec::with_capacity(n_steps + 1), Vec::with_capacity(n_steps + 1)];
+    // The metrics need q̄ and τ at every grid point: the trajectory has them when it keeps every point, otherwise
+    // they are kept here.
+    let separate = every > 1;
+    let cap = if separate { n_steps + 1 } else { 0 };
+    let mut err: [Vec<f64>; 2] = [Vec::with_capacity(cap), Vec::with_capacity(cap)];
+    let mut taus: [Vec<f64>; 2] = [Vec::with_capacity(cap), Vec::with_capacity(cap)];
 
     let mut last_report = Instant::now();
     // q_d on the step grid and d on the half-step grid (RK4 stage times), without a sine call per sample.
@@ -241,9 +245,11 @@ fn simulate<P: Plant<2> + Send + 'static>(
             return Err(SimError::NonFinite { time: t, quantity: "control torque" });
         }
         let e = q - qd;
-        for i in 0..2 {
-            err[i].push(e[i]);
-            taus[i].push(tau[i]);
+        if separate {
+            for i in 0..2 {
+                err[i].push(e[i]);
+                taus[i].push(tau[i]);
+            }
         }
         if n % every == 0 {
             let d = d_now;
@@ -272,7 +278,11 @@ fn simulate<P: Plant<2> + Send + 'static>(
         }
     }
     observer.progress(1.0, n_steps as f64 * h);
-    let mut metrics = metrics::compute(&err, &taus, h, &sc.metrics);
+    let mut metrics = if separate {
+        metrics::compute(&err, &taus, h, &sc.metrics)
+    } else {
+        metrics::compute(&traj.q_err, &traj.tau, h, &sc.metrics)
+    };
     if let ControllerConfig::Foftntsm(p) = &sc.controller {
         metrics.fixed_time_bounds = Some(fixed_time_bounds(p));
     }
