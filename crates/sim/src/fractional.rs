@@ -349,10 +349,11 @@ pub struct Tuning {
 
 impl Default for Tuning {
     /// Every tail weight within a few 1e-12 relative of the recursive GL weight for runs of 2e4 to 2e5 steps, and
-    /// within 1e-10 up to 2e6 (where the recursion's own round-off dominates): tested. The trapezoid error in
-    /// x = ln σ is about e^(−π²/spacing); a wider spacing per order (0.33–0.37) gives 1e-11 and saves fewer modes
-    /// than one SIMD chunk of eight, so one spacing serves every order. The compressed nodes have σ·j ≤ 1 for every
-    /// lag j of the run, where eight Gauss nodes (exact to degree 15 in σ) leave an error far below the trapezoid's.
+    /// within 5e-11 up to 2e6 (where the recursion's own round-off dominates): tested. The trapezoid error in
+    /// x = ln σ grows with the order (the weights' integrand e^((1+α)x) is steeper): a spacing per order, 0.375 for
+    /// α ≤ −0.8, would save one SIMD chunk of eight modes in I^0.9 but doubles the fast–exact difference of the
+    /// closed loop, so one spacing serves every order. The compressed nodes have σ·j ≤ 1 for every lag j of the run,
+    /// where eight Gauss nodes (exact to degree 15 in σ) leave an error far below the trapezoid's.
     fn default() -> Self {
         Self { spacing: 0.3, lump: 1.0, upper: 40.0, gauss: 8 }
     }
@@ -443,6 +444,13 @@ impl FastKernel {
             let mut total = 0.0;
             for k in 1..=1_000_000i64 {
                 let lambda = libm::exp(x_lo - k as f64 * dx);
+                if lambda < 1e-13 * sigma_split {
+                    // Here e^(−λj) = 1 to 1e-13 for every lag and g(σ) = C σ^α to 1e-18, so the rest of the nodes sum
+                    // in closed form, a geometric series of ratio e^(−(1+α)dx), placed at λ = 0.
+                    t.push(0.0);
+                    w.push(dx * libm::pow(lambda, 1.0 + alpha) / -libm::expm1(-(1.0 + alpha) * dx));
+                    break;
+                }
                 let term = dx * lambda * g(lambda);
                 total += term;
                 t.push(lambda / sigma_split);
