@@ -7,7 +7,7 @@ use anyhow::Context;
 use crate::result::{Metrics, SimulationResult, Trajectory, write_csv};
 use crate::runner::{RunError, run_spec};
 use crate::sim::run::NoObserver;
-use crate::spec::{self, Limits};
+use crate::spec::{self, Limits, SpecError};
 
 /// Arguments of `foftsim simulate`.
 #[derive(Debug, Clone)]
@@ -21,21 +21,30 @@ pub struct SimulateArgs {
 /// Runs the command; returns the process exit code (0 success, 2 invalid spec, 1 simulation failure).
 pub fn simulate(args: &SimulateArgs) -> anyhow::Result<i32> {
     let text = if args.spec == "-" {
-        let mut s = String::new();
-        std::io::stdin().read_to_string(&mut s).context("reading the spec from standard input")?;
+        let mut s = Vec::new();
+        std::io::stdin().read_to_end(&mut s).context("reading the spec from standard input")?;
         s
     } else {
-        std::fs::read_to_string(&args.spec).with_context(|| format!("reading the spec file {}", args.spec))?
+        std::fs::read(&args.spec).with_context(|| format!("reading the spec file {}", args.spec))?
     };
     if args.format != "json" && args.format != "csv" {
         eprintln!("--format must be `json` or `csv`, got `{}`", args.format);
         return Ok(2);
     }
-    let text = if text.trim().is_empty() { "{}".to_string() } else { text };
-    let parsed = match spec::parse_json(&text) {
+    // An empty input is the empty spec, the paper's Scenario 1.
+    let text = if text.trim_ascii().is_empty() { b"{}".to_vec() } else { text };
+    // The same parse and check as `POST /experiments`, so both accept the same documents.
+    let parsed = match spec::parse_checked(&text, &Limits::default()) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("invalid spec: {e}");
+        Err(SpecError::NotJson(e)) => {
+            eprintln!("invalid spec: the input is {e}");
+            return Ok(2);
+        }
+        Err(SpecError::Invalid(errors)) => {
+            eprintln!("invalid spec ({} problem{}):", errors.len(), if errors.len() == 1 { "" } else { "s" });
+            for e in errors {
+                eprintln!("  {e}");
+            }
             return Ok(2);
         }
     };

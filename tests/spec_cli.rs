@@ -25,28 +25,132 @@ fn empty_spec_is_the_papers_scenario_one() {
     assert_eq!(spec::parse_json(&v.to_string()).expect("round trip"), s);
 }
 
+/// Every validation rule, one line each: a spec, the pointer of the problem, and a fragment of its message.
+/// Each case is also run through `foftsim simulate` and through the API's parse, which must report the same.
+const CASES: &[(&str, &str, &str)] = &[
+    // Syntax.
+    ("not json", "", "not valid JSON at line 1, column 2"),
+    (r#"{"solver": "#, "", "ends before the JSON value is complete"),
+    (r#"{"controller": {"k1": 1, "k1": 2}}"#, "/controller/k1", "appears more than once"),
+    // Shape: types, unknown and missing fields, tags, structs given as arrays.
+    (r#"{"bogus": 1}"#, "/bogus", "unknown field `bogus`"),
+    (r#"{"controller": {"type": "foftntsm", "k9": 1}}"#, "/controller/k9", "unknown field `k9`; expected one of"),
+    (r#"{"controller": {"type": "ftsmc", "k1": 3}}"#, "/controller/k1", "unknown field `k1`"),
+    (r#"{"controller": {"type": "pid"}}"#, "/controller/type", "must be one of `foftntsm`, `ftsmc`, got `pid`"),
+    (r#"{"controller": {"beta": 0.5}}"#, "/controller/type", "is required: one of `foftntsm`, `ftsmc`"),
+    (r#"{"controller": {"type": "foftntsm", "beta": "x"}}"#, "/controller/beta", "must be a number, got a string"),
+    (r#"{"solver": {"dt": "fast"}}"#, "/solver/dt", "must be a number, got a string"),
+    (r#"{"solver": {"fractional_method": "slow"}}"#, "/solver/fractional_method", "one of `fast`, `exact`"),
+    (r#"{"output": {"every": 1.0}}"#, "/output/every", "must be an integer, got 1.0"),
+    (r#"{"name": 5}"#, "/name", "must be a string or null, got 5"),
+    (r#"{"plant": {"actual_scale": [1.1, null]}}"#, "/plant/actual_scale", "must be an object, got an array"),
+    (r#"{"reference": {"type": "sinusoids"}}"#, "/reference/joints", "is required"),
+    (r#"{"reference": {"type": "sinusoids", "joints": [[], []], "x": 1}}"#, "/reference/x", "unknown field `x`"),
+    (
+        r#"{"reference": {"type": "sinusoids", "joints": [[{"amplitude": "big"}], []]}}"#,
+        "/reference/joints/0/0/amplitude",
+        "must be a number",
+    ),
+    ("[1, 2]", "", "must be an object, got an array"),
+    // Ranges, from the one table in src/spec/ranges.rs.
+    (r#"{"controller": {"type": "foftntsm", "beta": 1.5}}"#, "/controller/beta", "must be in (0, 1), got 1.5"),
+    (r#"{"controller": {"type": "foftntsm", "k1": -1}}"#, "/controller/k1", "must be in (0, 1000000], got -1"),
+    (r#"{"controller": {"type": "foftntsm", "psi2": 0.5}}"#, "/controller/psi2", "must be in (1, 10], got 0.5"),
+    (r#"{"controller": {"type": "foftntsm", "omega1": 1}}"#, "/controller/omega1", "must be in (0, 1), got 1"),
+    (r#"{"controller": {"type": "foftntsm", "zeta": -1}}"#, "/controller/zeta", "must be in [0, 1000000], got -1"),
+    (r#"{"controller": {"type": "ftsmc", "gamma2": 0.5}}"#, "/controller/gamma2", "must be in (1, 2), got 0.5"),
+    (r#"{"controller": {"type": "ftsmc", "gamma1": 11}}"#, "/controller/gamma1", "must be in (1, 10], got 11"),
+    (r#"{"solver": {"dt": 0.5}}"#, "/solver/dt", "must be in [0.00001, 0.01], got 0.5"),
+    (r#"{"solver": {"duration": 0}}"#, "/solver/duration", "must be in (0, 600], got 0"),
+    (r#"{"output": {"every": 0}}"#, "/output/every", "must be an integer ≥ 1, got 0"),
+    (r#"{"metrics": {"transient_time": -1}}"#, "/metrics/transient_time", "must be in [0, 3600], got -1"),
+    (r#"{"metrics": {"settling_tolerance": 0}}"#, "/metrics/settling_tolerance", "must be in (0, inf), got 0"),
+    (r#"{"metrics": {"hf_window": 11}}"#, "/metrics/hf_window", "must be in (0, 10], got 11"),
+    (r#"{"plant": {"params": {"m1": 0}}}"#, "/plant/params/m1", "must be in (0, 1000000], got 0"),
+    (r#"{"plant": {"params": {"g": -1}}}"#, "/plant/params/g", "must be in [0, 1000], got -1"),
+    (r#"{"plant": {"actual": {"m2": -1}}}"#, "/plant/actual/m2", "must be in (0, 1000000], got -1"),
+    (r#"{"plant": {"actual_scale": {"m1": 0}}}"#, "/plant/actual_scale/m1", "must be in (0, 1000], got 0"),
+    (r#"{"plant": {"torque_limit": [1]}}"#, "/plant/torque_limit", "must have exactly 2 entries, got 1"),
+    (r#"{"plant": {"torque_limit": [0, 1]}}"#, "/plant/torque_limit/0", "must be in (0, inf), got 0"),
+    (r#"{"initial_state": {"q": [0.1]}}"#, "/initial_state/q", "must have exactly 2 entries, got 1"),
+    (r#"{"initial_state": {"q": [0, 200]}}"#, "/initial_state/q/1", "must be in [-100, 100], got 200"),
+    (r#"{"initial_state": {"dq": [0, 2000]}}"#, "/initial_state/dq/1", "must be in [-1000, 1000], got 2000"),
+    (
+        r#"{"reference": {"type": "sinusoids", "joints": [[{"omega": -1}], []]}}"#,
+        "/reference/joints/0/0/omega",
+        "must be in [0, 1000], got -1",
+    ),
+    (r#"{"reference": {"type": "sinusoids", "joints": [[]]}}"#, "/reference/joints", "exactly 2 entries, got 1"),
+    (r#"{"noise": {"position_std": [-1, 0]}}"#, "/noise/position_std/0", "must be in [0, 10], got -1"),
+    (r#"{"noise": {"velocity_std": [0]}}"#, "/noise/velocity_std", "must have exactly 2 entries, got 1"),
+    (r#"{"noise": {"seed": 9007199254740992}}"#, "/noise/seed", "an integer in [0, 9007199254740992)"),
+    // Rules between fields, and the service's limits.
+    (r#"{"controller": {"type": "foftntsm", "omega2": 1.2}}"#, "/controller/omega2", "omega2·beta must be < 1"),
+    (
+        r#"{"controller": {"type": "ftsmc", "gamma1": 1.2}}"#,
+        "/controller/gamma1",
+        "must be in (gamma2, 10] = (1.5, 10], got 1.2",
+    ),
+    (r#"{"solver": {"duration": 1.0005}}"#, "/solver/duration", "whole number of steps"),
+    (r#"{"solver": {"dt": 1e-4, "duration": 600}}"#, "/solver/duration", "exceeds the limit of 2000000 steps"),
+    (
+        r#"{"solver": {"dt": 1e-5, "duration": 100, "fractional_method": "exact"}}"#,
+        "/solver/fractional_method",
+        "`exact` allows at most 200000 steps",
+    ),
+    (r#"{"solver": {"dt": 1e-5, "duration": 20}}"#, "/output/every", "use every ≥ 3"),
+    (r#"{"plant": {"actual": {"m2": 2}, "actual_scale": {"m2": 1.1}}}"#, "/plant/actual/m2", "not both"),
+    (
+        r#"{"plant": {"params": {"m1": 1e5}, "actual_scale": {"m1": 1000}}}"#,
+        "/plant/actual_scale/m1",
+        "must be in (0, 1000000] once applied, got 100000000",
+    ),
+];
+
+/// The problems as `foftsim simulate` prints them, one per line; a syntax error as its sentence after "is ".
+fn api_lines(text: &str) -> Vec<String> {
+    match foftsim::api::schema::parse_spec(text.as_bytes(), &Limits::default()) {
+        Ok(_) => vec![],
+        Err(foftsim::api::error::ApiError::InvalidSpec(errors)) => errors.iter().map(|e| e.to_string()).collect(),
+        Err(e) => vec![e.to_string().split_once(" is ").map(|(_, m)| m.to_owned()).unwrap_or_else(|| e.to_string())],
+    }
+}
+
+fn cli_lines(text: &str) -> Vec<String> {
+    let out = simulate(text, &[]);
+    assert_eq!(out.status.code(), Some(2), "{text}: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    match err.strip_prefix("invalid spec: the input is ") {
+        Some(sentence) => vec![sentence.trim_end().to_owned()],
+        None => err.lines().skip(1).map(|l| l.trim().to_owned()).collect(),
+    }
+}
+
 #[test]
-fn unknown_fields_are_rejected_with_their_pointer() {
-    let e = spec::parse_json(r#"{"controller": {"type": "foftntsm", "k9": 1}}"#).expect_err("unknown field");
-    assert_eq!(e.pointer, "/controller/k9");
-    assert!(e.message.contains("k9"), "{}", e.message);
-    let e = spec::parse_json(r#"{"solver": {"dt": "fast"}}"#).expect_err("wrong type");
-    assert_eq!(e.pointer, "/solver/dt");
-    // Inside the internally tagged controller, the pointer still names the field.
-    let e = spec::parse_json(r#"{"controller": {"type": "foftntsm", "beta": "x"}}"#).expect_err("wrong type");
-    assert_eq!(e.pointer, "/controller/beta", "{}", e.message);
-    let e =
-        spec::parse_json(r#"{"controller": {"type": "ftsmc", "k1": 3}}"#).expect_err("gain of the other controller");
-    assert_eq!(e.pointer, "/controller/k1", "{}", e.message);
-    assert!(e.message.contains("k1"), "{}", e.message);
-    let e = spec::parse_json(r#"{"reference": {"type": "sinusoids", "joints": [[{"amplitude": "big"}], []]}}"#)
-        .expect_err("wrong type in a sinusoid");
-    assert_eq!(e.pointer, "/reference/joints/0/0/amplitude", "{}", e.message);
-    let e = spec::parse_json(r#"{"controller": {"type": "pid"}}"#).expect_err("unknown controller");
-    assert_eq!(e.pointer, "/controller/type");
-    assert!(e.message.contains("foftntsm"), "{}", e.message);
-    let e = spec::parse_json(r#"{"bogus": 1}"#).expect_err("unknown top-level field");
-    assert!(e.message.contains("bogus"));
+fn each_rule_reports_its_pointer_and_range_the_same_in_the_cli_and_the_api() {
+    for (text, pointer, fragment) in CASES {
+        let api = api_lines(text);
+        let want = if pointer.is_empty() { "/".to_owned() } else { (*pointer).to_owned() };
+        let syntax = fragment.starts_with("not valid JSON") || fragment.contains("ends before");
+        let hit = api.iter().any(|l| {
+            if syntax { l.contains(fragment) } else { l.starts_with(&format!("{want}: ")) && l.contains(fragment) }
+        });
+        assert!(hit, "{text}: no problem at {want} containing {fragment:?} in {api:#?}");
+        let pointers: Vec<&str> = api.iter().filter_map(|l| l.split_once(": ").map(|(p, _)| p)).collect();
+        for (i, p) in pointers.iter().enumerate() {
+            assert!(!pointers[..i].contains(p), "{text}: {p} reported twice in {api:#?}");
+        }
+        assert_eq!(cli_lines(text), api, "{text}: the CLI and the API disagree");
+    }
+}
+
+#[test]
+fn a_type_error_does_not_hide_the_range_errors_of_other_fields() {
+    let api = api_lines(r#"{"solver": {"dt": "x", "duration": -1}, "output": {"every": 0}}"#);
+    for p in ["/solver/dt: ", "/solver/duration: ", "/output/every: "] {
+        assert!(api.iter().any(|l| l.starts_with(p)), "{p} missing from {api:?}");
+    }
 }
 
 #[test]
@@ -73,17 +177,21 @@ fn validation_reports_every_problem_with_pointer_and_range() {
 }
 
 #[test]
-fn omega2_beta_and_limits_are_enforced() {
-    let s = spec::parse_json(r#"{"controller": {"type": "foftntsm", "omega2": 1.2}}"#).expect("parse");
-    let errors = s.validate(&Limits::default()).expect_err("omega2·beta ≥ 1");
-    assert_eq!(errors[0].pointer, "/controller/omega2");
-    let s =
-        spec::parse_json(r#"{"solver": {"dt": 1e-5, "duration": 100, "fractional_method": "exact"}}"#).expect("parse");
-    let errors = s.validate(&Limits::default()).expect_err("too many steps");
-    let pointers: Vec<&str> = errors.iter().map(|e| e.pointer.as_str()).collect();
-    assert!(pointers.contains(&"/solver/fractional_method"), "{pointers:?}");
-    let s = spec::parse_json(r#"{"plant": {"actual": {"m2": 2}, "actual_scale": {"m2": 1.1}}}"#).expect("parse");
-    assert_eq!(s.validate(&Limits::default()).expect_err("both")[0].pointer, "/plant/actual/m2");
+fn a_spec_built_in_rust_is_held_to_the_same_ranges() {
+    let mut s = ExperimentSpec::default();
+    if let spec::ControllerSpec::Foftntsm(g) = &mut s.controller {
+        g.beta = 1.5;
+    }
+    let errors = s.to_scenario(&Limits::default()).expect_err("beta out of range");
+    assert_eq!(errors[0].pointer, "/controller/beta");
+}
+
+#[test]
+fn a_hostile_body_is_answered_with_a_bounded_list() {
+    let q = vec!["\"x\""; 20_000].join(",");
+    let api = api_lines(&format!(r#"{{"initial_state": {{"q": [{q}]}}}}"#));
+    assert_eq!(api.len(), spec::MAX_REPORTED + 1);
+    assert!(api[spec::MAX_REPORTED].contains("more problems are not listed"), "{}", api[spec::MAX_REPORTED]);
 }
 
 #[test]
@@ -141,6 +249,14 @@ fn simulate_csv_has_a_header_row() {
     let first: Vec<f64> = lines.next().expect("row").split(',').map(|x| x.parse().expect("number")).collect();
     assert_eq!(first[..3], [0.0, 0.3, 0.1]);
     assert_eq!(text.lines().count(), 12);
+}
+
+#[test]
+fn simulate_says_when_the_input_is_not_json() {
+    let out = simulate("not json", &[]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.starts_with("invalid spec: the input is not valid JSON at line 1, column 2: "), "{err}");
 }
 
 #[test]

@@ -21,8 +21,8 @@ pub const PROBLEM_JSON: &str = "application/problem+json";
     "status": 422,
     "detail": "2 fields are invalid",
     "errors": [
-        {"pointer": "/controller/beta", "message": "must be in (0, 1); got 1.5"},
-        {"pointer": "/solver/dt", "message": "must be in [1e-5, 1e-2] s; got 0.5"}
+        {"pointer": "/controller/beta", "message": "must be in (0, 1), got 1.5"},
+        {"pointer": "/solver/dt", "message": "must be in [0.00001, 0.01], got 0.5"}
     ]
 }))]
 pub struct Problem {

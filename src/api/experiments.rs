@@ -13,7 +13,7 @@ use super::AppState;
 use super::error::{ApiError, Problem};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
 use super::types::{Experiment, ExperimentList, ListQuery, SubmitHeaders};
-use crate::spec::{self, ExperimentSpec};
+use crate::spec::ExperimentSpec;
 use crate::store::experiments::{CancelOutcome, DeleteOutcome};
 use crate::store::{self as db, ListFilter, NewExperiment, Status, StoreError};
 
@@ -74,21 +74,6 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
     Ok(Some(key.to_owned()))
 }
 
-/// Parses and validates a spec body: 400 for malformed JSON, 422 listing every invalid field.
-pub fn parse_spec(body: &[u8], limits: &spec::Limits) -> Result<ExperimentSpec, ApiError> {
-    let text = std::str::from_utf8(body)
-        .map_err(|e| ApiError::bad_request("malformed-json", format!("the body is not UTF-8: {e}")))?;
-    let value: serde_json::Value = serde_json::from_str(text)
-        .map_err(|e| ApiError::bad_request("malformed-json", format!("the body is not valid JSON: {e}")))?;
-    let shape = super::schema::check_spec_shape(&value);
-    if !shape.is_empty() {
-        return Err(ApiError::InvalidSpec(shape));
-    }
-    let spec = spec::parse_json(text).map_err(|e| ApiError::InvalidSpec(vec![e]))?;
-    spec.validate(limits).map_err(ApiError::InvalidSpec)?;
-    Ok(spec)
-}
-
 /// Submit an experiment.
 ///
 /// The body is an experiment spec; every field is optional and defaults to the paper, so `{}` is the paper's
@@ -146,7 +131,7 @@ async fn submit_experiment(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     let key = idempotency_key(&headers)?;
-    let spec = parse_spec(&body, st.jobs.limits())?;
+    let spec = super::schema::parse_spec(&body, st.jobs.limits())?;
     let normalised = serde_json::to_string(&spec).map_err(|e| ApiError::Internal(e.into()))?;
     let hash = key.as_ref().map(|_| hex(&Sha256::digest(normalised.as_bytes())));
 
