@@ -4,11 +4,13 @@
 // With FOFTSIM_BIN=path/to/foftsim, short runs use `foftsim simulate` for real validation, metrics and trajectories.
 
 import { createServer } from 'node:http';
+import { readFileSync } from 'node:fs';
 import { readFile } from 'node:fs/promises';
 import { extname, join, normalize } from 'node:path';
 import { randomUUID } from 'node:crypto';
 import { spawnSync } from 'node:child_process';
 import { fileURLToPath } from 'node:url';
+import { rangeText } from '../../web/js/schema.js';
 
 const WEB = fileURLToPath(new URL('../../web/', import.meta.url));
 const TYPES = { '.html': 'text/html; charset=utf-8', '.js': 'text/javascript', '.css': 'text/css', '.svg': 'image/svg+xml', '.md': 'text/markdown' };
@@ -20,29 +22,55 @@ function send(res, status, body, type = 'application/json') {
   res.end(typeof body === 'string' ? body : JSON.stringify(body));
 }
 
-function normalise(spec) {
-  const c = spec.controller ?? { type: 'foftntsm' };
-  return {
-    name: spec.name ?? null,
-    controller: { type: c.type ?? 'foftntsm', ...c },
-    plant: spec.plant ?? {},
-    initial_state: spec.initial_state ?? { q: [0.3, 0.1], dq: [0, 0] },
-    reference: spec.reference ?? { type: 'paper' },
-    disturbance: spec.disturbance ?? { type: 'paper' },
-    noise: spec.noise ?? null,
-    solver: { dt: 1e-3, duration: 20, fractional_method: 'fast', ...(spec.solver ?? {}) },
-    output: { every: 1, ...(spec.output ?? {}) },
-    metrics: { transient_time: 5, settling_tolerance: 1e-3, hf_window: 0.02, ...(spec.metrics ?? {}) },
-  };
+// Defaults and ranges come from the committed OpenAPI document, the copy of what the real service publishes, so the
+// mock carries none of its own (a test checks that the committed document is the service's).
+const OPENAPI_PATH = fileURLToPath(new URL('../../openapi/openapi.json', import.meta.url));
+const OPENAPI = JSON.parse(readFileSync(OPENAPI_PATH, 'utf8'));
+const SCHEMAS = OPENAPI.components.schemas;
+const deref = (s) => (s?.$ref ? SCHEMAS[s.$ref.split('/').pop()] : s);
+
+/** The defaults of the fields of an object schema (for `noise`, whose own default is null). */
+function defaultsOf(prop) {
+  let s = deref(prop);
+  if (s?.oneOf) s = deref(s.oneOf.find((o) => o.type !== 'null'));
+  return Object.fromEntries(Object.entries(s?.properties ?? {}).filter(([, p]) => p.default !== undefined).map(([k, p]) => [k, p.default]));
 }
 
-function validate(spec) {
-  const errors = [];
-  const c = spec.controller;
-  if (c.type === 'foftntsm' && c.beta !== undefined && !(c.beta > 0 && c.beta < 1)) {
-    errors.push({ pointer: '/controller/beta', message: `must be in (0, 1); got ${c.beta}` });
+/** Each top-level field's default (from the document), shallowly overlaid with what the spec gives. */
+function normalise(spec) {
+  const out = {};
+  for (const [key, prop] of Object.entries(SCHEMAS.ExperimentSpec.properties)) {
+    const def = prop.default ?? (spec[key] ? defaultsOf(prop) : null);
+    const given = spec[key];
+    out[key] = given && typeof given === 'object' && !Array.isArray(given) && def && typeof def === 'object'
+      ? { ...(key === 'controller' && given.type && given.type !== def.type ? {} : def), ...given }
+      : given ?? def;
   }
-  if (!(spec.solver.duration > 0 && spec.solver.duration <= 600)) errors.push({ pointer: '/solver/duration', message: 'must be in (0, 600] s' });
+  return out;
+}
+
+/** The numeric ranges of the document, checked along the spec; a tagged `oneOf` follows its `type`. */
+function validate(value, schema = SCHEMAS.ExperimentSpec, pointer = '', errors = []) {
+  let s = deref(schema);
+  if (s?.oneOf) {
+    const tag = s.discriminator && value?.[s.discriminator.propertyName];
+    s = deref(tag ? { $ref: s.discriminator.mapping[tag] } : s.oneOf.find((o) => o.type !== 'null'));
+    if (!s) return errors;
+  }
+  if (typeof value === 'number') {
+    const lo = s.exclusiveMinimum ?? s.minimum;
+    const hi = s.exclusiveMaximum ?? s.maximum;
+    const ok = (lo === undefined || (s.exclusiveMinimum !== undefined ? value > lo : value >= lo))
+      && (hi === undefined || (s.exclusiveMaximum !== undefined ? value < hi : value <= hi));
+    if (!ok) {
+      const range = rangeText(s);
+      errors.push({ pointer, message: `must be ${/^[([]/.test(range) ? 'in ' : ''}${range}, got ${value}` });
+    }
+  } else if (Array.isArray(value) && s.items) {
+    value.forEach((v, i) => validate(v, s.items, `${pointer}/${i}`, errors));
+  } else if (value && typeof value === 'object' && s.properties) {
+    for (const [k, v] of Object.entries(value)) if (s.properties[k]) validate(v, s.properties[k], `${pointer}/${k}`, errors);
+  }
   return errors;
 }
 
@@ -198,6 +226,7 @@ export function createMock() {
         }
       }
       if (url.pathname === '/healthz') return send(res, 200, { status: 'ok' });
+      if (url.pathname === '/openapi.json') return send(res, 200, OPENAPI);
       const path = normalize(join(WEB, url.pathname === '/' ? 'index.html' : url.pathname));
       if (!path.startsWith(WEB)) return send(res, 404, 'not found', 'text/plain');
       const data = await readFile(path);

@@ -6,6 +6,7 @@ import { ChartGrid } from './charts.js';
 import { EXPORTS, exportExperiment } from './export.js';
 import { controllerLabel, expName, fmt, fmtTime, h, shortId } from './format.js';
 import { renderMetrics } from './metrics.js';
+import { loadSpecSchema } from './schema.js';
 import { PRESETS, SpecForm } from './spec-form.js';
 
 /** Cool colours for FoFtNTSM, warm ones for FTSMC: the controller shows at a glance, each experiment stays distinct. */
@@ -26,7 +27,9 @@ const state = {
   hashSelf: false,
 };
 
-const form = new SpecForm($('#form-fields'));
+// The form's ranges, defaults and descriptions come from the service's OpenAPI document, the one place they are
+// published; without it the page cannot offer a form.
+const form = new SpecForm($('#form-fields'), await loadSpecSchema());
 const charts = new ChartGrid($('#charts'), { onXRange: debounce(onXRange, 250) });
 
 // ------------------------------------------------------------------ helpers

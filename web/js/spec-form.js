@@ -1,58 +1,61 @@
-// The compose form: every field of the experiment spec (src/spec.rs), grouped, labelled with symbol, unit and
-// allowed range, pre-filled with the paper's defaults. Reads back into an ExperimentSpec and shows the API's 422
-// field errors next to the field whose JSON pointer they name.
+// The compose form: every field of the experiment spec (src/spec/), grouped, labelled with symbol and unit,
+// with the allowed range, default and description that the service's OpenAPI document gives (schema.js), so none is
+// copied here. Reads back into an ExperimentSpec and shows the API's 422 field errors next to the field whose JSON
+// pointer they name.
 
 import { h } from './format.js';
 
-const num = (key, sym, desc, unit, range, def, extra = {}) => ({ kind: 'num', key, sym, desc, unit, range, def, ...extra });
-const int = (key, sym, desc, unit, range, def, extra = {}) => ({ kind: 'int', key, sym, desc, unit, range, def, ...extra });
-const sel = (key, sym, desc, options, def) => ({ kind: 'select', key, sym, desc, options, def });
+// A field: its key in the spec, its symbol, a short label, its unit, and `note`, a rule between fields to show
+// beside the range (the service checks it; the schema describes it in words).
+const num = (key, sym, desc, unit, extra = {}) => ({ kind: 'num', key, sym, desc, unit, ...extra });
+const int = (key, sym, desc, unit, extra = {}) => ({ kind: 'int', key, sym, desc, unit, ...extra });
+const sel = (key, sym, desc, options) => ({ kind: 'select', key, sym, desc, options });
 
 /** FoFtNTSM gains, paper Table 2 (Eqs. 10 and 13). */
 const FOFTNTSM = [
-  num('k1', 'k₁', 'sliding-surface gain', '', '(0, 1e6]', 28),
-  num('k2', 'k₂', 'sliding-surface gain', '', '(0, 1e6]', 5),
-  num('kbar1', 'k̄₁', 'error-manifold gain', '', '(0, 1e6]', 5),
-  num('kbar2', 'k̄₂', 'error-manifold gain', '', '(0, 1e6]', 6),
-  num('psi1', 'ψ₁', 'surface exponent', '', '(0, 1)', 0.7),
-  num('psi2', 'ψ₂', 'surface exponent', '', '(1, 10]', 1.01),
-  num('psi11', 'ψ₁₁', 'manifold exponent', '', '(0, 1)', 0.8),
-  num('psi22', 'ψ₂₂', 'manifold exponent', '', '(1, 10]', 1.01),
-  num('beta', 'β', 'fractional order', '', '(0, 1), ω₂·β < 1', 0.9),
-  num('big_k1', 'K₁', 'reaching-law gain', '', '(0, 1e6]', 0.1),
-  num('big_k2', 'K₂', 'reaching-law gain', '', '(0, 1e6]', 0.1),
-  num('omega1', 'ω₁', 'reaching-law exponent', '', '(0, 1)', 0.9),
-  num('omega2', 'ω₂', 'reaching-law exponent', '', '(1, 10], ω₂·β < 1', 1.01),
-  num('zeta', 'ζ', 'disturbance bound ‖M⁻¹d‖', 'rad/s²', '[0, 1e6]', 1.3),
+  num('k1', 'k₁', 'sliding-surface gain', ''),
+  num('k2', 'k₂', 'sliding-surface gain', ''),
+  num('kbar1', 'k̄₁', 'error-manifold gain', ''),
+  num('kbar2', 'k̄₂', 'error-manifold gain', ''),
+  num('psi1', 'ψ₁', 'surface exponent', ''),
+  num('psi2', 'ψ₂', 'surface exponent', ''),
+  num('psi11', 'ψ₁₁', 'manifold exponent', ''),
+  num('psi22', 'ψ₂₂', 'manifold exponent', ''),
+  num('beta', 'β', 'fractional order', '', { note: 'ω₂·β < 1' }),
+  num('big_k1', 'K₁', 'reaching-law gain', ''),
+  num('big_k2', 'K₂', 'reaching-law gain', ''),
+  num('omega1', 'ω₁', 'reaching-law exponent', ''),
+  num('omega2', 'ω₂', 'reaching-law exponent', '', { note: 'ω₂·β < 1' }),
+  num('zeta', 'ζ', 'disturbance bound ‖M⁻¹d‖', 'rad/s²'),
   sel('robust_term', 'ζ term', 'how ζ enters Eq. 13', [
-    ['constant', 'ζ·[1, …, 1] (as printed)'], ['sign', 'ζ·sign(s)']], 'constant'),
+    ['constant', 'ζ·[1, …, 1] (as printed)'], ['sign', 'ζ·sign(s)']]),
   sel('fractional_definition', 'D^β', 'derivative in Eq. 10', [
-    ['riemann_liouville', 'Riemann–Liouville (paper)'], ['caputo', 'Caputo D^β(e − e(0)): no start-up spike (ours)']], 'riemann_liouville'),
+    ['riemann_liouville', 'Riemann–Liouville (paper)'], ['caputo', 'Caputo D^β(e − e(0)): no start-up spike (ours)']]),
   sel('singular_term', '|q̄|^(ψ₁₁−1) q̄̇', 'singular term of Eq. 13', [
-    ['paper', '0 only at q̄ = 0 (paper)'], ['step_averaged', 'step-averaged slope (bounded)']], 'paper'),
+    ['paper', '0 only at q̄ = 0 (paper)'], ['step_averaged', 'step-averaged slope (bounded)']]),
 ];
 
 /** FTSMC comparator gains: s = q̄ + a⌈q̄⌋^γ₁ + b⌈q̄̇⌋^γ₂. */
 const FTSMC = [
-  num('a', 'a', 'surface gain', '', '(0, 1e6]', 1),
-  num('b', 'b', 'surface gain', '', '(0, 1e6]', 0.3),
-  num('gamma1', 'γ₁', 'surface exponent', '', '(γ₂, 10]', 2),
-  num('gamma2', 'γ₂', 'surface exponent', '', '(1, 2)', 1.5),
-  num('eta', 'η', 'margin above ζ', 'rad/s²', '[0, 1e6]', 0.5),
-  num('zeta', 'ζ', 'disturbance bound', 'rad/s²', '[0, 1e6]', 1.3),
+  num('a', 'a', 'surface gain', ''),
+  num('b', 'b', 'surface gain', ''),
+  num('gamma1', 'γ₁', 'surface exponent', '', { note: '> γ₂' }),
+  num('gamma2', 'γ₂', 'surface exponent', ''),
+  num('eta', 'η', 'margin above ζ', 'rad/s²'),
+  num('zeta', 'ζ', 'disturbance bound', 'rad/s²'),
 ];
 
 /** Plant parameters, paper Table 1. */
 const PLANT = [
-  ['m1', 'm₁', 'mass of link 1', 'kg', '(0, 1e6]', 0.4],
-  ['m2', 'm₂', 'mass of link 2', 'kg', '(0, 1e6]', 1.2],
-  ['r1', 'r₁', 'centroid distance of link 1', 'm', '(0, 1e6]', 0.5],
-  ['r2', 'r₂', 'centroid distance of link 2', 'm', '(0, 1e6]', 0.85],
-  ['l1', 'l₁', 'length of link 1', 'm', '(0, 1e6]', 1],
-  ['l2', 'l₂', 'length of link 2 (not in the printed model)', 'm', '(0, 1e6]', 1],
-  ['j1', 'J₁', 'moment of inertia 1', 'kg·m²', '(0, 1e6]', 5],
-  ['j2', 'J₂', 'moment of inertia 2', 'kg·m²', '(0, 1e6]', 5],
-  ['g', 'g', 'gravitational acceleration', 'm/s²', '[0, 1000]', 9.8],
+  ['m1', 'm₁', 'mass of link 1', 'kg'],
+  ['m2', 'm₂', 'mass of link 2', 'kg'],
+  ['r1', 'r₁', 'centroid distance of link 1', 'm'],
+  ['r2', 'r₂', 'centroid distance of link 2', 'm'],
+  ['l1', 'l₁', 'length of link 1', 'm'],
+  ['l2', 'l₂', 'length of link 2 (not in the printed model)', 'm'],
+  ['j1', 'J₁', 'moment of inertia 1', 'kg·m²'],
+  ['j2', 'J₂', 'moment of inertia 2', 'kg·m²'],
+  ['g', 'g', 'gravitational acceleration', 'm/s²'],
 ];
 
 /** The paper's reference and disturbance written as sums of sinusoids, to start the editor from. */
@@ -67,18 +70,18 @@ const PAPER_DISTURBANCE = [
 
 export const PRESETS = {
   scenario1: { label: 'Paper Scenario 1', spec: {} },
-  scenario2: {
-    label: 'Paper Scenario 2 (noise)',
-    spec: { noise: { position_std: [1e-3, 1e-3], velocity_std: [1e-2, 1e-2], seed: 1 } },
-  },
+  // The noise defaults are the paper's Scenario 2, so an empty noise object is that scenario.
+  scenario2: { label: 'Paper Scenario 2 (noise)', spec: { noise: {} } },
 };
 
 let uid = 0;
 
 /** The compose form. `root` is an empty element; the form's buttons are wired by the caller. */
 export class SpecForm {
-  constructor(root) {
+  /** `schema` is the service's spec schema (schema.js `loadSpecSchema`). */
+  constructor(root, schema) {
     this.root = root;
+    this.schema = schema;
     /** pointer (or "ctl:pointer" for controller gains) → {field, input, error, group} */
     this.fields = new Map();
     this.build();
@@ -87,31 +90,41 @@ export class SpecForm {
 
   // ---------------------------------------------------------------- building
 
+  /** `d` with the range, default and description of `component.key` (entry `index` of an array field). */
+  from(component, d, key = d.key, index = undefined) {
+    const f = this.schema.field(component, key, index);
+    return { ...d, range: d.note ? `${f.range}, ${d.note}` : f.range, def: f.def, title: f.description };
+  }
+
   build() {
     const r = this.root;
+    const s = this.schema;
     r.replaceChildren();
 
     r.append(this.group('experiment', 'Experiment', null, true, [
-      this.textField('/name', 'Name', 'label shown in lists and charts', 'at most 200 characters', ''),
+      this.textField('/name', 'Name', 'label shown in lists and charts', s.prop('ExperimentSpec', 'name')),
       this.selectField('/controller/type', 'Controller', 'used by “Run”', [
-        ['foftntsm', 'FoFtNTSM (paper, Eqs. 10 and 13)'], ['ftsmc', 'FTSMC (comparator)']], 'foftntsm'),
+        ['foftntsm', 'FoFtNTSM (paper, Eqs. 10 and 13)'], ['ftsmc', 'FTSMC (comparator)']],
+      s.prop('ExperimentSpec', 'controller').default?.type ?? 'foftntsm'),
     ]));
 
     r.append(this.group('foftntsm', 'FoFtNTSM gains', 'Paper Table 2. s = D^β e + k₁D^(β−1)⌈e⌋^ψ₁ + k₂D^(β−1)⌈e⌋^ψ₂, ' +
       'e = q̄̇ + k̄₁⌈q̄⌋^ψ₁₁ + k̄₂⌈q̄⌋^ψ₂₂; reaching law D^(−β)(K₁⌈s⌋^ω₁ + K₂⌈s⌋^ω₂).', true,
-    FOFTNTSM.map((d) => this.descField(d, `/controller/${d.key}`, 'foftntsm'))));
+    FOFTNTSM.map((d) => this.descField(this.from('ControllerSpecFoftntsm', d), `/controller/${d.key}`, 'foftntsm'))));
 
     r.append(this.group('ftsmc', 'FTSMC gains (comparator)', 'Non-singular fast terminal SMC, our choice of form ' +
       '(the paper cites ref. 48 only): s = q̄ + a⌈q̄⌋^γ₁ + b⌈q̄̇⌋^γ₂ with a (ζ + η)·sign(s) reaching term.', false,
-    FTSMC.map((d) => this.descField(d, `/controller/${d.key}`, 'ftsmc'))));
+    FTSMC.map((d) => this.descField(this.from('ControllerSpecFtsmc', d), `/controller/${d.key}`, 'ftsmc'))));
 
     r.append(this.plantGroup());
 
-    r.append(this.group('initial', 'Initial state', 'Paper Table 2: q(0) = [0.3, 0.1] rad, q̇(0) = 0.', false, [
-      this.descField(num('q0', 'q₁(0)', 'joint 1 position', 'rad', '[−100, 100]', 0.3), '/initial_state/q/0'),
-      this.descField(num('q1', 'q₂(0)', 'joint 2 position', 'rad', '[−100, 100]', 0.1), '/initial_state/q/1'),
-      this.descField(num('dq0', 'q̇₁(0)', 'joint 1 velocity', 'rad/s', '[−1000, 1000]', 0), '/initial_state/dq/0'),
-      this.descField(num('dq1', 'q̇₂(0)', 'joint 2 velocity', 'rad/s', '[−1000, 1000]', 0), '/initial_state/dq/1'),
+    const init = s.prop('ExperimentSpec', 'initial_state').default ?? {};
+    r.append(this.group('initial', 'Initial state', `Paper Table 2: q(0) = [${init.q?.join(', ')}] rad, ` +
+      `q̇(0) = [${init.dq?.join(', ')}] rad/s.`, false, [
+      this.descField(this.from('InitialState', num('q0', 'q₁(0)', 'joint 1 position', 'rad'), 'q', 0), '/initial_state/q/0'),
+      this.descField(this.from('InitialState', num('q1', 'q₂(0)', 'joint 2 position', 'rad'), 'q', 1), '/initial_state/q/1'),
+      this.descField(this.from('InitialState', num('dq0', 'q̇₁(0)', 'joint 1 velocity', 'rad/s'), 'dq', 0), '/initial_state/dq/0'),
+      this.descField(this.from('InitialState', num('dq1', 'q̇₂(0)', 'joint 2 velocity', 'rad/s'), 'dq', 1), '/initial_state/dq/1'),
     ]));
 
     r.append(this.signalGroup('reference', 'Reference q_d(t)', 'rad', [
@@ -125,17 +138,19 @@ export class SpecForm {
     r.append(this.noiseGroup());
 
     r.append(this.group('solver', 'Solver', 'Zero-order-hold control with an RK4 plant step.', true, [
-      this.descField(num('dt', 'h', 'control period and RK4 step', 's', '[1e-5, 1e-2]', 1e-3), '/solver/dt'),
-      this.descField(num('duration', 'T', 'simulated time', 's', '(0, 600]', 20), '/solver/duration'),
+      this.descField(this.from('SolverSpec', num('dt', 'h', 'control period and RK4 step', 's')), '/solver/dt'),
+      this.descField(this.from('SolverSpec', num('duration', 'T', 'simulated time', 's')), '/solver/duration'),
       this.selectField('/solver/fractional_method', 'D^α method', 'fractional operators', [
-        ['fast', 'fast: recent lags + sum of exponentials, O(1)/step'], ['exact', 'exact: full-memory Grünwald–Letnikov, O(n)/step']], 'fast'),
+        ['fast', 'fast: recent lags + sum of exponentials, O(1)/step'], ['exact', 'exact: full-memory Grünwald–Letnikov, O(n)/step']],
+      s.prop('SolverSpec', 'fractional_method').default),
     ]));
 
     r.append(this.group('output', 'Output and metrics', null, false, [
-      this.descField(int('every', 'every', 'keep every n-th step', '', 'integer ≥ 1', 1), '/output/every'),
-      this.descField(num('transient_time', 't_tr', 'start of the steady-state window', 's', '[0, 3600]; metrics after it are null if ≥ T', 5), '/metrics/transient_time'),
-      this.descField(num('settling_tolerance', 'ε', 'settling-time tolerance', 'rad', '> 0', 1e-3), '/metrics/settling_tolerance'),
-      this.descField(num('hf_window', 'w_hf', 'moving-average width for HF rms of τ', 's', '(0, 10]', 0.02), '/metrics/hf_window'),
+      this.descField(this.from('OutputSpec', int('every', 'every', 'keep every n-th step', '')), '/output/every'),
+      this.descField(this.from('MetricsSpec', num('transient_time', 't_tr', 'start of the steady-state window', 's',
+        { note: 'metrics after it are null if ≥ T' })), '/metrics/transient_time'),
+      this.descField(this.from('MetricsSpec', num('settling_tolerance', 'ε', 'settling-time tolerance', 'rad')), '/metrics/settling_tolerance'),
+      this.descField(this.from('MetricsSpec', num('hf_window', 'w_hf', 'moving-average width for HF rms of τ', 's')), '/metrics/hf_window'),
     ]));
 
     const ctl = this.input('/controller/type');
@@ -151,46 +166,50 @@ export class SpecForm {
 
   /** One labelled input. `ctl` tags controller gains so that errors of a comparison find the right one. */
   descField(d, pointer, ctl) {
-    if (d.kind === 'select') return this.selectField(pointer, d.sym, d.desc, d.options, d.def, ctl);
+    if (d.kind === 'select') return this.selectField(pointer, d.sym, d.desc, d.options, d.def, ctl, d.title);
     const id = `f${++uid}`;
     const input = h('input', {
       id, name: pointer, type: 'text', inputmode: d.kind === 'int' ? 'numeric' : 'decimal', autocomplete: 'off',
       spellcheck: 'false', 'aria-describedby': `${id}-hint ${id}-err`,
-      dataset: { kind: d.kind, pointer, default: String(d.def) },
+      dataset: { kind: d.kind, pointer, default: d.def === null || d.def === undefined ? '' : String(d.def) },
     });
     const unit = d.unit ? h('span', { class: 'unit' }, d.unit) : null;
     return this.wrap(pointer, ctl, id, input, h('label', { for: id },
       h('span', { class: 'sym' }, d.sym), ' ', h('span', { class: 'desc' }, d.desc)), unit,
-    `${d.range}${d.unit ? ` ${d.unit}` : ''} · default ${d.def}`);
+    `${d.range}${d.unit ? ` ${d.unit}` : ''}${d.def === null || d.def === undefined ? '' : ` · default ${d.def}`}`, '', d.title);
   }
 
-  textField(pointer, sym, desc, range, def) {
+  /** A text field; `schema` gives its length limit and description. */
+  textField(pointer, sym, desc, schema) {
     const id = `f${++uid}`;
-    const input = h('input', { id, name: pointer, type: 'text', maxlength: 200, autocomplete: 'off',
-      'aria-describedby': `${id}-hint ${id}-err`, placeholder: 'optional', dataset: { kind: 'text', pointer, default: def } });
+    const max = schema.maxLength;
+    const input = h('input', { id, name: pointer, type: 'text', maxlength: max, autocomplete: 'off',
+      'aria-describedby': `${id}-hint ${id}-err`, placeholder: 'optional', dataset: { kind: 'text', pointer, default: schema.default ?? '' } });
     return this.wrap(pointer, null, id, input, h('label', { for: id }, h('span', { class: 'sym' }, sym), ' ',
-      h('span', { class: 'desc' }, desc)), null, range, 'wide');
+      h('span', { class: 'desc' }, desc)), null, max ? `at most ${max} characters` : '', 'wide', schema.description);
   }
 
-  selectField(pointer, sym, desc, options, def, ctl) {
+  selectField(pointer, sym, desc, options, def, ctl, title) {
     const id = `f${++uid}`;
     const input = h('select', { id, name: pointer, 'aria-describedby': `${id}-hint ${id}-err`, dataset: { kind: 'select', pointer, default: def } },
       options.map(([v, label]) => h('option', { value: v }, label)));
     return this.wrap(pointer, ctl, id, input, h('label', { for: id }, h('span', { class: 'sym' }, sym), ' ',
-      h('span', { class: 'desc' }, desc)), null, `default ${options.find(([v]) => v === def)?.[0] ?? def}`, 'wide');
+      h('span', { class: 'desc' }, desc)), null, `default ${options.find(([v]) => v === def)?.[0] ?? def}`, 'wide', title);
   }
 
-  wrap(pointer, ctl, id, input, label, unit, hint, cls = '') {
+  /** `title`, the schema's description of the field, shows as the hint's tooltip. */
+  wrap(pointer, ctl, id, input, label, unit, hint, cls = '', title = undefined) {
     const error = h('p', { class: 'error', id: `${id}-err`, hidden: true, role: 'alert' });
     const field = h('div', { class: `field ${cls}`, dataset: { pointer } },
-      label, h('div', { class: 'input-row' }, input, unit), h('small', { class: 'hint', id: `${id}-hint` }, hint), error);
+      label, h('div', { class: 'input-row' }, input, unit), h('small', { class: 'hint', id: `${id}-hint`, title }, hint), error);
     this.fields.set(ctl ? `${ctl}:${pointer}` : pointer, { field, input, error });
     input.addEventListener('input', () => this.clearError(field));
     return field;
   }
 
   plantGroup() {
-    const rows = PLANT.map(([key, sym, desc, unit, range, def]) => {
+    const rows = PLANT.map(([key, sym, desc, unit]) => {
+      const { range, def, description } = this.schema.field('PlantParams', key);
       const cells = ['params', 'actual', 'actual_scale'].map((part) => {
         const pointer = `/plant/${part}/${key}`;
         const id = `f${++uid}`;
@@ -208,18 +227,19 @@ export class SpecForm {
         return td;
       });
       return h('tr', {}, h('th', { scope: 'row' }, h('span', { class: 'sym' }, sym), h('span', { class: 'desc' }, ` ${desc}`),
-        h('small', { class: 'hint' }, ` ${unit} · ${range} · default ${def}`)), cells);
+        h('small', { class: 'hint', title: description }, ` ${unit} · ${range} · default ${def}`)), cells);
     });
     const table = h('table', { class: 'plant-table' },
       h('caption', {}, 'Nominal parameters are what the controller uses. Leave “simulated” blank to simulate the nominal plant; ' +
-        'give a value or a factor (> 0, not both) to simulate model uncertainty.'),
+        `give a value or a factor (${this.schema.field('PlantFactors', 'm1').range}, not both) to simulate model uncertainty.`),
       h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Parameter'), h('th', { scope: 'col' }, 'Nominal'),
         h('th', { scope: 'col' }, 'Simulated value'), h('th', { scope: 'col' }, 'Simulated factor'))),
       h('tbody', {}, rows));
 
     const limitToggle = h('input', { type: 'checkbox', id: `f${++uid}`, dataset: { role: 'torque-limit-toggle' } });
-    const limits = [0, 1].map((j) => this.descField(num(`tl${j}`, `τ̄${j ? '₂' : '₁'}`, `torque limit, joint ${j + 1}`,
-      'N·m', '> 0', 50), `/plant/torque_limit/${j}`));
+    // The spec's default is no limit; 50 N·m is only where the form starts when the limit is switched on.
+    const limits = [0, 1].map((j) => this.descField({ ...this.from('PlantSpec', num(`tl${j}`, `τ̄${j ? '₂' : '₁'}`,
+      `torque limit, joint ${j + 1}`, 'N·m'), 'torque_limit', j), def: 50 }, `/plant/torque_limit/${j}`));
     const limitBox = h('div', { class: 'fields sub' }, limits);
     limitToggle.addEventListener('change', () => this.syncToggles());
     this.torqueToggle = limitToggle;
@@ -249,7 +269,8 @@ export class SpecForm {
     });
     return h('details', { class: `group group-${name}`, dataset: { group: name } },
       h('summary', {}, h('span', { class: 'group-title' }, title)),
-      h('p', { class: 'group-note' }, `Sinusoids: offset + amplitude·sin(ω t + phase); amplitude and offset in ${unit}, ω in rad/s (0 … 1000), phase in rad.`),
+      h('p', { class: 'group-note' }, `Sinusoids: offset + amplitude·sin(ω t + phase); amplitude and offset in ${unit}, ` +
+        `ω in rad/s ${this.schema.field('Sinusoid', 'omega').range}, phase in rad.`),
       h('div', { class: 'fields' }, typeField), editor);
   }
 
@@ -267,7 +288,7 @@ export class SpecForm {
           ['amplitude', 'omega', 'phase', 'offset'].map((part) => {
             const u = part === 'omega' ? 'rad/s' : part === 'phase' ? 'rad' : unit;
             const sym = { amplitude: 'A', omega: 'ω', phase: 'φ', offset: 'c' }[part];
-            return this.descField(num(part, sym, part, u, part === 'omega' ? '[0, 1000]' : part === 'phase' ? '[−1000, 1000]' : '[−1e6, 1e6]', term[part] ?? 0), `${base}/${part}`);
+            return this.descField({ ...this.from('Sinusoid', num(part, sym, part, u)), def: term[part] ?? 0 }, `${base}/${part}`);
           }),
           h('button', { type: 'button', class: 'icon remove-term', 'aria-label': `Remove term ${k + 1} of joint ${j + 1}`,
             onclick: () => { const cur = this.readTerms(name); cur[j].splice(k, 1); this.setTerms(name, cur); } }, '×'));
@@ -296,11 +317,11 @@ export class SpecForm {
     toggle.addEventListener('change', () => this.syncToggles());
     this.noiseToggle = toggle;
     this.noiseBox = h('div', { class: 'fields' },
-      this.descField(num('ps0', 'σ_q₁', 'std of measured q₁', 'rad', '[0, 10]', 1e-3), '/noise/position_std/0'),
-      this.descField(num('ps1', 'σ_q₂', 'std of measured q₂', 'rad', '[0, 10]', 1e-3), '/noise/position_std/1'),
-      this.descField(num('vs0', 'σ_q̇₁', 'std of measured q̇₁', 'rad/s', '[0, 100]', 1e-2), '/noise/velocity_std/0'),
-      this.descField(num('vs1', 'σ_q̇₂', 'std of measured q̇₂', 'rad/s', '[0, 100]', 1e-2), '/noise/velocity_std/1'),
-      this.descField(int('seed', 'seed', 'ChaCha20 noise stream', '', '0 ≤ seed < 2⁵³', 1), '/noise/seed'));
+      this.descField(this.from('NoiseSpec', num('ps0', 'σ_q₁', 'std of measured q₁', 'rad'), 'position_std', 0), '/noise/position_std/0'),
+      this.descField(this.from('NoiseSpec', num('ps1', 'σ_q₂', 'std of measured q₂', 'rad'), 'position_std', 1), '/noise/position_std/1'),
+      this.descField(this.from('NoiseSpec', num('vs0', 'σ_q̇₁', 'std of measured q̇₁', 'rad/s'), 'velocity_std', 0), '/noise/velocity_std/0'),
+      this.descField(this.from('NoiseSpec', num('vs1', 'σ_q̇₂', 'std of measured q̇₂', 'rad/s'), 'velocity_std', 1), '/noise/velocity_std/1'),
+      this.descField(this.from('NoiseSpec', int('seed', 'seed', 'ChaCha20 noise stream', '')), '/noise/seed'));
     return h('details', { class: 'group group-noise', open: true, dataset: { group: 'noise' } },
       h('summary', {}, h('span', { class: 'group-title' }, 'Measurement noise')),
       h('div', { class: 'toggle-row', dataset: { pointer: '/noise' } }, toggle,
