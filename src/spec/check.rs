@@ -85,6 +85,9 @@ struct Node {
     one_of: Option<OneOf>,
     choices: Option<Vec<Value>>,
     range: Range,
+    /// The bounds of `range` that are integers in the document, exactly: near 2⁶³ an f64 cannot tell
+    /// 9223372036854775807 from 9223372036854775808.
+    exact: (Option<i128>, Option<i128>),
     max_chars: Option<usize>,
     min_items: Option<usize>,
     max_items: Option<usize>,
@@ -104,6 +107,7 @@ impl Default for Node {
             one_of: None,
             choices: None,
             range: Range::ANY,
+            exact: (None, None),
             max_chars: None,
             min_items: None,
             max_items: None,
@@ -219,21 +223,15 @@ impl Compiler<'_> {
                 }
                 "$ref" => n.reference = Some(self.reference(v)?),
                 "enum" => n.choices = Some(v.as_array().ok_or("`enum` must be an array")?.clone()),
-                "minimum" => {
+                "minimum" | "exclusiveMinimum" => {
                     n.range.lo = number(v, key)?;
-                    n.range.lo_open = false;
+                    n.range.lo_open = key == "exclusiveMinimum";
+                    n.exact.0 = as_i128(v);
                 }
-                "exclusiveMinimum" => {
-                    n.range.lo = number(v, key)?;
-                    n.range.lo_open = true;
-                }
-                "maximum" => {
+                "maximum" | "exclusiveMaximum" => {
                     n.range.hi = number(v, key)?;
-                    n.range.hi_open = false;
-                }
-                "exclusiveMaximum" => {
-                    n.range.hi = number(v, key)?;
-                    n.range.hi_open = true;
+                    n.range.hi_open = key == "exclusiveMaximum";
+                    n.exact.1 = as_i128(v);
                 }
                 "maxLength" => n.max_chars = Some(count(v, key)?),
                 "minItems" => n.min_items = Some(count(v, key)?),
@@ -373,6 +371,50 @@ fn is_integer(v: &Value) -> bool {
     v.is_u64() || v.is_i64()
 }
 
+fn as_i128(v: &Value) -> Option<i128> {
+    v.as_i64().map(i128::from).or_else(|| v.as_u64().map(i128::from))
+}
+
+/// Whether a number lies in the node's range: integers exactly against integer bounds, the rest as f64.
+fn in_range(node: &Node, v: &Value) -> bool {
+    let r = &node.range;
+    let f = v.as_f64().unwrap_or(f64::NAN);
+    let Some(i) = as_i128(v) else { return r.contains(f) };
+    let above = match node.exact.0 {
+        Some(lo) => {
+            if r.lo_open {
+                i > lo
+            } else {
+                i >= lo
+            }
+        }
+        None => {
+            if r.lo_open {
+                f > r.lo
+            } else {
+                f >= r.lo
+            }
+        }
+    };
+    let below = match node.exact.1 {
+        Some(hi) => {
+            if r.hi_open {
+                i < hi
+            } else {
+                i <= hi
+            }
+        }
+        None => {
+            if r.hi_open {
+                f < r.hi
+            } else {
+                f <= r.hi
+            }
+        }
+    };
+    above && below
+}
+
 /// What a range allows, in words. An integer's upper bound that only its format (int64) sets is left out: it is
 /// not a rule of the spec, and 9223372036854775807 says less than "≥ 1".
 fn allowed(r: &Range, integer: bool) -> String {
@@ -460,11 +502,14 @@ impl<'a> Walker<'a, '_> {
             });
         }
         match v {
-            Value::Number(x) => {
-                let f = x.as_f64().unwrap_or(f64::NAN);
-                if !node.range.contains(f) {
-                    self.value(|| format!("must be {}, got {}", allowed(&node.range, node.integer), show(x)));
-                }
+            Value::Number(x) if !in_range(node, v) => {
+                let over_format = node.exact.1.zip(as_i128(v)).is_some_and(|(hi, i)| i > hi);
+                self.value(|| match node.exact.1 {
+                    Some(hi) if over_format && node.range.hi >= i64::MAX as f64 => {
+                        format!("must be an integer ≤ {hi}, got {}", show(x))
+                    }
+                    _ => format!("must be {}, got {}", allowed(&node.range, node.integer), show(x)),
+                });
             }
             Value::String(s) => {
                 if let Some(max) = node.max_chars {
@@ -544,6 +589,16 @@ mod tests {
         assert!(err.contains("pattern"), "{err}");
         let schemas = json!({"A": {"oneOf": [{"type": "string"}, {"type": "number"}]}});
         assert!(compile(schemas.as_object().expect("object"), "A").is_err(), "an untagged oneOf");
+    }
+
+    #[test]
+    fn integer_bounds_are_exact() {
+        let errors = check(json!({"output": {"every": 9_223_372_036_854_775_808_u64}}));
+        assert_eq!(errors.len(), 1, "{errors:?}");
+        assert_eq!(errors[0].pointer, "/output/every");
+        assert_eq!(check(json!({"output": {"every": 9_223_372_036_854_775_807_u64}})), vec![]);
+        assert_eq!(check(json!({"noise": {"seed": 9_007_199_254_740_991_u64}})), vec![]);
+        assert_eq!(check(json!({"noise": {"seed": 9_007_199_254_740_992_u64}})).len(), 1);
     }
 
     #[test]
