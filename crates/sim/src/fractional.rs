@@ -196,68 +196,6 @@ fn update_and_sum_dispatch(avx: bool, modes: &mut [f64], decay: &[f64], inflow: 
     update_and_sum(modes, decay, inflow, x)
 }
 
-/// [`update_and_sum`] of two signals that share a kernel: the same operations per signal, so the same bits as two
-/// separate calls.
-#[inline(always)]
-fn update_and_sum2(m: [&mut [f64]; 2], decay: &[f64], inflow: &[f64], x: [f64; 2]) -> [f64; 2] {
-    let [m0, m1] = m;
-    [update_and_sum(m0, decay, inflow, x[0]), update_and_sum(m1, decay, inflow, x[1])]
-}
-
-/// AVX version of [`update_and_sum2`]: one pass over the kernel for both signals (the decay and inflow loads are
-/// shared), each signal with the lanes and the order of [`update_and_sum_avx`].
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-fn update_and_sum2_avx(m: [&mut [f64]; 2], decay: &[f64], inflow: &[f64], x: [f64; 2]) -> [f64; 2] {
-    use std::arch::x86_64::*;
-    let [m0, m1] = m;
-    let n = m0.len().min(m1.len()).min(decay.len()).min(inflow.len());
-    let n8 = n / 8 * 8;
-    let (mut lo0, mut hi0, mut lo1, mut hi1) =
-        (_mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd());
-    let (x0, x1) = (_mm256_set1_pd(x[0]), _mm256_set1_pd(x[1]));
-    let mut i = 0;
-    while i < n8 {
-        // SAFETY: i + 8 ≤ n8 ≤ the length of each slice, so every 4-lane load and store is in bounds.
-        unsafe {
-            let (a0, a1) = (_mm256_loadu_pd(decay.as_ptr().add(i)), _mm256_loadu_pd(decay.as_ptr().add(i + 4)));
-            let (b0, b1) = (_mm256_loadu_pd(inflow.as_ptr().add(i)), _mm256_loadu_pd(inflow.as_ptr().add(i + 4)));
-            let v00 = _mm256_add_pd(_mm256_mul_pd(a0, _mm256_loadu_pd(m0.as_ptr().add(i))), _mm256_mul_pd(b0, x0));
-            let v01 = _mm256_add_pd(_mm256_mul_pd(a1, _mm256_loadu_pd(m0.as_ptr().add(i + 4))), _mm256_mul_pd(b1, x0));
-            let v10 = _mm256_add_pd(_mm256_mul_pd(a0, _mm256_loadu_pd(m1.as_ptr().add(i))), _mm256_mul_pd(b0, x1));
-            let v11 = _mm256_add_pd(_mm256_mul_pd(a1, _mm256_loadu_pd(m1.as_ptr().add(i + 4))), _mm256_mul_pd(b1, x1));
-            _mm256_storeu_pd(m0.as_mut_ptr().add(i), v00);
-            _mm256_storeu_pd(m0.as_mut_ptr().add(i + 4), v01);
-            _mm256_storeu_pd(m1.as_mut_ptr().add(i), v10);
-            _mm256_storeu_pd(m1.as_mut_ptr().add(i + 4), v11);
-            lo0 = _mm256_add_pd(lo0, v00);
-            hi0 = _mm256_add_pd(hi0, v01);
-            lo1 = _mm256_add_pd(lo1, v10);
-            hi1 = _mm256_add_pd(hi1, v11);
-        }
-        i += 8;
-    }
-    for k in n8..n {
-        m0[k] = decay[k] * m0[k] + inflow[k] * x[0];
-        m1[k] = decay[k] * m1[k] + inflow[k] * x[1];
-    }
-    let rest0: f64 = m0[n8..n].iter().sum();
-    let rest1: f64 = m1[n8..n].iter().sum();
-    [reduce(lanes(lo0), lanes(hi0)) + rest0, reduce(lanes(lo1), lanes(hi1)) + rest1]
-}
-
-/// `update_and_sum2`, on AVX where available.
-#[inline]
-fn update_and_sum2_dispatch(avx: bool, m: [&mut [f64]; 2], decay: &[f64], inflow: &[f64], x: [f64; 2]) -> [f64; 2] {
-    #[cfg(target_arch = "x86_64")]
-    if avx {
-        // SAFETY: `avx` is true only when the CPU supports AVX (checked by `has_avx`).
-        return unsafe { update_and_sum2_avx(m, decay, inflow, x) };
-    }
-    let _ = avx;
-    update_and_sum2(m, decay, inflow, x)
-}
-
 /// Sum with eight independent accumulators (vectorisable, fixed association order).
 #[inline(always)]
 fn sum(a: &[f64]) -> f64 {
@@ -494,10 +432,10 @@ fn window_dot(recent: &[f64; FAST_WINDOW], buf: &[f64; 2 * FAST_WINDOW], head: u
     let h = head % FAST_WINDOW;
     let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
     for k in 0..4 {
-        lo[k] += recent[k] * buf[h + k];
+        lo[k] = recent[k] * buf[h + k];
     }
     for k in 0..4 {
-        hi[k] += recent[k + 4] * buf[h + k + 4];
+        hi[k] = recent[k + 4] * buf[h + k + 4];
     }
     reduce(lo, hi)
 }
@@ -541,46 +479,157 @@ impl FastGl {
 
 /// Two streaming fast operators with one kernel, advanced together: the signal pair of a two-joint controller. The
 /// same values, bit for bit, as two [`FastGl`] (tested), with one pass over the kernel per step.
+///
+/// The two signals are interleaved (index 2k + i holds signal i's value of mode or lag k, and the kernel's
+/// coefficients are stored twice in a row), so one 4-lane register holds two modes or lags of both signals: the
+/// update, the exact window and both reductions are a few AVX instructions per eight modes, with the lanes and the
+/// association order of [`FastGl`] per signal.
 #[derive(Debug, Clone)]
 pub struct FastGlPair {
     kernel: Arc<FastKernel>,
-    /// Per signal, the ring buffer of [`FastGl`], inline so that its indexing needs no bounds checks.
-    buf: [[f64; 2 * FAST_WINDOW]; 2],
+    /// e^(−λ_k), each twice.
+    decay: Vec<f64>,
+    /// c_k e^(−λ_k J), each twice.
+    inflow: Vec<f64>,
+    /// w₀..w_{J−1}, each twice.
+    recent: [f64; 2 * FAST_WINDOW],
+    /// Interleaved ring buffer of the last J samples of both signals, stored twice so that newest-first is one
+    /// contiguous slice from 2·head.
+    buf: [f64; 4 * FAST_WINDOW],
     head: usize,
     count: usize,
-    modes: [Vec<f64>; 2],
+    /// The modes of both signals, interleaved.
+    modes: Vec<f64>,
+    avx: bool,
 }
 
 impl FastGlPair {
     pub fn new(kernel: Arc<FastKernel>) -> Self {
-        let m = kernel.modes();
-        Self { kernel, buf: [[0.0; 2 * FAST_WINDOW]; 2], head: 0, count: 0, modes: [vec![0.0; m], vec![0.0; m]] }
+        let twice = |v: &[f64]| -> Vec<f64> { v.iter().flat_map(|&a| [a, a]).collect() };
+        let mut recent = [0.0; 2 * FAST_WINDOW];
+        for (k, w) in kernel.recent.iter().enumerate() {
+            recent[2 * k] = *w;
+            recent[2 * k + 1] = *w;
+        }
+        Self {
+            decay: twice(&kernel.decay),
+            inflow: twice(&kernel.inflow),
+            recent,
+            buf: [0.0; 4 * FAST_WINDOW],
+            head: 0,
+            count: 0,
+            modes: vec![0.0; 2 * kernel.modes()],
+            avx: kernel.avx,
+            kernel,
+        }
     }
 
     /// Pushes the newest sample of each signal and returns the approximations of D^α at its time.
     #[inline]
     pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx {
+            // SAFETY: `avx` is true only when the CPU supports AVX (checked by `has_avx`).
+            return unsafe { self.push_avx(x) };
+        }
+        self.push_plain(x)
+    }
+
+    /// Moves the ring buffer on by one sample: returns the index of the newest sample and the leaving ones.
+    #[inline(always)]
+    fn rotate(&mut self) -> usize {
         let j = FAST_WINDOW;
         self.head = if self.head == 0 { j - 1 } else { self.head - 1 };
+        self.count += 1;
+        // head < J always; the mask lets the compiler drop the bounds checks.
+        self.head % j
+    }
+
+    /// The portable code: per signal, the operations of [`FastGl::push`].
+    #[inline(always)]
+    fn push_plain(&mut self, x: [f64; 2]) -> [f64; 2] {
+        let j = FAST_WINDOW;
+        let h = self.rotate();
         let mut leaving = [0.0; 2];
         for i in 0..2 {
-            leaving[i] = self.buf[i][self.head];
-            self.buf[i][self.head] = x[i];
-            self.buf[i][self.head + j] = x[i];
+            leaving[i] = self.buf[2 * h + i];
+            self.buf[2 * h + i] = x[i];
+            self.buf[2 * (h + j) + i] = x[i];
         }
-        self.count += 1;
-        let k = &*self.kernel;
-        let tail = if self.count > j {
-            let [m0, m1] = &mut self.modes;
-            update_and_sum2_dispatch(k.avx, [m0, m1], &k.decay, &k.inflow, leaving)
-        } else {
-            [0.0; 2]
-        };
-        let h = self.head;
-        [
-            k.scale * (window_dot(&k.recent, &self.buf[0], h) + tail[0]),
-            k.scale * (window_dot(&k.recent, &self.buf[1], h) + tail[1]),
-        ]
+        let mut out = [0.0; 2];
+        for i in 0..2 {
+            let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
+            if self.count > j {
+                let n = self.modes.len() / 16 * 16;
+                for c in (0..n).step_by(16) {
+                    for k in 0..8 {
+                        let at = c + 2 * k + i;
+                        let v = self.decay[at] * self.modes[at] + self.inflow[at] * leaving[i];
+                        self.modes[at] = v;
+                        if k < 4 {
+                            lo[k] += v;
+                        } else {
+                            hi[k - 4] += v;
+                        }
+                    }
+                }
+            }
+            let tail = reduce(lo, hi);
+            let p: [f64; 8] = std::array::from_fn(|k| self.recent[2 * k + i] * self.buf[2 * (h + k) + i]);
+            let window = reduce([p[0], p[1], p[2], p[3]], [p[4], p[5], p[6], p[7]]);
+            out[i] = self.kernel.scale * (window + tail);
+        }
+        out
+    }
+
+    /// AVX version of [`FastGlPair::push_plain`]: the same IEEE operations on the same lanes, in the same order.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx")]
+    fn push_avx(&mut self, x: [f64; 2]) -> [f64; 2] {
+        use std::arch::x86_64::*;
+        let j = FAST_WINDOW;
+        let h = self.rotate();
+        let mut out = [0.0; 2];
+        // SAFETY: 2(h + J) + 2 ≤ 4J = the ring buffer's length; the mode loop reads and writes i..i + 16 with
+        // i + 16 ≤ n ≤ the length of `modes`, `decay` and `inflow`; the window reads 2h..2h + 16 ≤ 4J.
+        unsafe {
+            let bp = self.buf.as_mut_ptr();
+            let xv = _mm_loadu_pd(x.as_ptr());
+            let leaving = _mm_loadu_pd(bp.add(2 * h));
+            _mm_storeu_pd(bp.add(2 * h), xv);
+            _mm_storeu_pd(bp.add(2 * (h + j)), xv);
+            // [a, b] + [c, d] of the two 2-lane halves: the last step of `reduce` for both signals at once.
+            let halves = |v: __m256d| _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1));
+            let tail = if self.count > j {
+                let lv = _mm256_insertf128_pd(_mm256_castpd128_pd256(leaving), leaving, 1);
+                let n = self.modes.len().min(self.decay.len()).min(self.inflow.len()) / 16 * 16;
+                let (mp, dp, ip) = (self.modes.as_mut_ptr(), self.decay.as_ptr(), self.inflow.as_ptr());
+                let mut acc = [_mm256_setzero_pd(); 4];
+                let mut i = 0;
+                while i < n {
+                    for (r, a) in acc.iter_mut().enumerate() {
+                        let at = i + 4 * r;
+                        let v = _mm256_add_pd(
+                            _mm256_mul_pd(_mm256_loadu_pd(dp.add(at)), _mm256_loadu_pd(mp.add(at))),
+                            _mm256_mul_pd(_mm256_loadu_pd(ip.add(at)), lv),
+                        );
+                        _mm256_storeu_pd(mp.add(at), v);
+                        *a = _mm256_add_pd(*a, v);
+                    }
+                    i += 16;
+                }
+                halves(_mm256_add_pd(_mm256_add_pd(acc[0], acc[2]), _mm256_add_pd(acc[1], acc[3])))
+            } else {
+                _mm_setzero_pd()
+            };
+            let (rp, wp) = (self.recent.as_ptr(), bp.add(2 * h));
+            let p: [__m256d; 4] =
+                std::array::from_fn(|r| _mm256_mul_pd(_mm256_loadu_pd(rp.add(4 * r)), _mm256_loadu_pd(wp.add(4 * r))));
+            let window = halves(_mm256_add_pd(_mm256_add_pd(p[0], p[2]), _mm256_add_pd(p[1], p[3])));
+            let v = _mm_mul_pd(_mm_set1_pd(self.kernel.scale), _mm_add_pd(window, tail));
+            _mm_storeu_pd(out.as_mut_ptr(), v);
+        }
+        out
     }
 }
 
@@ -782,14 +831,20 @@ mod tests {
             assert_eq!(s1.to_bits(), s2.to_bits());
         }
         assert_eq!(m1, m2);
-        let (mut p0, mut p1, mut q0, mut q1) = (b.clone(), a.clone(), b.clone(), a.clone());
-        for step in 0..10 {
-            let x = [step as f64 * 0.3 - 1.0, 0.7 - step as f64];
-            let pair = update_and_sum2_dispatch(has_avx(), [&mut p0, &mut p1], &a, &b, x);
-            let single = [update_and_sum(&mut q0, &a, &b, x[0]), update_and_sum(&mut q1, &a, &b, x[1])];
-            assert_eq!(pair.map(f64::to_bits), single.map(f64::to_bits));
+    }
+
+    /// The AVX and the portable code of a fast pair give the same bits, also across the start of the tail.
+    #[test]
+    fn pair_avx_and_plain_paths_agree_bit_for_bit() {
+        for &alpha in &[-0.9, -0.1, 0.5] {
+            let kernel = Arc::new(FastKernel::new(alpha, 1e-3, 5000));
+            let (mut a, mut b) = (FastGlPair::new(kernel.clone()), FastGlPair::new(kernel));
+            for k in 0..5000 {
+                let x = [(k as f64 * 0.013).sin() * 1e3, 1.0 / (1.0 + k as f64) - 0.01];
+                assert_eq!(a.push(x).map(f64::to_bits), b.push_plain(x).map(f64::to_bits), "alpha={alpha} k={k}");
+            }
+            assert_eq!(a.modes, b.modes);
         }
-        assert_eq!((p0, p1), (q0, q1));
     }
 
     /// A pair of fast operators gives the bits of two single ones, and so does a pair of exact ones.

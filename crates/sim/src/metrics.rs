@@ -71,17 +71,59 @@ pub struct Metrics {
     pub steps: u64,
 }
 
-/// Trapezoid rule of the samples y on a uniform grid of step h.
-fn trapezoid(y: impl ExactSizeIterator<Item = f64>, h: f64) -> f64 {
-    let n = y.len();
-    let mut sum = 0.0;
-    for (k, v) in y.enumerate() {
-        sum += if k == 0 || k + 1 == n { 0.5 * v } else { v };
+/// Weight of sample k of n in the trapezoid rule (before the factor h): ½ at both ends, 1 inside. Multiplying by 1
+/// is exact, so `w·v` summed in order gives the bits of the textbook loop.
+#[inline(always)]
+fn trapezoid_weight(k: usize, first: usize, n: usize) -> f64 {
+    if k == first || k + 1 == n { 0.5 } else { 1.0 }
+}
+
+/// The sums of one joint's error series, in one pass (each in grid order, as separate loops would give).
+struct ErrorSums {
+    /// Trapezoid sums (without the factor h) of |q̄|, q̄², t|q̄| and, from `steady` on, q̄².
+    abs: f64,
+    sq: f64,
+    t_abs: f64,
+    tail_sq: f64,
+    /// max |q̄| from `steady` on (0 if empty).
+    tail_max: f64,
+    /// The last index with |q̄| ≥ the settling tolerance.
+    last_above: Option<usize>,
+}
+
+fn error_sums(e: &[f64], h: f64, steady: usize, tolerance: f64) -> ErrorSums {
+    let n = e.len();
+    let (mut abs, mut sq, mut t_abs, mut tail_sq, mut tail_max) = (0.0, 0.0, 0.0, 0.0, 0.0f64);
+    let mut last_above = None;
+    let steady = steady.min(n);
+    let mut whole = |k: usize, x: f64| {
+        let w = trapezoid_weight(k, 0, n);
+        let a = x.abs();
+        abs += w * a;
+        sq += w * (x * x);
+        t_abs += w * (k as f64 * h * a);
+        if a >= tolerance {
+            last_above = Some(k);
+        }
+    };
+    for (k, &x) in e[..steady].iter().enumerate() {
+        whole(k, x);
     }
+    for (k, &x) in e.iter().enumerate().skip(steady) {
+        whole(k, x);
+        tail_sq += trapezoid_weight(k, steady, n) * (x * x);
+        tail_max = tail_max.max(x.abs());
+    }
+    ErrorSums { abs, sq, t_abs, tail_sq, tail_max, last_above }
+}
+
+/// The trapezoid integral from the sum of weighted samples: 0 for fewer than two samples.
+fn trapezoid_of(sum: f64, n: usize, h: f64) -> f64 {
     if n < 2 { 0.0 } else { sum * h }
 }
 
 /// Computes the metrics from the full-resolution series: `err[i][n]` = q̄ᵢ(tₙ), `tau[i][n]` = τᵢ(tₙ), n = 0..=steps.
+/// One pass over each series (plus the high-frequency residual's pass over the torque after the transient).
 pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) -> Metrics {
     let len = err.first().map_or(0, Vec::len);
     let steps = len.saturating_sub(1);
@@ -93,57 +135,81 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
     let half = ((cfg.hf_window / h) / 2.0).round() as usize;
     let mut m = Metrics { steps: steps as u64, ..Metrics::default() };
     for (e, u) in err.iter().zip(tau) {
-        let iae = trapezoid(e.iter().map(|x| x.abs()), h);
-        let ise = trapezoid(e.iter().map(|x| x * x), h);
-        let itae = trapezoid(e.iter().enumerate().map(|(k, x)| k as f64 * h * x.abs()), h);
-        m.iae.push(iae);
+        let n = e.len();
+        let sums = error_sums(e, h, steady, cfg.settling_tolerance);
+        let ise = trapezoid_of(sums.sq, n, h);
+        m.iae.push(trapezoid_of(sums.abs, n, h));
         m.ise.push(ise);
-        m.itae.push(itae);
+        m.itae.push(trapezoid_of(sums.t_abs, n, h));
         m.rms_error.push(if duration > 0.0 { (ise / duration).sqrt() } else { e.first().map_or(0.0, |x| x.abs()) });
-        let tail = &e[steady..];
-        let span = (tail.len().saturating_sub(1)) as f64 * h;
+        let tail_len = n.saturating_sub(steady);
+        let span = (tail_len.saturating_sub(1)) as f64 * h;
         let rms_tail = if span > 0.0 {
-            (trapezoid(tail.iter().map(|x| x * x), h) / span).sqrt()
+            (trapezoid_of(sums.tail_sq, tail_len, h) / span).sqrt()
         } else {
-            tail.first().map_or(0.0, |x| x.abs())
+            e.get(steady).map_or(0.0, |x| x.abs())
         };
         m.rms_error_after_transient.push(has_steady.then_some(rms_tail));
-        m.max_abs_error_after_transient.push(has_steady.then(|| tail.iter().fold(0.0, |a: f64, x| a.max(x.abs()))));
+        m.max_abs_error_after_transient.push(has_steady.then_some(sums.tail_max));
         // Settling: the first grid time after which |q̄| stays below the tolerance.
-        let last_above = e.iter().rposition(|x| x.abs() >= cfg.settling_tolerance);
-        m.settling_time.push(match last_above {
+        m.settling_time.push(match sums.last_above {
             None => Some(0.0),
             Some(k) if k + 1 < len => Some((k + 1) as f64 * h),
             Some(_) => None,
         });
-        m.control_effort.push(trapezoid(u.iter().map(|x| x * x), h));
-        let tv: f64 = u.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+        // Torque: effort, total variation, peak and the prefix sums of the moving average, in one pass.
+        let nu = u.len();
+        let (mut effort, mut tv, mut peak, mut acc) = (0.0, -0.0, 0.0f64, 0.0);
+        let mut prefix = vec![0.0; nu + 1];
+        let mut prev = u.first().copied().unwrap_or(0.0);
+        for ((k, &x), p) in u.iter().enumerate().zip(&mut prefix[1..]) {
+            effort += trapezoid_weight(k, 0, nu) * (x * x);
+            if k > 0 {
+                tv += (x - prev).abs();
+            }
+            prev = x;
+            peak = peak.max(x.abs());
+            acc += x;
+            *p = acc;
+        }
+        m.control_effort.push(trapezoid_of(effort, nu, h));
         m.control_tv_rate.push(if duration > 0.0 { tv / duration } else { 0.0 });
-        m.control_hf_rms.push(has_steady.then(|| hf_rms(u, half, steady)));
-        m.max_abs_torque.push(u.iter().fold(0.0, |a: f64, x| a.max(x.abs())));
+        m.control_hf_rms.push(has_steady.then(|| hf_rms(u, &prefix, half, steady)));
+        m.max_abs_torque.push(peak);
     }
     m
 }
 
-/// RMS over n ≥ from of u minus its centred moving average over 2·half + 1 samples (the window is cut at the ends).
-fn hf_rms(u: &[f64], half: usize, from: usize) -> f64 {
+/// RMS over n ≥ from of u minus its centred moving average over 2·half + 1 samples (the window is cut at the ends),
+/// with `prefix[k]` = u₀ + … + u_{k−1}.
+fn hf_rms(u: &[f64], prefix: &[f64], half: usize, from: usize) -> f64 {
     let n = u.len();
     if n == 0 || from >= n {
         return 0.0;
     }
-    let mut prefix = Vec::with_capacity(n + 1);
-    prefix.push(0.0);
-    let mut acc = 0.0;
-    for x in u {
-        acc += x;
-        prefix.push(acc);
-    }
-    let mut sum2 = 0.0;
-    for k in from..n {
+    let residual = |k: usize| {
         let lo = k.saturating_sub(half);
         let hi = (k + half).min(n - 1);
         let mean = (prefix[hi + 1] - prefix[lo]) / (hi + 1 - lo) as f64;
-        sum2 += (u[k] - mean).powi(2);
+        (u[k] - mean).powi(2)
+    };
+    // Where the window is whole (half ≤ k < n − half) it has 2·half + 1 samples: the same division, without the
+    // clamping; before and after, the general form. The sum runs in grid order either way.
+    let s1 = half.max(from).min(n);
+    let s2 = n.saturating_sub(half).max(s1);
+    let mut sum2 = 0.0;
+    for k in from..s1 {
+        sum2 += residual(k);
+    }
+    if s1 < s2 {
+        let width = (2 * half + 1) as f64;
+        let whole = u[s1..s2].iter().zip(&prefix[s1 + half + 1..]).zip(&prefix[s1 - half..]);
+        for ((x, hi), lo) in whole {
+            sum2 += (x - (hi - lo) / width).powi(2);
+        }
+    }
+    for k in s2..n {
+        sum2 += residual(k);
     }
     (sum2 / (n - from) as f64).sqrt()
 }
@@ -199,5 +265,117 @@ mod tests {
             1.0 / (2f64.powf(0.85) * 28.0 * 0.15) + 1.0 / (2f64.powf(1.005) * 2f64.powf(-0.005) * 5.0 * 0.005);
         assert!((t2 - by_hand).abs() < 1e-9);
         assert!((t2 - 20.13).abs() < 0.01, "{t2}");
+    }
+
+    /// The one-pass metrics give the bits of the straightforward one-loop-per-metric code they replaced, for series
+    /// shorter than, as long as and longer than the transient and the moving-average window.
+    #[test]
+    fn one_pass_matches_the_reference_bit_for_bit() {
+        let cfg = MetricsConfig { transient_time: 0.05, settling_tolerance: 0.3, hf_window: 0.02 };
+        for len in [0, 1, 2, 3, 7, 10, 11, 12, 20, 21, 22, 50, 51, 52, 53, 500] {
+            let series = |a: f64| -> Vec<f64> {
+                (0..len).map(|k| ((k as f64 + a) * 0.37).sin() * (-0.01 * k as f64).exp()).collect()
+            };
+            let err = [series(0.0), series(1.5)];
+            let tau = [series(3.0), series(-2.0)];
+            let (got, want) = (compute(&err, &tau, 1e-3, &cfg), compute_reference(&err, &tau, 1e-3, &cfg));
+            assert_eq!(format!("{got:?}"), format!("{want:?}"), "len {len}");
+            let bits = |m: &Metrics| -> Vec<u64> {
+                let mut v: Vec<f64> = [&m.iae, &m.ise, &m.itae, &m.rms_error, &m.control_effort, &m.control_tv_rate]
+                    .into_iter()
+                    .flatten()
+                    .copied()
+                    .chain(m.max_abs_torque.iter().copied())
+                    .collect();
+                for o in [
+                    &m.rms_error_after_transient,
+                    &m.max_abs_error_after_transient,
+                    &m.settling_time,
+                    &m.control_hf_rms,
+                ] {
+                    v.extend(o.iter().map(|x| x.unwrap_or(f64::NAN)));
+                }
+                v.into_iter().map(f64::to_bits).collect()
+            };
+            assert_eq!(bits(&got), bits(&want), "len {len}");
+        }
+    }
+
+    // The code the one-pass version replaced, kept as the reference.
+    /// Trapezoid rule of the samples y on a uniform grid of step h.
+    fn trapezoid(y: impl ExactSizeIterator<Item = f64>, h: f64) -> f64 {
+        let n = y.len();
+        let mut sum = 0.0;
+        for (k, v) in y.enumerate() {
+            sum += if k == 0 || k + 1 == n { 0.5 * v } else { v };
+        }
+        if n < 2 { 0.0 } else { sum * h }
+    }
+
+    /// Computes the metrics from the full-resolution series: `err[i][n]` = q̄ᵢ(tₙ), `tau[i][n]` = τᵢ(tₙ), n = 0..=steps.
+    fn compute_reference(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) -> Metrics {
+        let len = err.first().map_or(0, Vec::len);
+        let steps = len.saturating_sub(1);
+        let duration = steps as f64 * h;
+        // First grid index with t ≥ transient_time (with a little slack for round-off in n·h).
+        let first_steady = ((cfg.transient_time / h) - 1e-9).ceil().max(0.0) as usize;
+        let has_steady = first_steady < len;
+        let steady = first_steady.min(len);
+        let half = ((cfg.hf_window / h) / 2.0).round() as usize;
+        let mut m = Metrics { steps: steps as u64, ..Metrics::default() };
+        for (e, u) in err.iter().zip(tau) {
+            let iae = trapezoid(e.iter().map(|x| x.abs()), h);
+            let ise = trapezoid(e.iter().map(|x| x * x), h);
+            let itae = trapezoid(e.iter().enumerate().map(|(k, x)| k as f64 * h * x.abs()), h);
+            m.iae.push(iae);
+            m.ise.push(ise);
+            m.itae.push(itae);
+            m.rms_error.push(if duration > 0.0 { (ise / duration).sqrt() } else { e.first().map_or(0.0, |x| x.abs()) });
+            let tail = &e[steady..];
+            let span = (tail.len().saturating_sub(1)) as f64 * h;
+            let rms_tail = if span > 0.0 {
+                (trapezoid(tail.iter().map(|x| x * x), h) / span).sqrt()
+            } else {
+                tail.first().map_or(0.0, |x| x.abs())
+            };
+            m.rms_error_after_transient.push(has_steady.then_some(rms_tail));
+            m.max_abs_error_after_transient.push(has_steady.then(|| tail.iter().fold(0.0, |a: f64, x| a.max(x.abs()))));
+            // Settling: the first grid time after which |q̄| stays below the tolerance.
+            let last_above = e.iter().rposition(|x| x.abs() >= cfg.settling_tolerance);
+            m.settling_time.push(match last_above {
+                None => Some(0.0),
+                Some(k) if k + 1 < len => Some((k + 1) as f64 * h),
+                Some(_) => None,
+            });
+            m.control_effort.push(trapezoid(u.iter().map(|x| x * x), h));
+            let tv: f64 = u.windows(2).map(|w| (w[1] - w[0]).abs()).sum();
+            m.control_tv_rate.push(if duration > 0.0 { tv / duration } else { 0.0 });
+            m.control_hf_rms.push(has_steady.then(|| hf_rms_reference(u, half, steady)));
+            m.max_abs_torque.push(u.iter().fold(0.0, |a: f64, x| a.max(x.abs())));
+        }
+        m
+    }
+
+    /// RMS over n ≥ from of u minus its centred moving average over 2·half + 1 samples (the window is cut at the ends).
+    fn hf_rms_reference(u: &[f64], half: usize, from: usize) -> f64 {
+        let n = u.len();
+        if n == 0 || from >= n {
+            return 0.0;
+        }
+        let mut prefix = Vec::with_capacity(n + 1);
+        prefix.push(0.0);
+        let mut acc = 0.0;
+        for x in u {
+            acc += x;
+            prefix.push(acc);
+        }
+        let mut sum2 = 0.0;
+        for k in from..n {
+            let lo = k.saturating_sub(half);
+            let hi = (k + half).min(n - 1);
+            let mean = (prefix[hi + 1] - prefix[lo]) / (hi + 1 - lo) as f64;
+            sum2 += (u[k] - mean).powi(2);
+        }
+        (sum2 / (n - from) as f64).sqrt()
     }
 }
