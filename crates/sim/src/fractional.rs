@@ -525,12 +525,13 @@ impl FastGlPair {
     }
 
     /// Pushes the newest sample of each signal and returns the approximations of D^α at its time.
-    #[inline]
+    #[inline(always)]
     pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: `avx` is true only when the CPU supports AVX (checked by `has_avx`).
-            return unsafe { self.push_avx(x) };
+            let (a, b) = unsafe { self.push_avx(x[0], x[1]) };
+            return [a, b];
         }
         self.push_plain(x)
     }
@@ -583,18 +584,20 @@ impl FastGlPair {
     }
 
     /// AVX version of [`FastGlPair::push_plain`]: the same IEEE operations on the same lanes, in the same order.
+    /// The samples come and go as scalars (in registers, not through memory), and the newest one enters the window
+    /// from its register: a load of the slot just stored would wait for the store (no store-to-load forwarding
+    /// into a wider load), on the controller's critical path.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    fn push_avx(&mut self, x: [f64; 2]) -> [f64; 2] {
+    fn push_avx(&mut self, x0: f64, x1: f64) -> (f64, f64) {
         use std::arch::x86_64::*;
         let j = FAST_WINDOW;
         let h = self.rotate();
-        let mut out = [0.0; 2];
         // SAFETY: 2(h + J) + 2 ≤ 4J = the ring buffer's length; the mode loop reads and writes i..i + 16 with
         // i + 16 ≤ n ≤ the length of `modes`, `decay` and `inflow`; the window reads 2h..2h + 16 ≤ 4J.
         unsafe {
             let bp = self.buf.as_mut_ptr();
-            let xv = _mm_loadu_pd(x.as_ptr());
+            let xv = _mm_unpacklo_pd(_mm_set_sd(x0), _mm_set_sd(x1));
             let leaving = _mm_loadu_pd(bp.add(2 * h));
             _mm_storeu_pd(bp.add(2 * h), xv);
             _mm_storeu_pd(bp.add(2 * (h + j)), xv);
@@ -623,13 +626,16 @@ impl FastGlPair {
                 _mm_setzero_pd()
             };
             let (rp, wp) = (self.recent.as_ptr(), bp.add(2 * h));
-            let p: [__m256d; 4] =
-                std::array::from_fn(|r| _mm256_mul_pd(_mm256_loadu_pd(rp.add(4 * r)), _mm256_loadu_pd(wp.add(4 * r))));
+            // Lags 0 and 1: the newest samples from the register, the previous ones from the buffer.
+            let newest = _mm256_insertf128_pd(_mm256_castpd128_pd256(xv), _mm_loadu_pd(wp.add(2)), 1);
+            let p: [__m256d; 4] = std::array::from_fn(|r| {
+                let w = if r == 0 { newest } else { _mm256_loadu_pd(wp.add(4 * r)) };
+                _mm256_mul_pd(_mm256_loadu_pd(rp.add(4 * r)), w)
+            });
             let window = halves(_mm256_add_pd(_mm256_add_pd(p[0], p[2]), _mm256_add_pd(p[1], p[3])));
             let v = _mm_mul_pd(_mm_set1_pd(self.kernel.scale), _mm_add_pd(window, tail));
-            _mm_storeu_pd(out.as_mut_ptr(), v);
+            (_mm_cvtsd_f64(v), _mm_cvtsd_f64(_mm_unpackhi_pd(v, v)))
         }
-        out
     }
 }
 
@@ -681,7 +687,7 @@ impl FracPair {
     }
 
     /// Pushes the newest sample of each signal and returns the operators' values at its time.
-    #[inline]
+    #[inline(always)]
     pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
         match self {
             Self::Exact([a, b]) => [a.push(x[0]), b.push(x[1])],
