@@ -12,14 +12,15 @@ use crate::spec::ExperimentSpec;
 /// The paper's fixed-time bounds for FoFtNTSM in s (conservative facts about the gains, not predictions of a run).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct FixedTimeBounds {
-    /// Reaching-phase bound T₁ of Eq. 25 (K₁, K₂, ω₁, ω₂, n).
-    pub t1: f64,
-    /// Sliding-phase bound T₂ of Eq. 35 (k₁, k₂, ψ₁, ψ₂, n).
-    pub t2: f64,
-    /// Bound T₃ of the same Lemma-1 form for q̄̇ = −k̄₁⌈q̄⌋^ψ₁₁ − k̄₂⌈q̄⌋^ψ₂₂.
-    pub t3: f64,
-    /// T₁ + T₂ + T₃.
-    pub total: f64,
+    /// Reaching-phase bound T₁ of Eq. 25 (K₁, K₂, ω₁, ω₂, n); null when it exceeds the range of a double (gains
+    /// near 0 make the bound unbounded).
+    pub t1: Option<f64>,
+    /// Sliding-phase bound T₂ of Eq. 35 (k₁, k₂, ψ₁, ψ₂, n); null when it exceeds the range of a double.
+    pub t2: Option<f64>,
+    /// Bound T₃ of the same Lemma-1 form for q̄̇ = −k̄₁⌈q̄⌋^ψ₁₁ − k̄₂⌈q̄⌋^ψ₂₂; null when it exceeds the range of a double.
+    pub t3: Option<f64>,
+    /// T₁ + T₂ + T₃; null when any of them is.
+    pub total: Option<f64>,
 }
 
 /// Metrics of one run, on the true (not measured) tracking error. Arrays have one entry per joint.
@@ -68,15 +69,22 @@ impl From<&sim::metrics::Metrics> for Metrics {
             control_tv_rate: m.control_tv_rate.clone(),
             control_hf_rms: m.control_hf_rms.clone(),
             max_abs_torque: m.max_abs_torque.clone(),
+            // JSON has no infinity: a bound that overflows (K₁ = 1e-310 is an allowed gain) is null, as documented,
+            // rather than a `null` where the schema promises a number.
             fixed_time_bounds: m.fixed_time_bounds.map(|b| FixedTimeBounds {
-                t1: b.t1,
-                t2: b.t2,
-                t3: b.t3,
-                total: b.total(),
+                t1: finite(b.t1),
+                t2: finite(b.t2),
+                t3: finite(b.t3),
+                total: finite(b.total()),
             }),
             steps: m.steps,
         }
     }
+}
+
+/// `Some(x)` for a finite x.
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
 }
 
 /// A trajectory in columns. Every per-joint field is an array of joints, each an array over the time grid `t`.

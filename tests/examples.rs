@@ -113,7 +113,8 @@ fn entry(file: &str, name: &str, m: &Metrics) -> String {
     line("max_abs_torque", joints(&m.max_abs_torque));
     match &m.fixed_time_bounds {
         Some(b) => {
-            line("fixed_time_bounds", format!("t1 {:.1}, t2 {:.2}, t3 {:.2}, total {:.1}", b.t1, b.t2, b.t3, b.total))
+            let [t1, t2, t3, total] = [b.t1, b.t2, b.t3, b.total].map(|x| x.expect("the examples' bounds are finite"));
+            line("fixed_time_bounds", format!("t1 {t1:.1}, t2 {t2:.2}, t3 {t3:.2}, total {total:.1}"))
         }
         None => line("fixed_time_bounds", "null".to_string()),
     }

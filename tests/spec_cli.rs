@@ -267,3 +267,17 @@ fn simulate_rejects_a_bad_spec_on_stderr() {
     assert!(err.contains("/controller/beta") && err.contains("/controller/k2"), "{err}");
     assert!(out.stdout.is_empty());
 }
+
+/// A fixed-time bound that overflows a double (allowed gains near 0) is reported as null, as the schema says, not
+/// as a non-finite number that JSON would turn into a `null` where the document promises a number.
+#[test]
+fn an_overflowing_fixed_time_bound_is_null() {
+    let s = spec::parse_json(r#"{"solver": {"duration": 0.01}, "controller": {"type": "foftntsm", "big_k1": 1e-310}}"#)
+        .expect("parse");
+    let out = run_spec(&s, &Limits::default(), &mut NoObserver).expect("run");
+    let b = out.metrics.fixed_time_bounds.expect("FoFtNTSM has bounds");
+    assert_eq!(b.t1, None, "T₁ = 1/(2^a K₁ (1 − a)) overflows for K₁ = 1e-310");
+    assert_eq!(b.total, None);
+    assert!(b.t2.is_some_and(|t| (t - 20.13).abs() < 0.01), "{:?}", b.t2);
+    assert!(b.t3.is_some_and(|t| (t - 17.74).abs() < 0.01), "{:?}", b.t3);
+}
