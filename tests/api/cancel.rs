@@ -1,7 +1,6 @@
 //! Cancelling a queued or running experiment.
 
 use serde_json::Value;
-use std::time::Duration;
 
 use crate::helpers::{Options, assert_problem, id_of, long_spec, short_spec, spawn_app, spawn_app_with};
 
@@ -10,16 +9,7 @@ async fn cancel_while_running_stops_the_worker() {
     let app = spawn_app_with(Options { workers: 1, ..Options::default() }).await;
     let id = id_of(&app.submit_ok(&long_spec()).await);
     let mut sse = app.events(&id).await;
-    tokio::time::timeout(Duration::from_secs(30), async {
-        while let Some((_, data)) = sse.next_event().await {
-            if data["status"] == "running" {
-                return;
-            }
-        }
-        panic!("stream ended early");
-    })
-    .await
-    .expect("running within 30 s");
+    sse.wait_running().await;
 
     let res = app.client.post(app.url(&format!("/experiments/{id}/cancel"))).send().await.expect("cancel");
     assert_eq!(res.status(), 200);
@@ -68,16 +58,7 @@ async fn a_cancelled_run_frees_its_worker_within_100_ms() {
     let app = spawn_app_with(Options { workers: 1, ..Options::default() }).await;
     let long = id_of(&app.submit_ok(&long_spec()).await);
     let mut sse = app.events(&long).await;
-    tokio::time::timeout(Duration::from_secs(30), async {
-        while let Some((_, data)) = sse.next_event().await {
-            if data["status"] == "running" {
-                return;
-            }
-        }
-        panic!("stream ended early");
-    })
-    .await
-    .expect("running within 30 s");
+    sse.wait_running().await;
     // Queued behind the long run, so the worker takes it the moment it is free.
     let next = id_of(&app.submit_ok(&short_spec()).await);
 

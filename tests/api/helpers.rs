@@ -198,6 +198,19 @@ impl SseReader {
         }
     }
 
+    /// Waits (at most 30 s) for a progress event that says the experiment is running; panics if the stream ends first.
+    pub async fn wait_running(&mut self) {
+        let running = async {
+            while let Some((_, data)) = self.next_event().await {
+                if data["status"] == "running" {
+                    return;
+                }
+            }
+            panic!("stream ended early");
+        };
+        tokio::time::timeout(Duration::from_secs(30), running).await.expect("running within 30 s");
+    }
+
     /// Reads every remaining event until the stream ends (bounded by a timeout).
     pub async fn collect(mut self) -> Vec<(String, Value)> {
         let fut = async {

@@ -66,16 +66,7 @@ async fn graceful_shutdown_puts_running_work_back_after_the_grace_period() {
     let app = spawn_app_with(Options { workers: 1, shutdown_grace: Duration::ZERO, ..Options::default() }).await;
     let id = id_of(&app.submit_ok(&long_spec()).await);
     let mut sse = app.events(&id).await;
-    tokio::time::timeout(Duration::from_secs(30), async {
-        while let Some((_, data)) = sse.next_event().await {
-            if data["status"] == "running" {
-                return;
-            }
-        }
-        panic!("stream ended early");
-    })
-    .await
-    .expect("running within 30 s");
+    sse.wait_running().await;
     let dir = tokio::time::timeout(Duration::from_secs(30), app.stop()).await.expect("stops promptly");
     // The stream ended with the shutdown, without a final status.
     assert!(sse.collect().await.is_empty());
