@@ -117,6 +117,13 @@ impl TestApp {
         (status, res.json().await.unwrap_or(Value::Null))
     }
 
+    /// GET `path` as text, expecting 200.
+    pub async fn get_text(&self, path: &str) -> String {
+        let res = self.client.get(self.url(path)).send().await.expect("request");
+        assert_eq!(res.status(), 200, "GET {path}");
+        res.text().await.expect("text")
+    }
+
     /// GET /experiments/{id}, expecting 200.
     pub async fn experiment(&self, id: &str) -> Value {
         let (status, body) = self.get_json(&format!("/experiments/{id}")).await;

@@ -10,17 +10,7 @@ async fn restart_on_the_same_database_keeps_results_and_reruns_work_in_flight() 
     let app = spawn_app().await;
     let done = id_of(&app.submit_ok(&short_spec()).await);
     app.drain().await;
-    let before = app.get_json(&format!("/experiments/{done}/trajectory?format=csv")).await;
-    let _ = before;
-    let csv_before = app
-        .client
-        .get(app.url(&format!("/experiments/{done}/trajectory?format=csv")))
-        .send()
-        .await
-        .expect("req")
-        .text()
-        .await
-        .expect("text");
+    let csv_before = app.get_text(&format!("/experiments/{done}/trajectory?format=csv")).await;
     let running = id_of(&app.submit_ok(&short_spec()).await);
     let exhausted = id_of(&app.submit_ok(&short_spec()).await);
     let queued = id_of(&app.submit_ok(&short_spec()).await);
@@ -40,15 +30,7 @@ async fn restart_on_the_same_database_keeps_results_and_reruns_work_in_flight() 
     let app = spawn_app_with(Options { dir: Some(dir), max_attempts: 3, ..Options::default() }).await;
     let exp = app.experiment(&done).await;
     assert_eq!(exp["status"], "succeeded");
-    let csv_after = app
-        .client
-        .get(app.url(&format!("/experiments/{done}/trajectory?format=csv")))
-        .send()
-        .await
-        .expect("req")
-        .text()
-        .await
-        .expect("text");
+    let csv_after = app.get_text(&format!("/experiments/{done}/trajectory?format=csv")).await;
     assert_eq!(csv_after, csv_before, "the stored result survives the restart bit for bit");
     assert_eq!(app.experiment(&running).await["status"], "queued", "interrupted work is queued again");
     assert_eq!(app.experiment(&queued).await["status"], "queued");
