@@ -1,12 +1,21 @@
-//! Signed powers ⌈x⌋^a = sign(x)|x|^a = sign(x) e^(a ln|x|) (the paper's notation, Section 2), for several lanes at
-//! once: the FoFtNTSM evaluates six of them per joint and control step (Eqs. 10 and 13), two exponents per |x|.
+//! Signed powers ⌈x⌋^a = sign(x)|x|^a (the paper's notation, Section 2), two exponents at a time: the FoFtNTSM
+//! evaluates six of them per joint and control step (Eqs. 10 and 13), in a chain (q̄ → e → s → τ), so their latency
+//! is most of the controller's cost.
 //!
-//! ln and exp follow the fdlibm algorithms (argument reduction by powers of two with a split ln 2, then the same
-//! rational approximations), written without branches on the lane values so that the compiler vectorises them with
-//! the baseline SIMD of the target. Every lane performs the same IEEE operations as the scalar code would, and Rust
-//! never contracts a·b + c into an FMA, so the results are the same bits on every machine and with or without
-//! vectorisation. Lanes outside the reduced range (zero, subnormal, infinite or NaN input of ln; |x| > 708 for
-//! exp) fall back to the `libm` crate, which is also pure Rust. Both agree with `libm` to 1 ulp (tested).
+//! [`PowerPair`] writes |x| = 2^k · m with m in [1, 2) and m = cᵢ(1 + r), where cᵢ is the midpoint of the i-th of
+//! 128 equal subintervals of [1, 2) (so |r| ≤ 2⁻⁸), and takes |x|^a = 2^(ka) · cᵢ^a · (1 + r)^a with 2^(ka) and cᵢ^a
+//! from tables built once per exponent (by `libm::pow`, pure Rust) and (1 + r)^a from its binomial series to r⁶
+//! (truncation below 2⁻⁵⁶). That is a few table loads, one subtraction, one product, a degree-6 polynomial and two
+//! products: no logarithm, no exponential and no division on the controller's critical path. The result is within
+//! 4 ulp of `libm::pow` over the table's range (tested), closer than e^(a ln|x|) in double precision,
+//! whose error grows with |a ln|x|| (120 ulp at worst over the same inputs, measured in the same test). Lanes outside the table's range of k
+//! (|x| < 2⁻⁸⁰ or ≥ 2⁴⁸, zero, subnormal, infinite or NaN) take e^(a ln|x|) through the [`ln`] and [`exp`] below.
+//!
+//! [`ln`] and [`exp`] follow the fdlibm algorithms (argument reduction by powers of two with a split ln 2, then the
+//! same rational approximations), written without branches on the lane values. Rust never contracts a·b + c into an
+//! FMA, and every step here is an IEEE operation or a table load, so the results are the same bits on every machine.
+//! Lanes outside their reduced range (zero, subnormal, infinite or NaN input of ln; |x| > 708 for exp) fall back to
+//! the `libm` crate, which is also pure Rust. Both agree with `libm` to 1 ulp (tested).
 
 // The constants as fdlibm publishes them, to more digits than a double holds; each rounds to the intended double.
 #![allow(clippy::excessive_precision)]
@@ -103,115 +112,13 @@ pub fn ln<const L: usize>(x: [f64; L]) -> [f64; L] {
     out
 }
 
-/// [`exp`] of two lanes in one SSE2 register (part of the x86_64 baseline, so no run-time detection): the same
-/// IEEE operations in the same order on each lane, so the same bits.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn exp_x2(x: [f64; 2]) -> [f64; 2] {
-    use std::arch::x86_64::*;
-    let mut out = [0.0; 2];
-    // SAFETY: SSE2 is part of every x86_64 target; the loads and stores touch exactly the two f64 of `x` and `out`.
-    unsafe {
-        let set = _mm_set1_pd;
-        let xv = _mm_loadu_pd(x.as_ptr());
-        let z = _mm_add_pd(_mm_mul_pd(xv, set(INV_LN2)), set(SHIFT));
-        let k = _mm_sub_epi64(_mm_castpd_si128(z), _mm_castpd_si128(set(SHIFT)));
-        let kf = _mm_sub_pd(z, set(SHIFT));
-        let hi = _mm_sub_pd(xv, _mm_mul_pd(kf, set(LN2_HI)));
-        let lo = _mm_mul_pd(kf, set(LN2_LO));
-        let r = _mm_sub_pd(hi, lo);
-        let t = _mm_mul_pd(r, r);
-        let mut poly = _mm_add_pd(set(P4), _mm_mul_pd(t, set(P5)));
-        poly = _mm_add_pd(set(P3), _mm_mul_pd(t, poly));
-        poly = _mm_add_pd(set(P2), _mm_mul_pd(t, poly));
-        poly = _mm_add_pd(set(P1), _mm_mul_pd(t, poly));
-        let c = _mm_sub_pd(r, _mm_mul_pd(t, poly));
-        let q = _mm_div_pd(_mm_mul_pd(r, c), _mm_sub_pd(set(2.0), c));
-        let y = _mm_sub_pd(set(1.0), _mm_sub_pd(_mm_sub_pd(lo, q), hi));
-        let scale = _mm_castsi128_pd(_mm_slli_epi64(_mm_add_epi64(k, _mm_set1_epi64x(1023)), 52));
-        _mm_storeu_pd(out.as_mut_ptr(), _mm_mul_pd(y, scale));
-        // One predictable branch for both lanes: |x| ≤ 708 (false for NaN) is the fast path's range.
-        let in_range = _mm_cmple_pd(_mm_andnot_pd(set(-0.0), xv), set(708.0));
-        if _mm_movemask_pd(in_range) == 0b11 {
-            return out;
-        }
-    }
-    for i in 0..2 {
-        if !exp_fast_range(x[i]) {
-            out[i] = libm::exp(x[i]);
-        }
-    }
-    out
-}
-
-/// [`ln`] of two lanes in one SSE2 register: the same IEEE and integer operations in the same order, so the same
-/// bits.
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn ln_x2(x: [f64; 2]) -> [f64; 2] {
-    use std::arch::x86_64::*;
-    let mut out = [0.0; 2];
-    // SAFETY: SSE2 is part of every x86_64 target; the loads and stores touch exactly the two f64 of `x` and `out`.
-    unsafe {
-        let set = _mm_set1_pd;
-        let int = _mm_set1_epi64x;
-        let bits = _mm_castpd_si128(_mm_loadu_pd(x.as_ptr()));
-        let hx = _mm_srli_epi64(bits, 32);
-        let m = _mm_and_si128(hx, int(0x000f_ffff));
-        let half = _mm_and_si128(_mm_add_epi64(m, int(0x9_5f64)), int(0x10_0000));
-        let biased = _mm_add_epi64(_mm_srli_epi64(hx, 20), _mm_srli_epi64(half, 20));
-        let high = _mm_slli_epi64(_mm_or_si128(m, _mm_xor_si128(half, int(0x3ff0_0000))), 32);
-        let reduced = _mm_castsi128_pd(_mm_or_si128(high, _mm_and_si128(bits, int(0xffff_ffff))));
-        let dk = _mm_sub_pd(
-            _mm_castsi128_pd(_mm_or_si128(int(0x4330_0000_0000_0000), biased)),
-            set(4_503_599_627_370_496.0 + 1023.0),
-        );
-        let f = _mm_sub_pd(reduced, set(1.0));
-        let s = _mm_div_pd(f, _mm_add_pd(set(2.0), f));
-        let z = _mm_mul_pd(s, s);
-        let w = _mm_mul_pd(z, z);
-        let t1 = _mm_mul_pd(w, _mm_add_pd(set(LG2), _mm_mul_pd(w, _mm_add_pd(set(LG4), _mm_mul_pd(w, set(LG6))))));
-        let inner = _mm_add_pd(set(LG5), _mm_mul_pd(w, set(LG7)));
-        let t2 = _mm_mul_pd(z, _mm_add_pd(set(LG1), _mm_mul_pd(w, _mm_add_pd(set(LG3), _mm_mul_pd(w, inner)))));
-        let r = _mm_add_pd(t2, t1);
-        let hfsq = _mm_mul_pd(_mm_mul_pd(set(0.5), f), f);
-        let tail = _mm_add_pd(_mm_mul_pd(s, _mm_add_pd(hfsq, r)), _mm_mul_pd(dk, set(LN2_LO)));
-        let v = _mm_sub_pd(_mm_mul_pd(dk, set(LN2_HI)), _mm_sub_pd(_mm_sub_pd(hfsq, tail), f));
-        _mm_storeu_pd(out.as_mut_ptr(), v);
-        // One predictable branch for both lanes: positive normal finite inputs (false for NaN) are the fast path's.
-        let xv = _mm_castsi128_pd(bits);
-        let in_range = _mm_and_pd(_mm_cmpge_pd(xv, set(f64::MIN_POSITIVE)), _mm_cmple_pd(xv, set(f64::MAX)));
-        if _mm_movemask_pd(in_range) == 0b11 {
-            return out;
-        }
-    }
-    for i in 0..2 {
-        if !ln_fast_range(x[i]) {
-            out[i] = libm::log(x[i]);
-        }
-    }
-    out
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-#[inline(always)]
-fn exp_x2(x: [f64; 2]) -> [f64; 2] {
-    exp(x)
-}
-
-#[cfg(not(target_arch = "x86_64"))]
-#[inline(always)]
-fn ln_x2(x: [f64; 2]) -> [f64; 2] {
-    ln(x)
-}
-
-/// Signed and absolute powers of two lanes for two exponents, sharing one ln per lane: (⌈x⌋^a, ⌈x⌋^b, |x|^a, |x|^b),
-/// each with ⌈0⌋^a = |0|^a = 0.
-#[inline(always)]
+/// Signed and absolute powers of two lanes for two exponents, through e^(a ln|x|) with one ln per lane:
+/// (⌈x⌋^a, ⌈x⌋^b, |x|^a, |x|^b), each with ⌈0⌋^a = |0|^a = 0. The fallback of [`PowerPair`] outside its table.
+#[inline]
 pub fn powers2(x: [f64; 2], a: f64, b: f64) -> [[f64; 2]; 4] {
-    let l = ln_x2([x[0].abs(), x[1].abs()]);
-    let pa = exp_x2([a * l[0], a * l[1]]);
-    let pb = exp_x2([b * l[0], b * l[1]]);
+    let l = ln([x[0].abs(), x[1].abs()]);
+    let pa = exp([a * l[0], a * l[1]]);
+    let pb = exp([b * l[0], b * l[1]]);
     let mut out = [[0.0; 2]; 4];
     for i in 0..2 {
         if x[i] != 0.0 {
@@ -222,6 +129,132 @@ pub fn powers2(x: [f64; 2], a: f64, b: f64) -> [[f64; 2]; 4] {
         }
     }
     out
+}
+
+/// log₂ of the number of subintervals of [1, 2) in [`PowerPair`]'s mantissa table.
+const IDX_BITS: u32 = 7;
+const SUBINTERVALS: usize = 1 << IDX_BITS;
+/// The binary exponents k of |x| = 2^k m that the table covers: K_MIN ≤ k < K_MIN + K_LEN.
+const K_MIN: i64 = -80;
+const K_LEN: usize = 128;
+/// Degree of the binomial series of (1 + r)^a, |r| ≤ 2⁻⁸: the first omitted term, binom(a, 7) r⁷, is below
+/// 0.15 · 2⁻⁵⁶ relative for 0 < a ≤ MAX_EXPONENT.
+const DEGREE: usize = 6;
+/// Exponents the table serves: 0 < a ≤ 2 (the paper's are 0.7 … 1.01). Larger exponents would need more terms of
+/// the series (binom(10, 7) = 120), so their lanes take [`powers2`].
+const MAX_EXPONENT: f64 = 2.0;
+
+const EXP_MASK: u64 = 0x7ff0_0000_0000_0000;
+const MANTISSA: u64 = 0x000f_ffff_ffff_ffff;
+const ONE: u64 = 0x3ff0_0000_0000_0000;
+/// The mantissa bits below the table index, and the highest of them (the subinterval's midpoint).
+const BELOW_INDEX: u64 = (1 << (52 - IDX_BITS)) - 1;
+const MIDPOINT: u64 = 1 << (51 - IDX_BITS);
+
+/// Tables for ⌈x⌋^a and ⌈x⌋^b of a fixed pair of exponents (see the module doc): 5 KB, built with 512 `libm::pow`.
+#[derive(Debug, Clone)]
+pub struct PowerPair {
+    a: f64,
+    b: f64,
+    /// 1/cᵢ.
+    inv_c: [f64; SUBINTERVALS],
+    /// [cᵢ^a, cᵢ^b].
+    c_pow: [[f64; 2]; SUBINTERVALS],
+    /// [2^(ka), 2^(kb)] for k = K_MIN + index.
+    two_pow: [[f64; 2]; K_LEN],
+    /// [binom(a, j), binom(b, j)] for j = 2 ..= DEGREE.
+    coef: [[f64; 2]; DEGREE - 1],
+    /// False when an exponent is outside (0, MAX_EXPONENT]: every lane then takes [`powers2`].
+    table: bool,
+}
+
+impl PowerPair {
+    pub fn new(a: f64, b: f64) -> Self {
+        let table = [a, b].iter().all(|&e| e > 0.0 && e <= MAX_EXPONENT);
+        let mut inv_c = [0.0; SUBINTERVALS];
+        let mut c_pow = [[0.0; 2]; SUBINTERVALS];
+        let mut two_pow = [[0.0; 2]; K_LEN];
+        let mut coef = [[0.0; 2]; DEGREE - 1];
+        if table {
+            for i in 0..SUBINTERVALS {
+                let c = f64::from_bits(ONE | ((i as u64) << (52 - IDX_BITS)) | MIDPOINT);
+                inv_c[i] = 1.0 / c;
+                c_pow[i] = [libm::pow(c, a), libm::pow(c, b)];
+            }
+            for (j, t) in two_pow.iter_mut().enumerate() {
+                // 2^k exactly, then its power: no rounding of k·a.
+                let two_k = f64::from_bits(((K_MIN + j as i64 + 1023) as u64) << 52);
+                *t = [libm::pow(two_k, a), libm::pow(two_k, b)];
+            }
+            for (l, e) in [a, b].into_iter().enumerate() {
+                // binom(e, j) = binom(e, j − 1)·(e − j + 1)/j.
+                let mut c = e;
+                for j in 2..=DEGREE {
+                    c *= (e - (j - 1) as f64) / j as f64;
+                    coef[j - 2][l] = c;
+                }
+            }
+        }
+        Self { a, b, inv_c, c_pow, two_pow, coef, table }
+    }
+
+    /// (|x|^a, |x|^b) from the tables, or None outside their range.
+    #[inline(always)]
+    fn abs_powers(&self, x: f64) -> Option<[f64; 2]> {
+        let bits = x.to_bits() & !(1 << 63);
+        let k = ((bits & EXP_MASK) >> 52) as i64 - 1023;
+        let row = (k - K_MIN) as u64;
+        if !self.table || row >= K_LEN as u64 {
+            return None;
+        }
+        let i = ((bits >> (52 - IDX_BITS)) as usize) & (SUBINTERVALS - 1);
+        let m = f64::from_bits(ONE | (bits & MANTISSA));
+        let c = f64::from_bits(ONE | (bits & MANTISSA & !BELOW_INDEX) | MIDPOINT);
+        // m − c is exact (Sterbenz); the rounding of the product moves (1 + r)^a by less than 2⁻⁶¹ relative.
+        let r = (m - c) * self.inv_c[i];
+        let r2 = r * r;
+        let [c2, c3, c4, c5, c6] = self.coef;
+        let (cp, tp) = (self.c_pow[i], self.two_pow[row as usize]);
+        let mut out = [0.0; 2];
+        for l in 0..2 {
+            let e = if l == 0 { self.a } else { self.b };
+            // (1 + r)^e − 1 = e r + r²[(c₂ + c₃ r) + r²((c₄ + c₅ r) + r² c₆)], evaluated in Estrin's order.
+            let tail = (c2[l] + c3[l] * r) + r2 * ((c4[l] + c5[l] * r) + r2 * c6[l]);
+            let series = 1.0 + (e * r + r2 * tail);
+            out[l] = tp[l] * (cp[l] * series);
+        }
+        Some(out)
+    }
+
+    /// (⌈x⌋^a, ⌈x⌋^b, |x|^a, |x|^b) for two lanes, each with ⌈0⌋^a = |0|^a = 0.
+    #[inline]
+    pub fn powers2(&self, x: [f64; 2]) -> [[f64; 2]; 4] {
+        match (self.abs_powers(x[0]), self.abs_powers(x[1])) {
+            (Some(p0), Some(p1)) => [
+                [p0[0].copysign(x[0]), p1[0].copysign(x[1])],
+                [p0[1].copysign(x[0]), p1[1].copysign(x[1])],
+                [p0[0], p1[0]],
+                [p0[1], p1[1]],
+            ],
+            _ => self.powers2_mixed(x),
+        }
+    }
+
+    /// Lane by lane, the table where it covers the lane and [`powers2`] elsewhere.
+    #[cold]
+    fn powers2_mixed(&self, x: [f64; 2]) -> [[f64; 2]; 4] {
+        let slow = powers2(x, self.a, self.b);
+        let mut out = slow;
+        for i in 0..2 {
+            if let Some(p) = self.abs_powers(x[i]) {
+                out[0][i] = p[0].copysign(x[i]);
+                out[1][i] = p[1].copysign(x[i]);
+                out[2][i] = p[0];
+                out[3][i] = p[1];
+            }
+        }
+        out
+    }
 }
 
 #[cfg(test)]
@@ -284,23 +317,65 @@ mod tests {
         }
     }
 
-    /// The SSE2 versions give the bits of the portable code, over the ranges of both fast paths and fallbacks.
+    /// The table's powers against `libm::pow` (≤ 1 ulp from the correctly rounded value), over the whole range of
+    /// the table, for the paper's exponents and random ones up to the largest the table serves.
     #[test]
-    fn sse2_and_portable_paths_agree_bit_for_bit() {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        for _ in 0..100_000 {
-            let x = [rng.random_range(-800.0..800.0), 10f64.powf(rng.random_range(-320.0..308.0))];
-            let (a, b) = (exp_x2(x), exp(x));
-            assert_eq!([a[0].to_bits(), a[1].to_bits()], [b[0].to_bits(), b[1].to_bits()], "exp {x:?}");
-            let y = [x[1], x[0].abs()];
-            let (a, b) = (ln_x2(y), ln(y));
-            assert_eq!([a[0].to_bits(), a[1].to_bits()], [b[0].to_bits(), b[1].to_bits()], "ln {y:?}");
+    fn table_powers_are_within_4_ulp_of_libm_pow() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut pairs = vec![(0.8, 1.01), (0.7, 1.01), (0.9, 1.01), (1e-3, 2.0)];
+        pairs.extend((0..20).map(|_| (rng.random_range(1e-6..1.0), rng.random_range(1.0..=MAX_EXPONENT))));
+        let (mut worst, mut worst_ln_exp) = (0, 0);
+        for (a, b) in pairs {
+            let pp = PowerPair::new(a, b);
+            assert!(pp.table);
+            for _ in 0..20_000 {
+                let x = 2f64.powf(rng.random_range(-80.0..48.0)) * if rng.random::<bool>() { 1.0 } else { -1.0 };
+                let y = x * 1.000_000_1;
+                let [sa, sb, aa, ab] = pp.powers2([x, y]);
+                let [_, _, la, lb] = powers2([x, y], a, b);
+                for (lane, v) in [(0, x), (1, y)] {
+                    let (want_a, want_b) = (libm::pow(v.abs(), a), libm::pow(v.abs(), b));
+                    worst = worst.max(ulps(aa[lane], want_a)).max(ulps(ab[lane], want_b));
+                    worst_ln_exp = worst_ln_exp.max(ulps(la[lane], want_a)).max(ulps(lb[lane], want_b));
+                    assert_eq!(sa[lane], aa[lane].copysign(v));
+                    assert_eq!(sb[lane], ab[lane].copysign(v));
+                }
+            }
+        }
+        println!("worst ulp from libm::pow: table {worst}, e^(a ln|x|) {worst_ln_exp}");
+        assert!(worst <= 4 && worst < worst_ln_exp, "worst {worst} ulp (e^(a ln|x|): {worst_ln_exp})");
+    }
+
+    /// Lanes outside the table (zero, tiny, huge, subnormal, infinite, NaN) take e^(a ln|x|) bit for bit, whatever
+    /// the other lane holds, and exponents above the table's range take it for every lane.
+    #[test]
+    fn lanes_outside_the_table_take_the_ln_exp_path() {
+        let pp = PowerPair::new(0.8, 1.01);
+        let odd = [0.0, -0.0, 1e-30, -3e-25, 2.9e14, -1e300, 5e-324, f64::INFINITY, f64::NAN];
+        for &x in &odd {
+            for other in [0.37, x] {
+                let got = pp.powers2([x, other]);
+                let want = powers2([x, other], 0.8, 1.01);
+                for k in 0..4 {
+                    assert_eq!(got[k][0].to_bits(), want[k][0].to_bits(), "lane 0 of {x:e}, slot {k}");
+                }
+                let table = pp.powers2([0.37, 0.37]);
+                if other == 0.37 {
+                    assert_eq!(got[0][1].to_bits(), table[0][1].to_bits(), "the table lane beside {x:e}");
+                }
+            }
+        }
+        let big = PowerPair::new(0.5, 3.0);
+        assert!(!big.table);
+        for x in [0.37, -12.5, 1e-9] {
+            let (got, want) = (big.powers2([x, -x]), powers2([x, -x], 0.5, 3.0));
+            assert_eq!(got.map(|l| l.map(f64::to_bits)), want.map(|l| l.map(f64::to_bits)));
         }
     }
 
     #[test]
     fn signed_powers_follow_the_definition() {
-        let [sa, sb, aa, ab] = powers2([-0.25, 0.0], 0.5, 1.01);
+        let [sa, sb, aa, ab] = PowerPair::new(0.5, 1.01).powers2([-0.25, 0.0]);
         assert!((sa[0] + 0.5).abs() < 1e-15 && (aa[0] - 0.5).abs() < 1e-15);
         assert!((sb[0] + 0.25f64.powf(1.01)).abs() < 1e-15 && (ab[0] - 0.25f64.powf(1.01)).abs() < 1e-15);
         assert_eq!([sa[1], sb[1], aa[1], ab[1]], [0.0; 4]);

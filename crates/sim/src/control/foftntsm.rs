@@ -30,7 +30,7 @@ use nalgebra::SVector;
 use super::{ControlOutput, Controller, RefSample};
 use crate::fractional::{FracPair, Method};
 use crate::plant::Plant;
-use crate::sigpow;
+use crate::sigpow::PowerPair;
 
 /// How ζ enters Eq. 13.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -123,11 +123,18 @@ pub struct Foftntsm<P> {
     prev_sig: Option<[f64; 2]>,
     /// e(0), subtracted before D^β for the Caputo definition.
     e0: Option<[f64; 2]>,
+    /// The power tables of (ψ₁₁, ψ₂₂), (ψ₁, ψ₂) and (ω₁, ω₂).
+    powers: Box<[PowerPair; 3]>,
 }
 
 impl<P: Plant<2>> Foftntsm<P> {
     pub fn new(p: FoftntsmParams, plant: P, h: f64, max_len: usize, method: Method) -> Self {
         let op = |alpha: f64| FracPair::new(method, alpha, h, max_len);
+        let powers = Box::new([
+            PowerPair::new(p.psi11, p.psi22),
+            PowerPair::new(p.psi1, p.psi2),
+            PowerPair::new(p.omega1, p.omega2),
+        ]);
         Self {
             i_surface: op(p.beta - 1.0),
             prev_e: [0.0; 2],
@@ -137,6 +144,7 @@ impl<P: Plant<2>> Foftntsm<P> {
             h,
             prev_sig: None,
             e0: None,
+            powers,
         }
     }
 }
@@ -147,9 +155,9 @@ impl<P: Plant<2>> Controller<2> for Foftntsm<P> {
         let (m, cq, g) = self.plant.terms(q, dq);
         let qb = [q[0] - r.q[0], q[1] - r.q[1]];
         let dqb = [dq[0] - r.dq[0], dq[1] - r.dq[1]];
-        let [s11, s22, a11, a22] = sigpow::powers2(qb, p.psi11, p.psi22);
+        let [s11, s22, a11, a22] = self.powers[0].powers2(qb);
         let e: [f64; 2] = std::array::from_fn(|i| dqb[i] + p.kbar1 * s11[i] + p.kbar2 * s22[i]);
-        let [se1, se2, _, _] = sigpow::powers2(e, p.psi1, p.psi2);
+        let [se1, se2, _, _] = self.powers[1].powers2(e);
         // Caputo takes e(0) from this first measurement, so e − e(0) is exactly 0 at t = 0.
         let e0 = match p.definition {
             Definition::RiemannLiouville => [0.0; 2],
@@ -159,7 +167,7 @@ impl<P: Plant<2>> Controller<2> for Foftntsm<P> {
         let x: [f64; 2] = std::array::from_fn(|i| e[i] - e0[i]);
         let s = self.i_surface.push(std::array::from_fn(|i| (x[i] - self.prev_e[i]) / self.h + surface[i]));
         self.prev_e = x;
-        let [ss1, ss2, _, _] = sigpow::powers2(s, p.omega1, p.omega2);
+        let [ss1, ss2, _, _] = self.powers[2].powers2(s);
         let reach = self.i_reach.push(std::array::from_fn(|i| p.big_k1 * ss1[i] + p.big_k2 * ss2[i]));
         let mut v = SVector::<f64, 2>::zeros();
         for i in 0..2 {
