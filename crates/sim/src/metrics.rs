@@ -134,6 +134,8 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
     let steady = first_steady.min(len);
     let half = ((cfg.hf_window / h) / 2.0).round() as usize;
     let mut m = Metrics { steps: steps as u64, ..Metrics::default() };
+    // The moving average's prefix sums, one buffer for every joint (a fresh one per joint would be fresh pages).
+    let mut prefix = Vec::new();
     for (e, u) in err.iter().zip(tau) {
         let n = e.len();
         let sums = error_sums(e, h, steady, cfg.settling_tolerance);
@@ -160,7 +162,8 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
         // Torque: effort, total variation, peak and the prefix sums of the moving average, in one pass.
         let nu = u.len();
         let (mut effort, mut tv, mut peak, mut acc) = (0.0, -0.0, 0.0f64, 0.0);
-        let mut prefix = vec![0.0; nu + 1];
+        prefix.clear();
+        prefix.resize(nu + 1, 0.0);
         let mut prev = u.first().copied().unwrap_or(0.0);
         for ((k, &x), p) in u.iter().enumerate().zip(&mut prefix[1..]) {
             effort += trapezoid_weight(k, 0, nu) * (x * x);

@@ -273,7 +273,8 @@ fn simulate<P: Plant<2> + Send + 'static>(
         let d_end = dist.value();
         (q, dq) = rk4_step(plant, h, q, dq, &tau, &d_now, &d_mid, &d_end);
         d_now = d_end;
-        if !(q.iter().chain(dq.iter()).all(|x| x.is_finite())) {
+        // Four tests without short-circuit branches: this runs every step.
+        if !(q[0].is_finite() & q[1].is_finite() & dq[0].is_finite() & dq[1].is_finite()) {
             return Err(SimError::NonFinite { time: t + h, quantity: "plant state" });
         }
     }
