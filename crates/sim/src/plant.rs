@@ -8,22 +8,26 @@
 
 use nalgebra::{SMatrix, SVector};
 
+/// M(q), the Coriolis and centripetal vector C(q, q̇) q̇ and G(q) at one state.
+pub type Terms<const N: usize> = (SMatrix<f64, N, N>, SVector<f64, N>, SVector<f64, N>);
+
 /// An n-DOF Euler–Lagrange plant, as the integrator and the controllers see it. They are generic over it (static
 /// dispatch), so a plant's closed forms inline into the hot loop.
 pub trait Plant<const N: usize> {
     /// M(q) (symmetric positive definite), the Coriolis and centripetal vector C(q, q̇) q̇ and the gravity vector
     /// G(q) = ∂P/∂q, at once, so that a plant can share work (trigonometry, recursions) between them: what a
     /// model-based controller needs at each control step.
-    fn terms(
-        &self,
-        q: &SVector<f64, N>,
-        dq: &SVector<f64, N>,
-    ) -> (SMatrix<f64, N, N>, SVector<f64, N>, SVector<f64, N>);
+    fn terms(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> Terms<N>;
 
-    /// q̈ = M⁻¹(q) (f − C(q, q̇) q̇ − G(q)) for the generalised force f = τ + d: what the integrator calls at each
-    /// RK4 stage. M is positive definite for a valid plant; were it not, the result is non-finite and the run ends
-    /// with [`crate::SimError::NonFinite`].
-    fn acceleration(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>, f: &SVector<f64, N>) -> SVector<f64, N>;
+    /// q̈ = M⁻¹(f − C q̇ − G) from the terms at a state, for the generalised force f = τ + d. M is positive definite
+    /// for a valid plant; were it not, the result is non-finite and the run ends with [`crate::SimError::NonFinite`].
+    fn acceleration_from(&self, terms: &Terms<N>, f: &SVector<f64, N>) -> SVector<f64, N>;
+
+    /// q̈ = M⁻¹(q) (f − C(q, q̇) q̇ − G(q)): what the integrator calls at each RK4 stage.
+    #[inline]
+    fn acceleration(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>, f: &SVector<f64, N>) -> SVector<f64, N> {
+        self.acceleration_from(&self.terms(q, dq), f)
+    }
 
     /// Potential energy P(q), with G = ∂P/∂q: for the energy balance of [`crate::run::energy`].
     fn potential_energy(&self, q: &SVector<f64, N>) -> f64;
@@ -104,11 +108,7 @@ impl TwoLink {
 impl Plant<2> for TwoLink {
     /// M, C q̇ and G sharing the trigonometry: the hot path of the controllers.
     #[inline]
-    fn terms(
-        &self,
-        q: &SVector<f64, 2>,
-        dq: &SVector<f64, 2>,
-    ) -> (SMatrix<f64, 2, 2>, SVector<f64, 2>, SVector<f64, 2>) {
+    fn terms(&self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>) -> Terms<2> {
         // libm (pure Rust) rather than the platform libm: faster here, and the same bits on every machine.
         let (s1, c1) = libm::sincos(q[0]);
         let (s2, c2) = libm::sincos(q[1]);
@@ -123,8 +123,7 @@ impl Plant<2> for TwoLink {
 
     /// The closed-form 2×2 solve (M is positive definite, so det > 0): the hot path of the integrator.
     #[inline]
-    fn acceleration(&self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, f: &SVector<f64, 2>) -> SVector<f64, 2> {
-        let (m, cq, g) = self.terms(q, dq);
+    fn acceleration_from(&self, (m, cq, g): &Terms<2>, f: &SVector<f64, 2>) -> SVector<f64, 2> {
         let r = f - cq - g;
         let det = m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)];
         SVector::<f64, 2>::new((m[(1, 1)] * r[0] - m[(0, 1)] * r[1]) / det, (m[(0, 0)] * r[1] - m[(1, 0)] * r[0]) / det)

@@ -188,7 +188,7 @@ pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimE
 
 /// The time-stepping loop of [`run`] for any plant: `nominal` is the model the controller uses, `plant` the one
 /// that is integrated. Generic, so the plant's closed forms inline into the RK4 stages.
-fn simulate<P: Plant<2> + Send + 'static>(
+fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
     sc: &Scenario,
     nominal: P,
     plant: &P,
@@ -196,6 +196,9 @@ fn simulate<P: Plant<2> + Send + 'static>(
 ) -> Result<RunOutput, SimError> {
     let h = sc.dt;
     let n_steps = sc.steps;
+    // With an exact model and no measurement noise the controller's M, C q̇, G are the plant's at the start of the
+    // step (same model, same state, same operations): RK4's first stage takes them (the same bits, tested).
+    let share_terms = sc.noise.is_none() && nominal == *plant;
     let mut ctrl = sc.controller.build(nominal, h, n_steps, sc.method);
     let mut noise = sc.noise.as_ref().map(|n| Noise::<2>::new(n.seed, n.position_std, n.velocity_std));
     let mut q = SVector::<f64, 2>::from(sc.q0);
@@ -271,7 +274,12 @@ fn simulate<P: Plant<2> + Send + 'static>(
         let d_mid = dist.value();
         dist.advance();
         let d_end = dist.value();
-        (q, dq) = rk4_step(plant, h, q, dq, &tau, &d_now, &d_mid, &d_end);
+        let k1v = if share_terms {
+            plant.acceleration_from(&out.terms, &(tau + d_now))
+        } else {
+            plant.acceleration(&q, &dq, &(tau + d_now))
+        };
+        (q, dq) = rk4_stages(plant, h, q, dq, k1v, &tau, &d_mid, &d_end);
         d_now = d_end;
         // Four tests without short-circuit branches: this runs every step.
         if !(q[0].is_finite() & q[1].is_finite() & dq[0].is_finite() & dq[1].is_finite()) {
@@ -303,9 +311,25 @@ pub fn rk4_step<P: Plant<N>, const N: usize>(
     d_mid: &SVector<f64, N>,
     d1: &SVector<f64, N>,
 ) -> (SVector<f64, N>, SVector<f64, N>) {
+    let k1v = plant.acceleration(&q, &dq, &(tau + d0));
+    rk4_stages(plant, h, q, dq, k1v, tau, d_mid, d1)
+}
+
+/// [`rk4_step`] from its first stage's acceleration k1v = q̈(t, q, q̇).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn rk4_stages<P: Plant<N>, const N: usize>(
+    plant: &P,
+    h: f64,
+    q: SVector<f64, N>,
+    dq: SVector<f64, N>,
+    k1v: SVector<f64, N>,
+    tau: &SVector<f64, N>,
+    d_mid: &SVector<f64, N>,
+    d1: &SVector<f64, N>,
+) -> (SVector<f64, N>, SVector<f64, N>) {
     let half = 0.5 * h;
     let f_mid = tau + d_mid;
-    let k1v = plant.acceleration(&q, &dq, &(tau + d0));
     let k1x = dq;
     let v2 = dq + k1v * half;
     let k2v = plant.acceleration(&(q + k1x * half), &v2, &f_mid);
@@ -322,4 +346,34 @@ pub fn rk4_step<P: Plant<N>, const N: usize>(
 /// Total mechanical energy ½q̇ᵀMq̇ + P(q) of a plant: for the energy-balance test.
 pub fn energy<P: Plant<N>, const N: usize>(plant: &P, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> f64 {
     0.5 * dq.dot(&(plant.terms(q, dq).0 * dq)) + plant.potential_energy(q)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sharing the controller's M, C q̇, G with RK4's first stage (exact model, no noise) gives the bits of the run
+    /// that evaluates them again: a zero-variance noise turns the sharing off without changing the measurement.
+    #[test]
+    fn shared_model_terms_give_the_same_bits() {
+        for controller in [
+            ControllerConfig::Foftntsm(FoftntsmParams::default()),
+            ControllerConfig::Ftsmc(crate::control::FtsmcParams::default()),
+        ] {
+            let shared = Scenario { steps: 3000, controller, ..Scenario::paper() };
+            let recomputed = Scenario {
+                noise: Some(NoiseConfig { seed: 7, position_std: [0.0; 2], velocity_std: [0.0; 2] }),
+                ..shared.clone()
+            };
+            let (a, b) = (run(&shared, &mut NoObserver).expect("run"), run(&recomputed, &mut NoObserver).expect("run"));
+            let bits = |t: &Trajectory| {
+                [&t.q, &t.dq, &t.tau, &t.s]
+                    .iter()
+                    .flat_map(|c| c.iter().flatten().map(|x| x.to_bits()))
+                    .collect::<Vec<_>>()
+            };
+            assert_eq!(bits(&a.trajectory), bits(&b.trajectory));
+            assert_eq!(a.metrics, b.metrics);
+        }
+    }
 }

@@ -186,6 +186,6 @@ impl<P: Plant<2>> Controller<2> for Foftntsm<P> {
         }
         self.prev_sig = Some(s11);
         // τ = −M[ζ + N + …] with N = −q̈_d − M⁻¹(Cq̇ + G): τ = Cq̇ + G − M v, where v holds ζ − q̈_d + ….
-        ControlOutput { tau: cq + g - m * v, s: SVector::<f64, 2>::from(s) }
+        ControlOutput { tau: cq + g - m * v, s: SVector::<f64, 2>::from(s), terms: (m, cq, g) }
     }
 }

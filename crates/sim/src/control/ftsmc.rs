@@ -57,6 +57,6 @@ impl<P: Plant<2>> Controller<2> for Ftsmc<P> {
                 -r.ddq[i] + sig(de, 2.0 - p.gamma2) * (1.0 + slope) / (p.b * p.gamma2) + (p.zeta + p.eta) * sign(s[i]);
         }
         // τ = −M[N + v'] with N = −q̈_d − M⁻¹(Cq̇ + G): τ = Cq̇ + G − M v, where v already holds −q̈_d.
-        ControlOutput { tau: cq + g - m * v, s }
+        ControlOutput { tau: cq + g - m * v, s, terms: (m, cq, g) }
     }
 }

@@ -10,7 +10,7 @@ pub use foftntsm::{Definition, Foftntsm, FoftntsmParams, RobustTerm, SingularTer
 pub use ftsmc::{Ftsmc, FtsmcParams};
 
 use super::fractional::Method;
-use super::plant::Plant;
+use super::plant::{Plant, Terms};
 
 /// The reference at one control instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,6 +27,10 @@ pub struct ControlOutput<const N: usize> {
     pub tau: SVector<f64, N>,
     /// The controller's sliding variable, for the trajectory output.
     pub s: SVector<f64, N>,
+    /// The model's M, C q̇ and G at the measured state. With an exact model and a noise-free measurement they are
+    /// the plant's at its true state, and the integrator's first RK4 stage takes them instead of evaluating them
+    /// again.
+    pub terms: Terms<N>,
 }
 
 /// A discrete-time controller called at tₙ = n·h with the measured state.
