@@ -313,15 +313,89 @@ test('log |q̄| and asinh options redraw the charts', { timeout: 30_000 }, async
   await page.getByLabel('asinh scale for τ and s').uncheck();
 });
 
-test('zooming in refetches finer data and keeps the charts in sync', { timeout: 30_000 }, async () => {
-  await page.getByRole('button', { name: 'Zoom in' }).click();
-  await page.getByRole('button', { name: 'Zoom in' }).click();
-  await page.getByRole('button', { name: 'Zoom in' }).click();
-  await page.waitForFunction(() => /full resolution/.test(document.querySelector('#resolution').textContent) &&
-    !/Loading/.test(document.querySelector('#resolution').textContent), null, { timeout: 20_000 });
-  const pixels = await chartPixels();
-  for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 50, `zoomed chart ${c.quantity}/${c.joint} drawn`);
-  await shot(page.locator('.charts-panel'), 'zoomed-charts.png');
+/** The point counts of the status line ("name: N of M points …"), in its order. */
+async function statusCounts() {
+  const text = await page.locator('#resolution').textContent();
+  return [...text.matchAll(/([0-9,]+) of ([0-9,]+) points/g)].map((m) => Number(m[1].replace(/,/g, '')));
+}
+
+/**
+ * On every chart: the points it last drew (recorded by its draw hook) are the status line's counts, and the legend's
+ * time under the cursor is the time at the cursor's x position (a chart drawing stale data shows another time).
+ */
+async function checkChartsShowLoaded(step) {
+  const want = (await statusCounts()).slice().sort((a, b) => a - b);
+  const cards = page.locator('#charts .chart-card');
+  const n = await cards.count();
+  assert.equal(n, 8);
+  for (let i = 0; i < n; i++) {
+    const card = cards.nth(i);
+    const drawn = JSON.parse(await card.getAttribute('data-drawn-points')).slice().sort((a, b) => a - b);
+    assert.deepEqual(drawn, want, `${step}: chart ${i} drew the points the status line names`);
+    const over = card.locator('.u-over');
+    await over.scrollIntoViewIfNeeded();
+    const box = await over.boundingBox();
+    const [xMin, xMax] = [Number(await card.getAttribute('data-x-min')), Number(await card.getAttribute('data-x-max'))];
+    for (const f of [0.3, 0.7]) {
+      await page.mouse.move(box.x + box.width * f, box.y + box.height * 0.5);
+      const shown = await card.locator('.u-legend .u-series').first().locator('.u-value').textContent();
+      const t = Number(shown.replace(/[^0-9.eE+-]/g, ''));
+      const expect = xMin + f * (xMax - xMin);
+      const tol = Math.max(3e-3, 3 * (xMax - xMin) / box.width);
+      assert.ok(Math.abs(t - expect) <= tol, `${step}: chart ${i} at ${f} of its width shows t = ${shown}, expected ≈ ${expect.toFixed(4)} s`);
+    }
+  }
+}
+
+test('zooming in refetches finer data; every chart draws what the status line says at every step', { timeout: 40_000 }, async () => {
+  // The trajectory requests the page makes, with their max_points (null: full resolution).
+  const fetched = [];
+  const onRequest = (req) => {
+    const u = new URL(req.url());
+    const m = u.pathname.match(/^\/experiments\/([^/]+)\/trajectory$/);
+    if (m && u.searchParams.get('format') === 'json') fetched.push({ id: m[1], maxPoints: u.searchParams.get('max_points') });
+  };
+  // A fresh page shows the comparison at the coarse, full-view resolution.
+  await page.goto(`${base}/?zoom-test#/compare/${ids.join(",")}`);
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2' && !/Loading/.test(document.querySelector('#resolution').textContent), null, { timeout: 15_000 });
+  const coarse = await statusCounts();
+  assert.ok(coarse.every((c) => c < 2001), `the full view is decimated: ${coarse}`);
+  await checkChartsShowLoaded('full view');
+  page.on('request', onRequest);
+  try {
+    // One drag from the full view to ≈ 1.5–1.7 s (a tenth of the run): finer data is fetched for both runs.
+    const over = page.locator('#charts .chart-card').first().locator('.u-over');
+    await over.scrollIntoViewIfNeeded();
+    let box = await over.boundingBox();
+    await page.mouse.move(box.x + box.width * 0.75, box.y + box.height * 0.5);
+    await page.mouse.down();
+    await page.mouse.move(box.x + box.width * 0.85, box.y + box.height * 0.5, { steps: 5 });
+    await page.mouse.up();
+    await page.waitForFunction(() => /full resolution.*full resolution/.test(document.querySelector('#resolution').textContent) &&
+      !/Loading/.test(document.querySelector('#resolution').textContent), null, { timeout: 20_000 });
+    assert.deepEqual(fetched.map((r) => r.id).sort(), [...ids].sort(), `one finer fetch per run: ${JSON.stringify(fetched)}`);
+    assert.ok(fetched.every((r) => r.maxPoints === null), `the zoomed view asks for full resolution: ${JSON.stringify(fetched)}`);
+    assert.deepEqual(await statusCounts(), [2001, 2001]);
+    await checkChartsShowLoaded('after one drag-zoom');
+    // Ctrl+wheel zooms further about the cursor: no new fetch is needed, the charts still agree.
+    await over.scrollIntoViewIfNeeded();
+    box = await over.boundingBox();
+    await page.mouse.move(box.x + box.width * 0.5, box.y + box.height * 0.5);
+    await page.keyboard.down('Control');
+    await page.mouse.wheel(0, -100);
+    await page.keyboard.up('Control');
+    await page.waitForTimeout(400);
+    await checkChartsShowLoaded('after Ctrl+wheel');
+    await page.getByRole('button', { name: 'Zoom in' }).click();
+    await page.waitForTimeout(400);
+    await checkChartsShowLoaded('after the Zoom in button');
+    assert.equal(fetched.length, 2, 'finer data once fetched is kept');
+    const pixels = await chartPixels();
+    for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 50, `zoomed chart ${c.quantity}/${c.joint} drawn`);
+    await shot(page.locator('.charts-panel'), 'zoomed-charts.png');
+  } finally {
+    page.off('request', onRequest);
+  }
   await page.getByRole('button', { name: 'Reset zoom' }).click();
 });
 

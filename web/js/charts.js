@@ -131,14 +131,24 @@ export class ChartGrid {
       this.structureKey = key;
       this.build(keep);
     } else {
+      // Every chart takes the new data and redraws at the current range. setData(d, false) would keep uPlot's
+      // visible-index window of the old data and not redraw at all; the range is then set on each chart, not only on
+      // the first (whose sync would skip the others, already at that range).
       const range = this.xRange;
       this.syncing = true;
       try {
-        this.cards.forEach((c, i) => this.charts[i].setData(this.data(c.q, c.j), !range));
+        this.cards.forEach((c, i) => {
+          const u = this.charts[i];
+          c.lens = this.lens();
+          u.batch(() => {
+            u.setData(this.data(c.q, c.j), true);
+            if (range) u.setScale('x', { min: range[0], max: range[1] });
+          });
+        });
       } finally {
         this.syncing = false;
       }
-      if (range) this.setX(range[0], range[1]);
+      if (range) this.recordX();
     }
   }
 
@@ -168,6 +178,11 @@ export class ChartGrid {
    */
   drawOrder() {
     return [...this.items].reverse();
+  }
+
+  /** The number of samples of each drawn run, in drawing order (recorded on the card when the chart draws). */
+  lens() {
+    return this.drawOrder().map((it) => it.traj.t.length);
   }
 
   data(q, j) {
@@ -220,6 +235,7 @@ export class ChartGrid {
         }, h('figcaption', {}, title), body);
         grid.append(card);
         const unit = q.unit ? ` [${q.unit}]` : '';
+        const rec = { q, j, card, body, lens: this.lens() };
         const opts = {
           width: this.cardWidth(card, body), height: CHART_HEIGHT,
           cursor: { y: false, sync: { key: SYNC_KEY, setSeries: false }, drag: { x: true, y: false, setScale: true } },
@@ -236,12 +252,15 @@ export class ChartGrid {
           ],
           series: this.series(q, j),
           legend: { live: true },
-          hooks: { setScale: [(u, key) => this.onSetScale(u, key)] },
+          hooks: {
+            setScale: [(u, key) => this.onSetScale(u, key)],
+            draw: [() => { card.dataset.drawnPoints = JSON.stringify(rec.lens); }],
+          },
           plugins: [panZoomPlugin(this)],
         };
         const u = new uPlot(opts, data, body);
         this.charts.push(u);
-        this.cards.push({ q, j, card, body });
+        this.cards.push(rec);
       }
     }
     if (keepRange) this.setX(keepRange[0], keepRange[1]);
@@ -272,14 +291,19 @@ export class ChartGrid {
     } finally {
       this.syncing = false;
     }
-    this.cards.forEach((c, i) => {
-      const x = this.charts[i]?.scales.x;
-      if (x) { c.card.dataset.xMin = String(x.min); c.card.dataset.xMax = String(x.max); }
-    });
+    this.recordX();
     const ext = this.extent;
     const full = ext && min <= ext[0] + 1e-12 && max >= ext[1] - 1e-12;
     this.xRange = full ? null : [min, max];
     this.opts.onXRange?.(min, max, ext);
+  }
+
+  /** Writes each chart's x range on its card (what the browser test and the export read). */
+  recordX() {
+    this.cards.forEach((c, i) => {
+      const x = this.charts[i]?.scales.x;
+      if (x) { c.card.dataset.xMin = String(x.min); c.card.dataset.xMax = String(x.max); }
+    });
   }
 
   /** Sets the x range of every chart (clamped to the data). */
