@@ -40,9 +40,7 @@ port="$(node -e 'const s=require("net").createServer();s.listen(0,"127.0.0.1",()
 log="$root/artifacts/service.log"
 "$bin" serve --bind "127.0.0.1:$port" --database "sqlite://$tmp/foftsim.db" >"$log" 2>&1 &
 pid=$!
-front_pid=""
 cleanup() {
-  if [ -n "$front_pid" ]; then kill "$front_pid" 2>/dev/null || true; wait "$front_pid" 2>/dev/null || true; fi
   kill "$pid" 2>/dev/null || true
   wait "$pid" 2>/dev/null || true
   rm -rf "$tmp"
@@ -63,20 +61,14 @@ done
 healthy || { echo "test-browser: the service did not become healthy; log in $log" >&2; cat "$log" >&2; exit 1; }
 echo "test-browser: service up at $url (log: artifacts/service.log)"
 
-# The service serves web/ at / (ServeDir). If this build does not yet, put a same-origin front before it that serves
-# web/ and passes every API request through, so that the page still talks only to its own origin.
-page_url="$url"
+# The service serves web/ at / (ServeDir); the test drives that page and nothing else.
 if ! node -e 'fetch(process.argv[1]).then(async (r) => process.exit(r.ok && (await r.text()).includes("foftsim dashboard") ? 0 : 1), () => process.exit(1))' "$url/"; then
-  echo "test-browser: NOTE the service does not serve the dashboard at /; using tests/browser/front.mjs in front of it"
-  front_port_file="$tmp/front.port"
-  node tests/browser/front.mjs --port 0 --backend "$url" >"$front_port_file" 2>"$root/artifacts/front.log" &
-  front_pid=$!
-  for _ in $(seq 1 50); do [ -s "$front_port_file" ] && break; sleep 0.1; done
-  page_url="http://127.0.0.1:$(head -n1 "$front_port_file")"
+  echo "test-browser: FAILED: the service does not serve the dashboard at $url/ (is web/ where --web-dir points?)" >&2
+  exit 1
 fi
 
 status=0
-FOFTSIM_URL="$page_url" node --test --test-concurrency=1 --test-timeout=170000 tests/browser/dashboard.test.mjs || status=$?
+FOFTSIM_URL="$url" node --test --test-concurrency=1 --test-timeout=170000 tests/browser/dashboard.test.mjs || status=$?
 if [ "$status" -ne 0 ]; then
   echo "test-browser: FAILED; the service log follows" >&2
   tail -n 50 "$log" >&2 || true

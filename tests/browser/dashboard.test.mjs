@@ -1,7 +1,7 @@
 // The dashboard in a real browser: headless Chromium from Debian's package, driven by playwright-core.
 //
-// Run through scripts/test-browser.sh, which builds and starts the real service and sets FOFTSIM_URL.
-// For work on the page alone, FOFTSIM_MOCK=1 starts the contract mock (mock-server.mjs) instead.
+// Run through scripts/test-browser.sh, which builds and starts the real service on a temporary database and sets
+// FOFTSIM_URL. There is no stand-in of the API: the page is tested against the service that serves it.
 //
 // It does what a person would do (apply a preset, shorten the run, compare both controllers, wait, look) and checks
 // what they would see: the progress bars at 100 %, drawn charts, the metrics the API reports, a field error next to
@@ -24,7 +24,6 @@ const DURATION = '2';
 const TRANSIENT = '1';
 
 let base = process.env.FOFTSIM_URL;
-let mock = null;
 let context;
 let page;
 let userDataDir;
@@ -33,13 +32,7 @@ const foreignRequests = [];
 let expected422 = 0;
 
 before(async () => {
-  if (!base) {
-    if (!process.env.FOFTSIM_MOCK) throw new Error('FOFTSIM_URL is not set: run scripts/test-browser.sh (or set FOFTSIM_MOCK=1)');
-    const { createMock } = await import('./mock-server.mjs');
-    mock = createMock();
-    await new Promise((r) => mock.listen(0, '127.0.0.1', r));
-    base = `http://127.0.0.1:${mock.address().port}`;
-  }
+  if (!base) throw new Error('FOFTSIM_URL is not set: run scripts/test-browser.sh');
   base = base.replace(/\/$/, '');
   await mkdir(ARTIFACTS, { recursive: true });
   userDataDir = await mkdtemp(join(tmpdir(), 'foftsim-chromium-'));
@@ -74,7 +67,6 @@ before(async () => {
 after(async () => {
   await context?.close();
   if (userDataDir) await rm(userDataDir, { recursive: true, force: true });
-  await new Promise((r) => (mock ? mock.close(r) : r()));
 });
 
 /** Hides the transient toast so that it does not cover what a screenshot is for. */
@@ -453,11 +445,21 @@ test('a long run can be cancelled from its progress bar', { timeout: 60_000 }, a
   await page.getByRole('button', { name: 'Run', exact: true }).click();
   const run = page.locator('#runs-list .run', { hasText: 'to be cancelled' });
   await run.waitFor();
+  const id = await run.getAttribute('data-id');
+  // Cancel a run the service reports as running (not one still queued), and one the page shows as running.
+  let seen = {};
+  for (let i = 0; i < 150 && !(seen.status === 'running' && seen.progress > 0); i++) {
+    seen = await api(`/experiments/${id}`);
+    if (!(seen.status === 'running' && seen.progress > 0)) await page.waitForTimeout(100);
+  }
+  assert.equal(seen.status, 'running', 'the long run is running before it is cancelled');
+  assert.ok(seen.progress > 0, 'and has made progress');
+  await page.waitForFunction((want) => document.querySelector(`#runs-list .run[data-id="${want}"]`)?.dataset.status === 'running', id, { timeout: 10_000 });
   await run.getByRole('button', { name: /^Cancel/ }).click();
   await page.waitForFunction(() => [...document.querySelectorAll('#runs-list .run')].some((r) => r.textContent.includes('to be cancelled') && r.dataset.status === 'cancelled'), null, { timeout: 30_000 });
-  const id = await run.getAttribute('data-id');
   const exp = await api(`/experiments/${id}`);
   assert.equal(exp.status, 'cancelled');
+  assert.ok(exp.progress > 0 && exp.progress < 1, `stopped part-way (progress ${exp.progress})`);
   await shot(page.locator('.runs'), 'cancelled.png');
   await page.getByRole('button', { name: 'Reset to defaults' }).click();
 });
