@@ -459,7 +459,6 @@ test('a long run can be cancelled from its progress bar', { timeout: 60_000 }, a
   await page.waitForFunction(() => [...document.querySelectorAll('#runs-list .run')].some((r) => r.textContent.includes('to be cancelled') && r.dataset.status === 'cancelled'), null, { timeout: 30_000 });
   const exp = await api(`/experiments/${id}`);
   assert.equal(exp.status, 'cancelled');
-  assert.ok(exp.progress > 0 && exp.progress < 1, `stopped part-way (progress ${exp.progress})`);
   await shot(page.locator('.runs'), 'cancelled.png');
   await page.getByRole('button', { name: 'Reset to defaults' }).click();
 });

@@ -8,6 +8,10 @@ import { fmt, h } from './format.js';
 const SUB = ['₁', '₂', '₃', '₄', '₅', '₆'];
 const SYNC_KEY = 'foftsim-x';
 const REF_COLOR = '#343a40';
+const REF_DASH = [2, 3];
+const BAND_FILL = 'rgba(0, 158, 115, 0.10)';
+const BAND_STROKE = '#007a59';
+const TRANSIENT_STROKE = '#6c757d';
 const CHART_HEIGHT = 230;
 
 export const QUANTITIES = [
@@ -26,16 +30,31 @@ const isPow10 = (v) => v !== 0 && Math.abs(Math.log10(Math.abs(v)) - Math.round(
 /** On log and asinh axes keep ticks and grid lines at 0 and the powers of ten only. */
 const decadeFilter = (u, splits) => splits.map((v) => (v === 0 || isPow10(v) ? v : null));
 
-/** For asinh axes: label 0 and powers of ten only (the splits in between crowd the axis). */
-function asinhTickValues(u, splits) {
-  return splits.map((v) => {
-    if (v === 0) return '0';
-    if (!v) return '';
-    const e = Math.log10(Math.abs(v));
-    if (Math.abs(e - Math.round(e)) >= 1e-9) return '';
-    const k = Math.round(e);
-    return `${v < 0 ? '-' : ''}${k === 0 ? '1' : k === 1 ? '10' : `1e${k}`}`;
-  });
+/**
+ * Splits of an asinh axis: 0, then ±10^k, ±5·10^k and ±2·10^k in that order of preference, each kept only if it lies
+ * at least MIN_TICK_GAP pixels from every split already kept. uPlot's own asinh splits are powers of ten only, which
+ * on a τ axis with a wide linear zone leave a single "0".
+ */
+const MIN_TICK_GAP = 24;
+function asinhSplits(u, axisIdx, min, max) {
+  const scaleKey = u.axes[axisIdx].scale;
+  const cand = [];
+  if (min <= 0 && max >= 0) cand.push(0);
+  const top = Math.max(Math.abs(min), Math.abs(max));
+  if (!(top > 0) || !Number.isFinite(top)) return cand;
+  const hiExp = Math.ceil(Math.log10(top));
+  for (const m of [1, 5, 2]) {
+    for (let k = hiExp; k >= hiExp - 14; k--) {
+      const v = m * 10 ** k;
+      for (const x of [v, -v]) if (x >= min && x <= max) cand.push(Number(x.toPrecision(12)));
+    }
+  }
+  const kept = [];
+  for (const v of cand) {
+    const px = u.valToPos(v, scaleKey);
+    if (kept.every(([, p]) => Math.abs(p - px) >= MIN_TICK_GAP)) kept.push([v, px]);
+  }
+  return kept.map(([v]) => v).sort((a, b) => a - b);
 }
 
 /** The linear zone of an asinh axis: a fraction of the median magnitude, so that small values stay readable. */
@@ -87,6 +106,8 @@ export class ChartGrid {
     this.structureKey = '';
     this.xRange = null;
     this.extent = null;
+    /** Ids of runs hidden by a legend click. */
+    this.hidden = new Set();
     this.resizeObs = new ResizeObserver(() => this.resize());
     this.resizeObs.observe(root);
     this.renderEmpty();
@@ -202,17 +223,137 @@ export class ChartGrid {
     for (const it of this.drawOrder()) {
       out.push({
         label: `${it.label}: ${log ? `|${sym}|` : sym}`, stroke: it.color, width: 1.6, dash: it.dash, spanGaps: true,
-        points: { show: false }, value: (u, v) => fmt(v),
+        show: !this.hidden.has(it.id), points: { show: false }, value: (u, v) => fmt(v),
       });
     }
     if (q.ref) {
       const refs = this.refItems();
       refs.forEach((it) => out.push({
         label: refs.length > 1 ? `q_d${SUB[j]} (${it.label})` : `reference q_d${SUB[j]}`, stroke: REF_COLOR, width: 1.3,
-        dash: [7, 5], spanGaps: true, points: { show: false }, value: (u, v) => fmt(v),
+        dash: REF_DASH, spanGaps: true, points: { show: false }, value: (u, v) => fmt(v),
       }));
     }
     return out;
+  }
+
+  /** The y range of a chart: the one a box or vertical drag chose (rec.yRange), else uPlot's automatic one. */
+  yRangeFn(rec, kind) {
+    return (u, dmin, dmax) => {
+      if (rec.yRange) return rec.yRange;
+      if (!Number.isFinite(dmin) || !Number.isFinite(dmax)) return kind === 'log' ? [1e-3, 1] : [-1, 1];
+      if (kind === 'log') return uPlot.rangeLog(dmin, dmax, 10, true);
+      if (kind === 'asinh') return uPlot.rangeAsinh(dmin, dmax, 10, true);
+      return uPlot.rangeNum(dmin, dmax, 0.1, true);
+    };
+  }
+
+  /**
+   * Marks drawn over a chart: on the tracking-error charts the settling band ±ε (ε of each run's spec; one band if they
+   * agree) and each run's settling time, and on every chart the start of the steady-state window t_tr. What is drawn
+   * is written on the card (`data-marks`) for the browser test and the text alternative.
+   */
+  drawMarks(u, rec) {
+    const { q, j, card } = rec;
+    const ctx = u.ctx;
+    const { left, top, width, height } = u.bbox;
+    const log = q.logable && this.logErr;
+    const visible = this.drawOrder().filter((it) => !this.hidden.has(it.id));
+    const marks = { band: [], settling: [], transient: [] };
+    const xPx = (t) => u.valToPos(t, 'x', true);
+    const yPx = (v) => u.valToPos(v, 'y', true);
+    const inX = (t) => t >= u.scales.x.min && t <= u.scales.x.max;
+    ctx.save();
+    ctx.beginPath();
+    ctx.rect(left, top, width, height);
+    ctx.clip();
+    if (q.key === 'q_err') {
+      for (const eps of [...new Set(visible.map((it) => it.eps).filter((e) => typeof e === 'number' && e > 0))]) {
+        const y1 = yPx(eps);
+        const y0 = log ? top + height : yPx(-eps);
+        ctx.fillStyle = BAND_FILL;
+        ctx.fillRect(left, Math.min(y0, y1), width, Math.max(1, Math.abs(y0 - y1)));
+        ctx.strokeStyle = BAND_STROKE;
+        ctx.lineWidth = uPlot.pxRatio;
+        ctx.setLineDash([4 * uPlot.pxRatio, 3 * uPlot.pxRatio]);
+        for (const y of log ? [y1] : [y1, y0]) { ctx.beginPath(); ctx.moveTo(left, y); ctx.lineTo(left + width, y); ctx.stroke(); }
+        marks.band.push({ eps, px: [Math.round(y1 / uPlot.pxRatio), Math.round(y0 / uPlot.pxRatio)] });
+      }
+      for (const it of visible) {
+        const ts = it.settling?.[j];
+        if (typeof ts !== 'number' || !inX(ts)) continue;
+        const x = xPx(ts);
+        ctx.strokeStyle = it.color;
+        ctx.fillStyle = it.color;
+        ctx.lineWidth = 1.5 * uPlot.pxRatio;
+        ctx.setLineDash([2 * uPlot.pxRatio, 2 * uPlot.pxRatio]);
+        ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, top + height); ctx.stroke();
+        const r = 5 * uPlot.pxRatio;
+        ctx.setLineDash([]);
+        ctx.beginPath(); ctx.moveTo(x - r, top); ctx.lineTo(x + r, top); ctx.lineTo(x, top + 1.6 * r); ctx.closePath(); ctx.fill();
+        marks.settling.push({ id: it.id, t: ts, px: Math.round(x / uPlot.pxRatio) });
+      }
+    }
+    for (const tr of [...new Set(visible.map((it) => it.transient).filter((t) => typeof t === 'number'))]) {
+      if (!inX(tr)) continue;
+      const x = xPx(tr);
+      ctx.strokeStyle = TRANSIENT_STROKE;
+      ctx.lineWidth = uPlot.pxRatio;
+      ctx.setLineDash([6 * uPlot.pxRatio, 3 * uPlot.pxRatio, 1 * uPlot.pxRatio, 3 * uPlot.pxRatio]);
+      ctx.beginPath(); ctx.moveTo(x, top); ctx.lineTo(x, top + height); ctx.stroke();
+      ctx.setLineDash([]);
+      ctx.fillStyle = TRANSIENT_STROKE;
+      ctx.font = `${11 * uPlot.pxRatio}px system-ui, sans-serif`;
+      ctx.fillText('t_tr', x + 3 * uPlot.pxRatio, top + 12 * uPlot.pxRatio);
+      marks.transient.push({ t: tr, px: Math.round(x / uPlot.pxRatio) });
+    }
+    ctx.restore();
+    card.dataset.marks = JSON.stringify(marks);
+  }
+
+  /** A drag selected a box: zoom x on every chart (if the box is narrower than the plot), y on this one (if lower). */
+  onSelect(u, rec) {
+    const { left, top, width, height } = u.select;
+    if (width < 2 && height < 2) return;
+    const fullW = u.over.clientWidth;
+    const fullH = u.over.clientHeight;
+    u.setSelect({ left: 0, top: 0, width: 0, height: 0 }, false);
+    if (height >= 2 && height < fullH - 1) {
+      const lo = u.posToVal(top + height, 'y');
+      const hi = u.posToVal(top, 'y');
+      rec.yRange = [Math.min(lo, hi), Math.max(lo, hi)];
+      rec.card.dataset.yZoom = 'true';
+    }
+    if (width >= 2 && width < fullW - 1) this.setX(u.posToVal(left, 'x'), u.posToVal(left + width, 'x'));
+    else u.setScale('y', {});
+    this.recordY();
+  }
+
+  /** Writes each chart's y range on its card. */
+  recordY() {
+    this.cards.forEach((c, i) => {
+      const y = this.charts[i]?.scales.y;
+      if (y) { c.card.dataset.yMin = String(y.min); c.card.dataset.yMax = String(y.max); }
+    });
+  }
+
+  /** Forgets the y zoom of every chart (double-click, Reset zoom). */
+  resetY() {
+    for (const c of this.cards) { c.yRange = null; delete c.card.dataset.yZoom; }
+  }
+
+  /** A legend click hides or shows a run: in every chart, and across rebuilds. */
+  onSetSeries(u, sidx, opts) {
+    if (this.syncing || sidx === null || opts?.show === undefined) return;
+    const it = this.drawOrder()[sidx - 1];
+    if (!it) return;
+    if (opts.show) this.hidden.delete(it.id); else this.hidden.add(it.id);
+    this.syncing = true;
+    try {
+      for (const o of this.charts) if (o !== u && o.series[sidx]?.show !== opts.show) o.setSeries(sidx, { show: opts.show });
+    } finally {
+      this.syncing = false;
+    }
+    this.opts.onHidden?.(new Set(this.hidden));
   }
 
   build(keepRange) {
@@ -226,7 +367,6 @@ export class ChartGrid {
         const ash = q.asinh && this.asinh;
         const sym = q.sym(j);
         const data = this.data(q, j);
-        const yScale = log ? { distr: 3 } : ash ? { distr: 4, asinh: asinhThreshold(data.slice(1).flat()) } : {};
         const title = `${q.title} ${log ? `|${sym}|` : sym}${q.ref ? ` and q_d${SUB[j]}` : ''} · joint ${j + 1}`;
         const body = h('div', { class: 'chart-body' });
         const card = h('figure', {
@@ -235,28 +375,37 @@ export class ChartGrid {
         }, h('figcaption', {}, title), body);
         grid.append(card);
         const unit = q.unit ? ` [${q.unit}]` : '';
-        const rec = { q, j, card, body, lens: this.lens() };
+        const yLabel = `${log ? `|${sym}|` : sym}${unit}${log ? ' (log)' : ash ? ' (asinh)' : ''}`;
+        const rec = { q, j, card, body, lens: this.lens(), yRange: null, title, yLabel };
+        const yScale = { range: this.yRangeFn(rec, log ? 'log' : ash ? 'asinh' : 'lin'),
+          ...(log ? { distr: 3 } : ash ? { distr: 4, asinh: asinhThreshold(data.slice(1).flat()) } : {}) };
+        const axisStyle = { stroke: '#495057', font: '11px system-ui, sans-serif', labelFont: '600 12px system-ui, sans-serif',
+          grid: { stroke: '#e9ecef', width: 1 }, ticks: { stroke: '#ced4da', width: 1 } };
         const opts = {
           width: this.cardWidth(card, body), height: CHART_HEIGHT,
-          cursor: { y: false, sync: { key: SYNC_KEY, setSeries: false }, drag: { x: true, y: false, setScale: true } },
+          cursor: { y: false, sync: { key: SYNC_KEY, setSeries: false }, drag: { x: true, y: true, uni: 30, setScale: false } },
           select: { show: true },
           scales: { x: { time: false }, y: yScale },
           axes: [
-            { label: 't [s]', stroke: '#495057', font: '11px system-ui, sans-serif', labelFont: '600 12px system-ui, sans-serif',
-              grid: { stroke: '#e9ecef', width: 1 }, ticks: { stroke: '#ced4da', width: 1 }, size: 36, labelSize: 18, values: tickValues },
-            { label: `${log ? `|${sym}|` : sym}${unit}${log ? ' (log)' : ash ? ' (asinh)' : ''}`, stroke: '#495057', font: '11px system-ui, sans-serif',
-              labelFont: '600 12px system-ui, sans-serif', grid: { stroke: '#e9ecef', width: 1 }, ticks: { stroke: '#ced4da', width: 1 },
-              size: 62, labelSize: 20, values: log ? logTickValues : ash ? asinhTickValues : tickValues,
-              ...(log || ash ? { filter: decadeFilter, grid: { stroke: '#e9ecef', width: 1, filter: decadeFilter },
-                ticks: { stroke: '#ced4da', width: 1, filter: decadeFilter } } : {}) },
+            { ...axisStyle, label: 't [s]', size: 36, labelSize: 18, values: tickValues },
+            { ...axisStyle, label: yLabel, size: 62, labelSize: 20,
+              ...(log ? { values: logTickValues, filter: decadeFilter, grid: { ...axisStyle.grid, filter: decadeFilter },
+                ticks: { ...axisStyle.ticks, filter: decadeFilter } }
+                : ash ? { values: tickValues, splits: asinhSplits } : { values: tickValues }) },
           ],
           series: this.series(q, j),
           legend: { live: true },
           hooks: {
             setScale: [(u, key) => this.onSetScale(u, key)],
-            draw: [() => { card.dataset.drawnPoints = JSON.stringify(rec.lens); }],
+            setSelect: [(u) => this.onSelect(u, rec)],
+            setSeries: [(u, sidx, o) => this.onSetSeries(u, sidx, o)],
+            draw: [(u) => {
+              this.drawMarks(u, rec);
+              card.dataset.drawnPoints = JSON.stringify(rec.lens);
+              card.dataset.yTicks = JSON.stringify((u.axes[1]._values ?? []).filter((v) => v !== '' && v !== null));
+            }],
           },
-          plugins: [panZoomPlugin(this)],
+          plugins: [panZoomPlugin(this, rec)],
         };
         const u = new uPlot(opts, data, body);
         this.charts.push(u);
@@ -265,6 +414,8 @@ export class ChartGrid {
     }
     if (keepRange) this.setX(keepRange[0], keepRange[1]);
     else this.xRange = null;
+    this.recordX();
+    this.recordY();
   }
 
   cardWidth(card, body) {
@@ -337,16 +488,21 @@ export class ChartGrid {
   }
 
   reset() {
+    this.resetY();
     if (this.extent) this.setX(this.extent[0], this.extent[1]);
+    for (const u of this.charts) u.setScale('y', {});
+    this.recordY();
   }
 }
 
 /** Ctrl/⌘+wheel zooms around the cursor; Shift+drag pans. Plain drag (uPlot's own) selects a range to zoom. */
-function panZoomPlugin(grid) {
+function panZoomPlugin(grid, rec) {
   return {
     hooks: {
       ready(u) {
         const over = u.over;
+        // uPlot's double-click resets x (and so every chart through the sync); it also forgets this chart's y zoom.
+        over.addEventListener('dblclick', () => { rec.yRange = null; delete rec.card.dataset.yZoom; u.setScale('y', {}); grid.recordY(); });
         over.addEventListener('wheel', (e) => {
           if (!(e.ctrlKey || e.metaKey)) return;
           e.preventDefault();

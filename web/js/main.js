@@ -9,12 +9,16 @@ import { renderMetrics } from './metrics.js';
 import { loadSpecSchema } from './schema.js';
 import { PRESETS, SpecForm } from './spec-form.js';
 
-/** Cool colours for FoFtNTSM, warm ones for FTSMC: the controller shows at a glance, each experiment stays distinct. */
+/**
+ * Okabe–Ito colours (safe for the common colour-vision deficiencies): blue and its neighbours for FoFtNTSM, vermilion
+ * and warm ones for FTSMC, so the controller shows at a glance. Each run on the charts also gets its own dash pattern
+ * (by its place in the overlay), so the runs stay apart in greyscale print.
+ */
 const PALETTE = {
-  foftntsm: ['#1c64d6', '#0c8599', '#7048e8', '#2b8a3e', '#364fc7', '#5c940d'],
-  ftsmc: ['#e8590c', '#c92a2a', '#d6336c', '#9c6644', '#f59f00', '#a61e4d'],
+  foftntsm: ['#0072B2', '#009E73', '#56B4E9', '#000000'],
+  ftsmc: ['#D55E00', '#E69F00', '#CC79A7', '#8C510A'],
 };
-const DASHES = [undefined, [10, 4], [3, 3], [12, 4, 3, 4]];
+const DASHES = [undefined, [9, 4], [2, 3], [12, 4, 3, 4], [5, 5]];
 
 const $ = (sel) => document.querySelector(sel);
 
@@ -30,7 +34,8 @@ const state = {
 // The form's ranges, defaults and descriptions come from the service's OpenAPI document, the one place they are
 // published; without it the page cannot offer a form.
 const form = new SpecForm($('#form-fields'), await loadSpecSchema());
-const charts = new ChartGrid($('#charts'), { onXRange: debounce(onXRange, 250) });
+const refetchSoon = debounce(onXRange, 250);
+const charts = new ChartGrid($('#charts'), { onXRange: (min, max, ext) => { showRange(min, max); refetchSoon(min, max, ext); } });
 
 // ------------------------------------------------------------------ helpers
 
@@ -54,11 +59,11 @@ function ctlOf(exp) {
 
 function pickColor(ctl) {
   const fam = PALETTE[ctl] ?? PALETTE.foftntsm;
-  const used = new Set(state.overlay.map((o) => `${o.color}|${o.dash ?? ''}`));
-  for (const dash of DASHES) {
-    for (const color of fam) if (!used.has(`${color}|${dash ?? ''}`)) return { color, dash };
-  }
-  return { color: fam[state.overlay.length % fam.length], dash: DASHES[1] };
+  const used = new Set(state.overlay.map((o) => o.color));
+  const usedDash = new Set(state.overlay.map((o) => JSON.stringify(o.dash ?? null)));
+  const color = fam.find((c) => !used.has(c)) ?? fam[state.overlay.length % fam.length];
+  const dash = DASHES.find((d) => !usedDash.has(JSON.stringify(d ?? null))) ?? DASHES[state.overlay.length % DASHES.length];
+  return { color, dash };
 }
 
 function totalRows(exp) {
@@ -244,6 +249,11 @@ async function loadTrajectory(item, maxPoints = basePoints(), { keepZoom = false
   renderOverlay({ keepZoom });
 }
 
+function showRange(min, max) {
+  const input = $('#range-input');
+  if (document.activeElement !== input) input.value = `${fmt(min)} – ${fmt(max)}`;
+}
+
 function onXRange(min, max, extent) {
   if (!extent) return;
   const frac = Math.max(1e-9, (max - min) / (extent[1] - extent[0]));
@@ -301,6 +311,7 @@ function renderOverlay({ keepZoom = false } = {}) {
   const labels = new Map(shortLabels(state.overlay).map((l, i) => [state.overlay[i].id, l]));
   const chartItems = state.overlay.filter((o) => o.traj && o.exp.status === 'succeeded').map((o) => ({
     id: o.id, label: labels.get(o.id), color: o.color, dash: o.dash, traj: o.traj, refKey: JSON.stringify(o.exp.spec?.reference ?? null),
+    eps: o.exp.spec?.metrics?.settling_tolerance, settling: o.exp.metrics?.settling_time, transient: o.exp.spec?.metrics?.transient_time,
   }));
   charts.setItems(chartItems, { keepZoom });
   $('.chart-toolbar').hidden = chartItems.length === 0;
@@ -323,6 +334,27 @@ $('#zoom-out').addEventListener('click', () => charts.zoom(2));
 $('#pan-left').addEventListener('click', () => charts.pan(-0.25));
 $('#pan-right').addEventListener('click', () => charts.pan(0.25));
 $('#zoom-reset').addEventListener('click', () => charts.reset());
+
+/** "10 – 10.1", "10-10.1 s", "10 to 10.1", "10..10.1": a time range in seconds, or null. */
+function parseRange(text) {
+  const m = String(text).trim().replace(/,/g, '.').match(/^([+]?[0-9]*\.?[0-9]+(?:e[-+]?[0-9]+)?)\s*(?:–|—|-|to|\.\.)\s*([+]?[0-9]*\.?[0-9]+(?:e[-+]?[0-9]+)?)\s*s?$/i);
+  if (!m) return null;
+  const a = Number(m[1]);
+  const b = Number(m[2]);
+  return Number.isFinite(a) && Number.isFinite(b) && b > a ? [a, b] : null;
+}
+$('#range-form').addEventListener('submit', (ev) => {
+  ev.preventDefault();
+  const input = $('#range-input');
+  const r = parseRange(input.value);
+  if (!r) {
+    input.setAttribute('aria-invalid', 'true');
+    say('Type a time range in seconds, e.g. “10 – 10.1”.', 'error');
+    return;
+  }
+  input.removeAttribute('aria-invalid');
+  charts.setX(r[0], r[1]);
+});
 
 // ------------------------------------------------------------------ history
 
