@@ -276,7 +276,7 @@ test('the form\'s defaults are the service\'s defaults', { timeout: 20_000 }, as
 
 test('the legend shows values at the cursor; a mouse drag zooms every chart together', { timeout: 30_000 }, async () => {
   const over = page.locator('#charts .chart-card').first().locator('.u-over');
-  const box = await over.boundingBox();
+  let box = await over.boundingBox();
   await over.hover({ position: { x: box.width * 0.5, y: box.height * 0.5 } });
   const legend = (await page.locator('#charts .chart-card').first().locator('.u-legend').textContent());
   assert.match(legend, /^\s*t:?\s*[0-9.]+ s/, `legend shows the time at the cursor: ${legend}`);
@@ -292,6 +292,74 @@ test('the legend shows values at the cursor; a mouse drag zooms every chart toge
   for (const r of ranges) assert.deepEqual(r, ranges[0], 'x axes are synced');
   await shot(page.locator('.charts-panel'), 'mouse-zoom.png');
   await page.getByRole('button', { name: 'Reset zoom' }).click();
+
+  // A box drag zooms y on that chart as well as x on all; double-click resets both.
+  const card0 = page.locator('#charts .chart-card').first();
+  await over.scrollIntoViewIfNeeded();
+  box = await over.boundingBox();
+  const yBefore = [Number(await card0.getAttribute('data-y-min')), Number(await card0.getAttribute('data-y-max'))];
+  await page.mouse.move(box.x + box.width * 0.5, box.y + box.height * 0.3);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width * 0.8, box.y + box.height * 0.6, { steps: 5 });
+  await page.mouse.up();
+  const yAfter = [Number(await card0.getAttribute('data-y-min')), Number(await card0.getAttribute('data-y-max'))];
+  assert.ok(yAfter[1] - yAfter[0] < 0.5 * (yBefore[1] - yBefore[0]), `y zoomed: ${yBefore} → ${yAfter}`);
+  assert.ok(yAfter[0] > yBefore[0] && yAfter[1] < yBefore[1], `y zoomed inside the old range: ${yBefore} → ${yAfter}`);
+  const xb = [Number(await card0.getAttribute('data-x-min')), Number(await card0.getAttribute('data-x-max'))];
+  assert.ok(xb[0] > 0.9 && xb[1] < 1.7, `and x zoomed: ${xb}`);
+  await over.dblclick({ position: { x: box.width * 0.5, y: box.height * 0.5 } });
+  await page.waitForFunction(() => Number(document.querySelector('#charts .chart-card').dataset.xMin) === 0);
+  const yReset = [Number(await card0.getAttribute('data-y-min')), Number(await card0.getAttribute('data-y-max'))];
+  assert.deepEqual(yReset, yBefore, 'double-click resets y');
+
+  // A typed time range sets every chart's time axis.
+  await page.getByLabel('Time range').locator('input').fill('0.5 – 0.8');
+  await page.getByLabel('Time range').locator('input').press('Enter');
+  const typed = await page.$$eval('#charts .chart-card', (cards) => cards.map((c) => [Number(c.dataset.xMin), Number(c.dataset.xMax)]));
+  for (const r of typed) assert.ok(Math.abs(r[0] - 0.5) < 1e-9 && Math.abs(r[1] - 0.8) < 1e-9, `typed range on every chart: ${r}`);
+  await page.getByRole('button', { name: 'Reset zoom' }).click();
+  assert.match(await page.getByLabel('Time range').locator('input').inputValue(), /^0 – 2$/);
+});
+
+test('error charts show the settling band ±ε, each run\'s settling time and t_tr', { timeout: 20_000 }, async () => {
+  const exps = await Promise.all(ids.map((id) => api(`/experiments/${id}`)));
+  const errCards = page.locator('#charts .chart-card[data-quantity="q_err"]');
+  assert.equal(await errCards.count(), 2);
+  for (let j = 0; j < 2; j++) {
+    const marks = JSON.parse(await errCards.nth(j).getAttribute('data-marks'));
+    assert.deepEqual(marks.band.map((b) => b.eps), [exps[0].spec.metrics.settling_tolerance], `one ±ε band on joint ${j + 1}`);
+    const [yTop, yBottom] = marks.band[0].px;
+    assert.ok(yBottom > yTop, `the band spans +ε to −ε: ${marks.band[0].px}`);
+    const want = exps.filter((e) => typeof e.metrics.settling_time[j] === 'number').map((e) => [e.id, e.metrics.settling_time[j]]).sort();
+    assert.ok(want.length >= 1, 'a run settles in the test run');
+    assert.deepEqual(marks.settling.map((m) => [m.id, m.t]).sort(), want, `settling markers of joint ${j + 1}`);
+    assert.deepEqual(marks.transient.map((m) => m.t), [Number(TRANSIENT)], 't_tr marked');
+  }
+  // The band is drawn: its edge row on the canvas is mostly the band's colour.
+  const edge = await errCards.first().evaluate((card) => {
+    const marks = JSON.parse(card.dataset.marks);
+    const canvas = card.querySelector('canvas');
+    const ratio = canvas.width / canvas.getBoundingClientRect().width;
+    const y = Math.round(marks.band[0].px[0] * ratio);
+    const row = canvas.getContext('2d').getImageData(0, y, canvas.width, 1).data;
+    let hits = 0;
+    for (let p = 0; p < row.length; p += 4) if (Math.abs(row[p] - 0) + Math.abs(row[p + 1] - 122) + Math.abs(row[p + 2] - 89) < 60 && row[p + 3] > 150) hits += 1;
+    return hits / canvas.width;
+  });
+  assert.ok(edge > 0.25, `the +ε line is drawn across the chart (${edge})`);
+});
+
+test('a legend click hides a run in every chart', { timeout: 20_000 }, async () => {
+  const first = page.locator('#charts .chart-card').first();
+  await first.locator('.u-legend .u-series', { hasText: 'FTSMC' }).first().click();
+  const off = await page.$$eval('#charts .chart-card', (cards) => cards.map((c) => [...c.querySelectorAll('.u-legend .u-series')]
+    .filter((r) => r.textContent.includes('FTSMC')).map((r) => r.classList.contains('u-off'))));
+  for (const o of off) assert.deepEqual(o, [true], `FTSMC hidden in every chart: ${JSON.stringify(off)}`);
+  const pixels = await chartPixels();
+  for (const c of pixels) assert.ok(c.counts[1] < 20, `no FTSMC line left on ${c.quantity}/${c.joint}: ${c.counts}`);
+  await first.locator('.u-legend .u-series', { hasText: 'FTSMC' }).first().click();
+  const back = await chartPixels();
+  assert.ok(back.reduce((a, c) => a + c.counts[1], 0) > 500, 'shown again in every chart');
 });
 
 test('log |q̄| and asinh options redraw the charts', { timeout: 30_000 }, async () => {
@@ -300,6 +368,14 @@ test('log |q̄| and asinh options redraw the charts', { timeout: 30_000 }, async
   await page.waitForFunction(() => document.querySelector('#charts .chart-card[data-quantity="q_err"] figcaption').textContent.includes('|q̄'));
   const pixels = await chartPixels();
   for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 100, `chart ${c.quantity}/${c.joint} drawn on its log/asinh axis`);
+  // asinh axes carry readable ticks: 0 and several labelled values, not a lone "0".
+  const ticks = await page.$$eval('#charts .chart-card', (cards) => cards.filter((c) => ['tau', 's'].includes(c.dataset.quantity))
+    .map((c) => ({ q: c.dataset.quantity, j: c.dataset.joint, ticks: JSON.parse(c.dataset.yTicks) })));
+  assert.equal(ticks.length, 4);
+  for (const t of ticks) {
+    assert.ok(new Set(t.ticks).size >= 4, `asinh ${t.q}${Number(t.j) + 1} has ≥ 4 tick labels: ${t.ticks}`);
+    assert.ok(t.ticks.includes('0'), `and 0: ${t.ticks}`);
+  }
   await shot(page.locator('.charts-panel'), 'log-asinh-charts.png');
   await page.getByLabel('log |q̄|').uncheck();
   await page.getByLabel('asinh scale for τ and s').uncheck();

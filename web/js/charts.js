@@ -36,6 +36,8 @@ const decadeFilter = (u, splits) => splits.map((v) => (v === 0 || isPow10(v) ? v
  * on a τ axis with a wide linear zone leave a single "0".
  */
 const MIN_TICK_GAP = 24;
+/** uPlot's default filter on log and asinh axes keeps powers of ten only; asinhSplits has already chosen. */
+const allSplits = (u, splits) => splits;
 function asinhSplits(u, axisIdx, min, max) {
   const scaleKey = u.axes[axisIdx].scale;
   const cand = [];
@@ -49,9 +51,14 @@ function asinhSplits(u, axisIdx, min, max) {
       for (const x of [v, -v]) if (x >= min && x <= max) cand.push(Number(x.toPrecision(12)));
     }
   }
+  // Positions in CSS pixels from the asinh transform itself: valToPos may still see the previous range here.
+  const thr = u.scales[scaleKey].asinh || 1;
+  const f = (v) => Math.asinh(v / thr);
+  const plotH = u.bbox.height > 0 ? u.bbox.height / uPlot.pxRatio : CHART_HEIGHT - 70;
+  const span = f(max) - f(min) || 1;
   const kept = [];
   for (const v of cand) {
-    const px = u.valToPos(v, scaleKey);
+    const px = ((f(v) - f(min)) / span) * plotH;
     if (kept.every(([, p]) => Math.abs(p - px) >= MIN_TICK_GAP)) kept.push([v, px]);
   }
   return kept.map(([v]) => v).sort((a, b) => a - b);
@@ -242,7 +249,7 @@ export class ChartGrid {
       if (rec.yRange) return rec.yRange;
       if (!Number.isFinite(dmin) || !Number.isFinite(dmax)) return kind === 'log' ? [1e-3, 1] : [-1, 1];
       if (kind === 'log') return uPlot.rangeLog(dmin, dmax, 10, true);
-      if (kind === 'asinh') return uPlot.rangeAsinh(dmin, dmax, 10, true);
+      if (kind === 'asinh') return uPlot.rangeNum(dmin, dmax, 0.05, true);
       return uPlot.rangeNum(dmin, dmax, 0.1, true);
     };
   }
@@ -313,6 +320,12 @@ export class ChartGrid {
   /** A drag selected a box: zoom x on every chart (if the box is narrower than the plot), y on this one (if lower). */
   onSelect(u, rec) {
     const { left, top, width, height } = u.select;
+    // The cursor sync copies a selection to every chart; only the chart dragged on acts on it.
+    if (u !== this.dragSource) {
+      if (width > 0 || height > 0) u.setSelect({ left: 0, top: 0, width: 0, height: 0 }, false);
+      return;
+    }
+    this.dragSource = null;
     if (width < 2 && height < 2) return;
     const fullW = u.over.clientWidth;
     const fullH = u.over.clientHeight;
@@ -391,7 +404,8 @@ export class ChartGrid {
             { ...axisStyle, label: yLabel, size: 62, labelSize: 20,
               ...(log ? { values: logTickValues, filter: decadeFilter, grid: { ...axisStyle.grid, filter: decadeFilter },
                 ticks: { ...axisStyle.ticks, filter: decadeFilter } }
-                : ash ? { values: tickValues, splits: asinhSplits } : { values: tickValues }) },
+                : ash ? { values: tickValues, splits: asinhSplits, filter: allSplits, grid: { ...axisStyle.grid, filter: allSplits },
+                  ticks: { ...axisStyle.ticks, filter: allSplits } } : { values: tickValues }) },
           ],
           series: this.series(q, j),
           legend: { live: true },
@@ -401,6 +415,10 @@ export class ChartGrid {
             setSeries: [(u, sidx, o) => this.onSetSeries(u, sidx, o)],
             draw: [(u) => {
               this.drawMarks(u, rec);
+              card.dataset.xMin = String(u.scales.x.min);
+              card.dataset.xMax = String(u.scales.x.max);
+              card.dataset.yMin = String(u.scales.y.min);
+              card.dataset.yMax = String(u.scales.y.max);
               card.dataset.drawnPoints = JSON.stringify(rec.lens);
               card.dataset.yTicks = JSON.stringify((u.axes[1]._values ?? []).filter((v) => v !== '' && v !== null));
             }],
@@ -503,6 +521,7 @@ function panZoomPlugin(grid, rec) {
         const over = u.over;
         // uPlot's double-click resets x (and so every chart through the sync); it also forgets this chart's y zoom.
         over.addEventListener('dblclick', () => { rec.yRange = null; delete rec.card.dataset.yZoom; u.setScale('y', {}); grid.recordY(); });
+        over.addEventListener('mousedown', () => { grid.dragSource = u; });
         over.addEventListener('wheel', (e) => {
           if (!(e.ctrlKey || e.metaKey)) return;
           e.preventDefault();
