@@ -467,15 +467,68 @@ test('zooming in refetches finer data; every chart draws what the status line sa
   await page.getByRole('button', { name: 'Reset zoom' }).click();
 });
 
-test('export downloads the metrics as CSV', { timeout: 20_000 }, async () => {
-  const item = page.locator('#overlay-list .overlay-item').first();
-  await item.getByText('Export').click();
-  const [download] = await Promise.all([page.waitForEvent('download'), item.getByRole('button', { name: 'Metrics (CSV)' }).click()]);
+async function downloadText(click) {
+  const [download] = await Promise.all([page.waitForEvent('download'), click()]);
   const path = join(ARTIFACTS, download.suggestedFilename());
   await download.saveAs(path);
-  const text = await readFile(path, 'utf8');
-  assert.match(text, /^metric,joint_1,joint_2\n/);
-  assert.match(text, /\niae,[-0-9.e]+,[-0-9.e]+\n/);
+  return { name: download.suggestedFilename(), path, buf: await readFile(path) };
+}
+
+test('exports: per-run metrics CSV with units; figure SVG and 2× PNG; comparison CSVs', { timeout: 30_000 }, async () => {
+  await page.getByRole('button', { name: 'Reset zoom' }).click();
+  const item = page.locator('#overlay-list .overlay-item').first();
+  await item.locator('summary', { hasText: 'Export' }).click();
+  const m = await downloadText(() => item.getByRole('button', { name: 'Metrics (CSV)' }).click());
+  const text = m.buf.toString('utf8');
+  assert.match(text, /^metric,unit,joint_1,joint_2\n/);
+  assert.match(text, /\niae,rad·s,[-0-9.e]+,[-0-9.e]+\n/);
+  assert.match(text, /\nsettling_time,s,/);
+
+  // The whole grid as SVG: a vector figure with title, axis labels with units, ticks and the legend.
+  const names = await page.$$eval('#overlay-list .ov-name', (els) => els.map((e) => e.textContent));
+  await page.locator('#figure-menu summary').click();
+  const svg = (await downloadText(() => page.getByRole('button', { name: 'All charts (SVG, vector)' }).click())).buf.toString('utf8');
+  assert.match(svg, /^<svg xmlns="http:\/\/www.w3.org\/2000\/svg" width="(\d+)" height="(\d+)"/);
+  const [, sw, sh] = svg.match(/width="(\d+)" height="(\d+)"/).map(Number);
+  assert.equal((svg.match(/<g transform="translate\([0-9 ]+\)" data-chart=/g) ?? []).length, 8, 'eight charts');
+  assert.ok(svg.includes(`>${names.join(' vs ')}</text>`), 'the figure is titled with the runs');
+  for (const label of ['t [s]', 'q₁ [rad]', 'q̄₂ [rad]', 'τ₁ [N·m]', 's₂', 'Control torque τ₂ · joint 2']) assert.ok(svg.includes(`>${label}`), `SVG has the label ${label}`);
+  for (const run of ['FoFtNTSM: q₁', 'FTSMC: τ₂', 'reference q_d₁']) assert.ok(svg.includes(`>${run}</text>`), `legend entry ${run}`);
+  const lines = [...svg.matchAll(/<polyline fill="none" stroke="(#[0-9A-Fa-f]{6})"([^>]*) points="([^"]+)"/g)]
+    .map((l) => [l[0], l[1], /stroke-dasharray=/.test(l[2]), l[3]]);
+  assert.ok(lines.length >= 18, `series drawn as polylines: ${lines.length}`);
+  // Okabe–Ito colours, and the second run is dashed so that the pair survives greyscale print.
+  const colours = new Set(lines.map((l) => l[1].toUpperCase()));
+  assert.ok(colours.has('#0072B2') && colours.has('#D55E00'), `Okabe–Ito blue and vermilion: ${[...colours]}`);
+  assert.ok(lines.some((l) => l[1].toUpperCase() === '#D55E00' && l[2]), 'FTSMC dashed');
+  assert.ok(lines.some((l) => l[1].toUpperCase() === '#0072B2' && !l[2]), 'FoFtNTSM solid');
+  assert.ok(lines.every((l) => l[3].split(' ').length > 20), 'every polyline has its points');
+  // PNG at twice the SVG's size.
+  await page.locator('#figure-menu summary').click();
+  const png = (await downloadText(() => page.getByRole('button', { name: 'All charts (PNG, 2×)' }).click())).buf;
+  assert.equal(png.subarray(1, 4).toString('latin1'), 'PNG');
+  assert.deepEqual([png.readUInt32BE(16), png.readUInt32BE(20)], [2 * sw, 2 * sh], 'PNG at 2×');
+  // One chart alone, from its own button.
+  const one = (await downloadText(() => page.getByRole('button', { name: 'Export “Tracking error q̄₁ · joint 1” as SVG' }).click())).buf.toString('utf8');
+  assert.equal((one.match(/data-chart=/g) ?? []).length, 1);
+
+  // The comparison's trajectories in long format with units, and its metrics side by side.
+  await page.locator('#figure-menu summary').click();
+  const cmp = (await downloadText(() => page.getByRole('button', { name: 'Comparison trajectories (CSV, long format)' }).click())).buf.toString('utf8');
+  const rows = cmp.trim().split('\n');
+  assert.match(rows[0], /^# foftsim comparison/);
+  assert.match(rows[1], /^run,experiment_id,t \[s\],q1 \[rad\],q2 \[rad\],dq1 \[rad\/s\],dq2 \[rad\/s\],.*tau1 \[N·m\]/);
+  assert.equal(rows.length, 2 + 2 * 2001, 'both runs at full resolution');
+  for (const n of names) assert.ok(rows.some((r) => r.startsWith(`${n},`)), `rows of ${n}`);
+  await page.locator('#figure-menu summary').click();
+  const mcsv = (await downloadText(() => page.getByRole('button', { name: 'Comparison metrics (CSV)' }).click())).buf.toString('utf8');
+  const mrows = mcsv.trim().split('\n');
+  assert.equal(mrows[1], `metric,unit,joint,${names.join(',')}`);
+  const iae1 = mrows.find((r) => r.startsWith('iae,rad·s,1,'));
+  assert.ok(iae1, 'IAE of joint 1 with its unit');
+  const exps = await Promise.all(ids.map((id) => api(`/experiments/${id}`)));
+  const byName = Object.fromEntries(exps.map((e) => [e.name, e]));
+  names.forEach((n, k) => assert.equal(Number(iae1.split(',')[3 + k]), byName[n].metrics.iae[0], `IAE₁ of ${n}`));
 });
 
 test('an invalid field shows the service error next to it', { timeout: 30_000 }, async () => {

@@ -380,12 +380,16 @@ export class ChartGrid {
         const ash = q.asinh && this.asinh;
         const sym = q.sym(j);
         const data = this.data(q, j);
+        const index = this.charts.length;
         const title = `${q.title} ${log ? `|${sym}|` : sym}${q.ref ? ` and q_d${SUB[j]}` : ''} · joint ${j + 1}`;
         const body = h('div', { class: 'chart-body' });
         const card = h('figure', {
           class: 'chart-card', role: 'group', 'aria-label': title,
           dataset: { quantity: q.key, joint: String(j), colors: JSON.stringify(this.items.map((it) => it.color)) },
-        }, h('figcaption', {}, title), body);
+        }, h('figcaption', {}, h('span', { class: 'fig-title' }, title),
+          h('span', { class: 'fig-actions' },
+            h('button', { type: 'button', class: 'tiny', 'aria-label': `Export “${title}” as SVG`, onclick: () => this.opts.onExport?.([index], 'svg') }, 'SVG'),
+            h('button', { type: 'button', class: 'tiny', 'aria-label': `Export “${title}” as PNG (2×)`, onclick: () => this.opts.onExport?.([index], 'png') }, 'PNG'))), body);
         grid.append(card);
         const unit = q.unit ? ` [${q.unit}]` : '';
         const yLabel = `${log ? `|${sym}|` : sym}${unit}${log ? ' (log)' : ash ? ' (asinh)' : ''}`;

@@ -3,8 +3,8 @@
 import { api } from './api.js';
 import { fmt, slug, shortId } from './format.js';
 
-function download(filename, mime, text) {
-  const url = URL.createObjectURL(new Blob([text], { type: mime }));
+export function download(filename, mime, text) {
+  const url = URL.createObjectURL(text instanceof Blob ? text : new Blob([text], { type: mime }));
   const a = document.createElement('a');
   a.href = url;
   a.download = filename;
@@ -29,15 +29,66 @@ export function flatten(value, prefix = '', out = []) {
 const csvCell = (s) => (/[",\n]/.test(s) ? `"${s.replace(/"/g, '""')}"` : s);
 const csv = (rows) => `${rows.map((r) => r.map((c) => csvCell(String(c))).join(',')).join('\n')}\n`;
 
-/** Metrics as CSV: one row per metric, one column per joint (full precision). */
+/** Units of the metrics the API reports (per joint unless noted). */
+export const METRIC_UNITS = {
+  iae: 'rad·s', ise: 'rad²·s', itae: 'rad·s²', rms_error: 'rad', rms_error_after_transient: 'rad',
+  max_abs_error_after_transient: 'rad', settling_time: 's', control_effort: 'N²·m²·s', control_tv_rate: 'N·m/s',
+  control_hf_rms: 'N·m', max_abs_torque: 'N·m', steps: '1', fixed_time_bounds: 's',
+};
+
+/** Metrics as CSV: one row per metric with its unit, one column per joint (full precision). */
 export function metricsCsv(metrics) {
-  const rows = [['metric', 'joint_1', 'joint_2']];
+  const rows = [['metric', 'unit', 'joint_1', 'joint_2']];
   for (const [k, v] of Object.entries(metrics ?? {})) {
-    if (Array.isArray(v)) rows.push([k, ...v.map((x) => (x === null ? '' : String(x)))]);
-    else if (v && typeof v === 'object') for (const [bk, bv] of Object.entries(v)) rows.push([`fixed_time_bounds.${bk}`, String(bv), '']);
-    else if (v !== null && v !== undefined) rows.push([k, String(v), '']);
+    if (Array.isArray(v)) rows.push([k, METRIC_UNITS[k] ?? '', ...v.map((x) => (x === null ? '' : String(x)))]);
+    else if (v && typeof v === 'object') for (const [bk, bv] of Object.entries(v)) rows.push([`fixed_time_bounds.${bk}`, 's', String(bv), '']);
+    else if (v !== null && v !== undefined) rows.push([k, METRIC_UNITS[k] ?? '', String(v), '']);
   }
   return csv(rows);
+}
+
+/**
+ * The metrics of several experiments side by side: one row per metric and joint, one column per experiment (named
+ * in the header, ids in a comment line).
+ */
+export function comparisonMetricsCsv(exps, names) {
+  const keys = [...new Set(exps.flatMap((e) => Object.keys(e.metrics ?? {})))];
+  const rows = [['metric', 'unit', 'joint', ...names]];
+  for (const k of keys) {
+    if (k === 'fixed_time_bounds') {
+      for (const b of ['t1', 't2', 't3', 'total']) rows.push([`fixed_time_bounds.${b}`, 's', '', ...exps.map((e) => { const x = e.metrics?.fixed_time_bounds?.[b]; return x === null || x === undefined ? '' : String(x); })]);
+      continue;
+    }
+    const joints = Math.max(1, ...exps.map((e) => (Array.isArray(e.metrics?.[k]) ? e.metrics[k].length : 1)));
+    for (let j = 0; j < joints; j++) {
+      rows.push([k, METRIC_UNITS[k] ?? '', Array.isArray(exps.find((e) => e.metrics?.[k] !== undefined)?.metrics?.[k]) ? String(j + 1) : '',
+        ...exps.map((e) => { const v = e.metrics?.[k]; const x = Array.isArray(v) ? v[j] : j === 0 ? v : null; return x === null || x === undefined ? '' : String(x); })]);
+    }
+  }
+  return `# foftsim metrics; experiments: ${exps.map((e, i) => `${names[i]} = ${e.id}`).join('; ')}
+${csv(rows)}`;
+}
+
+/** Units of the trajectory's columns (joint columns get the joint number appended). */
+const COLUMN_UNITS = { t: 's', q: 'rad', dq: 'rad/s', q_d: 'rad', q_err: 'rad', tau: 'N·m', s: '1', disturbance: 'N·m' };
+
+/**
+ * The full-resolution trajectories of several experiments in one long-format CSV: a `run` column (the name), the
+ * experiment id, then the trajectory's columns. Units are in the column names ("q1 [rad]").
+ */
+export async function comparisonTrajectoryCsv(exps, names) {
+  const trajs = await Promise.all(exps.map((e) => api.trajectory(e.id)));
+  const keys = Object.keys(trajs[0] ?? {}).filter((k) => k !== 't');
+  const cols = ['t', ...keys.flatMap((k) => (Array.isArray(trajs[0][k][0]) ? trajs[0][k].map((_, j) => `${k}${j + 1}`) : [k]))];
+  const header = ['run', 'experiment_id', ...cols.map((c) => `${c} [${COLUMN_UNITS[c.replace(/[0-9]+$/, '')] ?? '1'}]`)];
+  const lines = [`# foftsim comparison, long format: one row per run and sample time; ${exps.length} runs at full resolution`,
+    header.map((c) => csvCell(c)).join(',')];
+  trajs.forEach((tr, r) => {
+    const series = [tr.t, ...keys.flatMap((k) => (Array.isArray(tr[k][0]) ? tr[k] : [tr[k]]))];
+    const run = csvCell(names[r]);
+    for (let i = 0; i < tr.t.length; i++) lines.push(`${run},${exps[r].id},${series.map((s) => (s[i] === null || s[i] === undefined ? '' : s[i])).join(',')}`);
+  });
+  return `${lines.join('\n')}\n`;
 }
 
 export async function exportExperiment(exp, what) {

@@ -3,8 +3,9 @@
 
 import { api, ApiError, TERMINAL, watch } from './api.js';
 import { ChartGrid } from './charts.js';
-import { EXPORTS, exportExperiment } from './export.js';
-import { controllerLabel, expName, fmt, fmtTime, h, shortId } from './format.js';
+import { comparisonMetricsCsv, comparisonTrajectoryCsv, download, EXPORTS, exportExperiment } from './export.js';
+import { figureSvg, svgToPng } from './figure.js';
+import { controllerLabel, expName, fmt, fmtTime, h, shortId, slug } from './format.js';
 import { renderMetrics } from './metrics.js';
 import { loadSpecSchema } from './schema.js';
 import { PRESETS, SpecForm } from './spec-form.js';
@@ -35,7 +36,10 @@ const state = {
 // published; without it the page cannot offer a form.
 const form = new SpecForm($('#form-fields'), await loadSpecSchema());
 const refetchSoon = debounce(onXRange, 250);
-const charts = new ChartGrid($('#charts'), { onXRange: (min, max, ext) => { showRange(min, max); refetchSoon(min, max, ext); } });
+const charts = new ChartGrid($('#charts'), {
+  onXRange: (min, max, ext) => { showRange(min, max); refetchSoon(min, max, ext); },
+  onExport: (indices, kind) => exportFigure(indices, kind),
+});
 
 // ------------------------------------------------------------------ helpers
 
@@ -354,6 +358,44 @@ $('#range-form').addEventListener('submit', (ev) => {
   }
   input.removeAttribute('aria-invalid');
   charts.setX(r[0], r[1]);
+});
+
+// ------------------------------------------------------------------ figures and comparison data
+
+function figureName(indices) {
+  const runs = state.overlay.filter((o) => o.traj).map((o) => slug(expName(o.exp))).join('-vs-').slice(0, 60);
+  const what = indices.length === 1 ? `${charts.cards[indices[0]].q.key}${charts.cards[indices[0]].j + 1}` : 'charts';
+  return `foftsim-${what}-${runs}`;
+}
+
+async function exportFigure(indices, kind) {
+  try {
+    const title = state.overlay.filter((o) => o.traj).map((o) => expName(o.exp)).join(' vs ');
+    const fig = figureSvg(charts, indices, { title });
+    if (kind === 'svg') download(`${figureName(indices)}.svg`, 'image/svg+xml', fig.svg);
+    else download(`${figureName(indices)}@2x.png`, 'image/png', await svgToPng(fig, 2));
+  } catch (err) {
+    say(`Figure export failed: ${err.message}`, 'error');
+  }
+  $('#figure-menu').open = false;
+}
+
+const allCharts = () => charts.charts.map((_, i) => i);
+$('#fig-svg').addEventListener('click', () => exportFigure(allCharts(), 'svg'));
+$('#fig-png').addEventListener('click', () => exportFigure(allCharts(), 'png'));
+$('#cmp-csv').addEventListener('click', async () => {
+  const shown = state.overlay.filter((o) => o.exp.status === 'succeeded');
+  try {
+    const text = await comparisonTrajectoryCsv(shown.map((o) => o.exp), shown.map((o) => expName(o.exp)));
+    download(`foftsim-comparison-${shown.map((o) => shortId(o.id)).join('-')}.csv`, 'text/csv', text);
+  } catch (err) { say(`Export failed: ${err.message}`, 'error'); }
+  $('#figure-menu').open = false;
+});
+$('#cmp-metrics-csv').addEventListener('click', () => {
+  const shown = state.overlay.filter((o) => o.exp.metrics);
+  download(`foftsim-metrics-${shown.map((o) => shortId(o.id)).join('-')}.csv`, 'text/csv',
+    comparisonMetricsCsv(shown.map((o) => o.exp), shown.map((o) => expName(o.exp))));
+  $('#figure-menu').open = false;
 });
 
 // ------------------------------------------------------------------ history
