@@ -548,6 +548,41 @@ test('an invalid field shows the service error next to it', { timeout: 30_000 },
   await beta.fill('0.9');
   assert.equal(await error.isVisible(), false, 'typing clears the error');
 
+  // Compare is all or nothing: β = 1.5 makes the FoFtNTSM half invalid, so no run is left on the service, no run is
+  // added to the page, and the error stays next to β (the summary names the field by its label).
+  const before = (await api('/experiments?limit=100')).items.length;
+  const runsBefore = await page.locator('#runs-list .run').count();
+  await beta.fill('1.5');
+  expected422 += 1;
+  await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
+  await error.waitFor({ state: 'visible', timeout: 10_000 });
+  await page.waitForFunction(() => /Nothing was started/.test(document.querySelector('#form-summary').textContent), null, { timeout: 10_000 });
+  await page.waitForTimeout(300);
+  assert.equal((await api('/experiments?limit=100')).items.length, before, 'no experiment left on the service');
+  assert.equal(await page.locator('#runs-list .run').count(), runsBefore, 'no run added to the page');
+  assert.equal(await error.isVisible(), true, 'the error stays on screen');
+  assert.match(await page.locator('#form-summary').textContent(), /β fractional order \(FoFtNTSM\): must be in \(0, 1\), got 1\.5/);
+
+  // Messages speak the paper's symbols with rounded numbers.
+  await beta.fill('0.995');
+  await page.locator('.group-foftntsm').getByLabel('ω₂ reaching-law exponent').fill('1.2');
+  expected422 += 1;
+  await page.getByRole('button', { name: 'Run', exact: true }).click();
+  const w2 = page.locator('.group-foftntsm .field', { has: page.getByLabel('ω₂ reaching-law exponent') }).locator('.error');
+  await w2.waitFor({ state: 'visible', timeout: 10_000 });
+  const w2text = await w2.textContent();
+  assert.match(w2text, /ω₂·β must be < 1/, w2text);
+  assert.match(w2text, /ω₂ must be < 1\.005\b/, w2text);
+  assert.doesNotMatch(w2text, /omega|beta|1\.00502/, w2text);
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+
+  // A decimal comma gets a message that says so, before anything is sent.
+  await beta.fill('0,7');
+  await page.getByRole('button', { name: 'Run', exact: true }).click();
+  await error.waitFor({ state: 'visible', timeout: 5_000 });
+  assert.match(await error.textContent(), /decimal point: 0\.7, not 0,7/);
+  await page.getByRole('button', { name: 'Reset to defaults' }).click();
+
   // In a comparison each controller's errors land in its own group.
   await beta.fill('1.5');
   await openGroup('ftsmc');

@@ -130,10 +130,14 @@ async function submit(types, compare) {
       }
     });
     if (errors.length) {
+      // All or nothing: when either half of a comparison is rejected, the accepted half is withdrawn (cancelled and
+      // deleted), so no lone run is left and the errors stay on screen.
+      const withdrawn = compare && created.length ? await withdraw(created) : 0;
       const n = form.showErrors(errors, {
-        title: created.length ? `Only ${created.length} of ${specs.length} experiments were submitted; the service rejected:` : 'The service rejected the spec:',
+        title: compare ? `Nothing was started${withdrawn ? ` (the accepted half was withdrawn)` : ''}; the service rejected:` : 'The service rejected the spec:',
       });
       say(`${n} problem${n === 1 ? '' : 's'} in the spec — see the marked fields.`, 'error');
+      if (compare) return;
     }
     if (compare && created.length) setOverlay([]);
     for (const exp of created) {
@@ -147,6 +151,21 @@ async function submit(types, compare) {
   } finally {
     buttons.forEach((b) => { b.disabled = false; });
   }
+}
+
+/** Cancels and deletes experiments just created; returns how many are gone. */
+async function withdraw(exps) {
+  let gone = 0;
+  for (const e of exps) {
+    try {
+      try { await api.cancel(e.id); } catch (err) { if (err.status !== 409) throw err; /* finished already */ }
+      // DELETE waits for a terminal status (409 while running); the cancel takes effect within milliseconds.
+      for (let i = 0; i < 100 && !TERMINAL.has((await api.get(e.id)).status); i++) await new Promise((r) => setTimeout(r, 30));
+      await api.remove(e.id);
+      gone += 1;
+    } catch { /* it finished or went already: the history shows what is left */ }
+  }
+  return gone;
 }
 
 // ------------------------------------------------------------------ runs and progress (SSE)

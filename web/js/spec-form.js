@@ -3,7 +3,24 @@
 // copied here. Reads back into an ExperimentSpec and shows the API's 422 field errors next to the field whose JSON
 // pointer they name.
 
-import { h } from './format.js';
+import { fmt, h } from './format.js';
+
+/** Code names in the service's messages and the paper's symbols for them. */
+const SYMBOLS = {
+  k1: 'k₁', k2: 'k₂', kbar1: 'k̄₁', kbar2: 'k̄₂', psi1: 'ψ₁', psi2: 'ψ₂', psi11: 'ψ₁₁', psi22: 'ψ₂₂', beta: 'β',
+  big_k1: 'K₁', big_k2: 'K₂', omega1: 'ω₁', omega2: 'ω₂', zeta: 'ζ', eta: 'η', gamma1: 'γ₁', gamma2: 'γ₂',
+  dt: 'h', duration: 'T', transient_time: 't_tr', settling_tolerance: 'ε', hf_window: 'w_hf',
+};
+
+/**
+ * A message as a reader of the paper writes it: code names become symbols ("omega2·beta" → "ω₂·β") and numbers with
+ * many digits are rounded to 4 significant ones ("1.0050251256281406" → "1.005").
+ */
+export function humanize(message) {
+  return String(message)
+    .replace(/\b(big_k[12]|kbar[12]|psi(?:11|22|1|2)|omega[12]|gamma[12]|k[12]|beta|zeta|eta|transient_time|settling_tolerance|hf_window)\b/g, (m) => SYMBOLS[m] ?? m)
+    .replace(/-?\d+\.\d{5,}(?:e[-+]?\d+)?/g, (m) => fmt(Number(m)));
+}
 
 // A field: its key in the spec, its symbol, a short label, its unit, and `note`, a rule between fields to show
 // beside the range (the service checks it; the schema describes it in words).
@@ -416,6 +433,10 @@ export class SpecForm {
       if (kind === 'text' || kind === 'select') return raw;
       if (raw === '' && kind === 'optnum') return undefined;
       const v = Number(raw);
+      if (/^[-+]?\d*,\d+$/.test(raw)) {
+        errors.push({ pointer, message: `use a decimal point: ${raw.replace(',', '.')}, not ${raw}`, ctl });
+        return undefined;
+      }
       if (raw === '' || !Number.isFinite(v)) {
         errors.push({ pointer, message: 'enter a number', ctl });
         return undefined;
@@ -509,20 +530,26 @@ export class SpecForm {
         f.input?.setAttribute('aria-invalid', 'true');
         const box = f.error ?? f.field.querySelector('.error') ?? f.field.appendChild(h('p', { class: 'error', role: 'alert' }));
         const exact = f.input?.name === e.pointer;
-        const line = exact ? e.message : `${e.pointer}: ${e.message}`;
+        const line = exact ? humanize(e.message) : `${e.pointer}: ${humanize(e.message)}`;
         box.textContent = box.hidden || !box.textContent ? line : `${box.textContent}; ${line}`;
         box.hidden = false;
         f.field.closest('details')?.setAttribute('open', '');
         first ??= f.input;
       }
-      const label = e.pointer || '/';
+      const label = (f && this.labelOf(f)) || e.pointer || '/';
       items.push(h('li', {}, f?.input?.id ? h('a', { href: `#${f.input.id}`, onclick: (ev) => { ev.preventDefault(); f.input.focus(); } }, label) : label,
-        who && e.pointer?.startsWith('/controller/') ? ` (${who === 'foftntsm' ? 'FoFtNTSM' : 'FTSMC'})` : '', `: ${e.message}`));
+        who && e.pointer?.startsWith('/controller/') ? ` (${who === 'foftntsm' ? 'FoFtNTSM' : 'FTSMC'})` : '', `: ${humanize(e.message)}`));
     }
     summary.replaceChildren(h('strong', {}, title ?? 'The service rejected the spec:'), h('ul', {}, items));
     summary.hidden = false;
     first?.focus();
     return items.length;
+  }
+
+  /** The label a person reads for a field: "β fractional order", or the aria-label of a table cell's input. */
+  labelOf(f) {
+    const l = f.input?.labels?.[0]?.textContent ?? f.input?.getAttribute('aria-label');
+    return l ? l.replace(/\s+/g, ' ').trim() : '';
   }
 
   showSummary(message) {
