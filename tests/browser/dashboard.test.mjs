@@ -519,16 +519,18 @@ test('exports: per-run metrics CSV with units; figure SVG and 2× PNG; compariso
   assert.match(rows[0], /^# foftsim comparison/);
   assert.match(rows[1], /^run,experiment_id,t \[s\],q1 \[rad\],q2 \[rad\],dq1 \[rad\/s\],dq2 \[rad\/s\],.*tau1 \[N·m\]/);
   assert.equal(rows.length, 2 + 2 * 2001, 'both runs at full resolution');
-  for (const n of names) assert.ok(rows.some((r) => r.startsWith(`${n},`)), `rows of ${n}`);
+  const cell = (n) => (/[",]/.test(n) ? `"${n.replace(/"/g, '""')}"` : n);
+  for (const n of names) assert.equal(rows.filter((r) => r.startsWith(`${cell(n)},`)).length, 2001, `rows of ${n}`);
   await page.locator('#figure-menu summary').click();
   const mcsv = (await downloadText(() => page.getByRole('button', { name: 'Comparison metrics (CSV)' }).click())).buf.toString('utf8');
   const mrows = mcsv.trim().split('\n');
-  assert.equal(mrows[1], `metric,unit,joint,${names.join(',')}`);
+  assert.equal(mrows[1], `metric,unit,joint,${names.map(cell).join(',')}`);
   const iae1 = mrows.find((r) => r.startsWith('iae,rad·s,1,'));
   assert.ok(iae1, 'IAE of joint 1 with its unit');
   const exps = await Promise.all(ids.map((id) => api(`/experiments/${id}`)));
   const byName = Object.fromEntries(exps.map((e) => [e.name, e]));
-  names.forEach((n, k) => assert.equal(Number(iae1.split(',')[3 + k]), byName[n].metrics.iae[0], `IAE₁ of ${n}`));
+  const iaeCells = iae1.split(',').slice(-names.length).map(Number);
+  names.forEach((n, k) => assert.equal(iaeCells[k], byName[n].metrics.iae[0], `IAE₁ of ${n}`));
 });
 
 test('an invalid field shows the service error next to it', { timeout: 30_000 }, async () => {

@@ -8,7 +8,7 @@ import { figureSvg, svgToPng } from './figure.js';
 import { controllerLabel, expName, fmt, fmtTime, h, shortId, slug } from './format.js';
 import { renderMetrics } from './metrics.js';
 import { loadSpecSchema } from './schema.js';
-import { PRESETS, SpecForm } from './spec-form.js';
+import { leaves, PRESETS, SpecForm } from './spec-form.js';
 
 /**
  * Okabe–Ito colours (safe for the common colour-vision deficiencies): blue and its neighbours for FoFtNTSM, vermilion
@@ -28,7 +28,7 @@ const state = {
   overlay: [],
   /** Runs of this page session: id → {exp, stop, el} */
   runs: new Map(),
-  history: { items: [], next: null },
+  history: { items: [], next: null, sort: { key: 'created', dir: -1 }, picked: new Set() },
   hashSelf: false,
 };
 
@@ -111,9 +111,17 @@ async function submit(types, compare) {
     form.showErrors(localErrors, { title: 'Please fix these fields:' });
     return;
   }
-  if (compare) {
-    const base = specs[0].name || 'Comparison';
-    for (const s of specs) s.name = `${base} · ${controllerLabel(s.controller.type)}`;
+  // A name the user left as the form was set (by a preset, "Edit a copy" or a permalink) gets what changed appended:
+  // "Paper Scenario 1 · FoFtNTSM · β = 0.7". A name the user typed is kept as typed.
+  const typed = (specs[0].name ?? '') !== (form.base?.name ?? '');
+  for (const s of specs) {
+    const label = controllerLabel(s.controller.type);
+    const changed = typed ? [] : form.changes(s);
+    let name = s.name || (compare ? 'Comparison' : '');
+    const what = changed.length ? ` · ${changed.join(', ')}` : '';
+    if (compare) name = `${name.replace(/ · (FoFtNTSM|FTSMC)( · .*)?$/, '')}${what} · ${label}`;
+    else if (changed.length) name = `${name.includes(label) ? name : name ? `${name} · ${label}` : label}${what}`;
+    if (name) s.name = name.slice(0, 200);
   }
   const buttons = [$('#run-btn'), $('#compare-btn')];
   buttons.forEach((b) => { b.disabled = true; });
@@ -302,17 +310,56 @@ function renderResolution() {
 function shortLabels(items) {
   const names = items.map((o) => expName(o.exp));
   if (names.length < 2) return names;
-  const heads = names.map((n) => (n.includes(' · ') ? n.slice(0, n.lastIndexOf(' · ')) : null));
-  const tails = names.map((n) => n.slice(n.lastIndexOf(' · ') + 3));
-  if (heads.every((x) => x !== null && x === heads[0]) && new Set(tails).size === tails.length) return tails;
-  return names;
+  const parts = names.map((n) => n.split(' · '));
+  let head = 0;
+  while (parts.every((p) => p.length > head + 1 && p[head] === parts[0][head])) head += 1;
+  let tail = 0;
+  while (parts.every((p) => p.length > head + tail + 1 && p[p.length - 1 - tail] === parts[0][parts[0].length - 1 - tail])) tail += 1;
+  const short = parts.map((p) => p.slice(head, p.length - tail).join(' · '));
+  return new Set(short).size === short.length && short.every(Boolean) ? short : names;
+}
+
+/**
+ * The parameters that differ between `exps` (MLflow's compare view), with the paper's symbols:
+ * [{ptr, sym, values: [text per exp]}]. Gains are compared between runs of the same controller only.
+ */
+function differingParams(exps) {
+  if (exps.length < 2) return [];
+  const maps = exps.map((e) => leaves(e.spec ?? {}));
+  const ptrs = [...new Set(maps.flatMap((m) => [...m.keys()]))].filter((p) => p !== '/name');
+  const out = [];
+  for (const ptr of ptrs) {
+    const has = maps.map((m) => m.has(ptr));
+    if (ptr.startsWith('/controller/') && ptr !== '/controller/type' && has.filter(Boolean).length < 2) continue;
+    const vals = maps.map((m) => (m.has(ptr) ? JSON.stringify(m.get(ptr)) : undefined));
+    const present = vals.filter((v, i) => has[i] || !ptr.startsWith('/controller/'));
+    if (new Set(present).size < 2) continue;
+    const ctl = ctlOf(exps[has.indexOf(true)]);
+    const unit = form.unitOf(ptr, ctl);
+    out.push({
+      ptr, sym: ptr === '/controller/type' ? 'controller' : form.symbolOf(ptr, ctl),
+      values: maps.map((m) => {
+        if (!m.has(ptr)) return ptr.startsWith('/noise/') ? 'no noise' : '—';
+        const v = m.get(ptr);
+        if (ptr === '/controller/type') return controllerLabel(v);
+        return `${typeof v === 'number' ? fmt(v) : v ?? '—'}${unit && typeof v === 'number' ? ` ${unit}` : ''}`;
+      }),
+    });
+  }
+  // Noise switched on in one run only: one row, not one per noise field.
+  const noise = out.filter((d) => d.ptr.startsWith('/noise/'));
+  if (noise.length && exps.some((e) => !e.spec?.noise)) {
+    return [...out.filter((d) => !d.ptr.startsWith('/noise/')), { ptr: '/noise', sym: 'noise', values: exps.map((e) => (e.spec?.noise ? 'on' : 'off')) }];
+  }
+  return out;
 }
 
 function renderOverlay({ keepZoom = false } = {}) {
   const list = $('#overlay-list');
+  const diffs = differingParams(state.overlay.map((o) => o.exp));
   list.replaceChildren(...state.overlay.map((o) => {
     const e = o.exp;
-    const menu = h('details', { class: 'menu' }, h('summary', { class: 'button small' }, 'Export'),
+    const menu = h('details', { class: 'menu' }, h('summary', { class: 'button small', 'aria-label': `Export ${expName(e)}` }, 'Export'),
       h('div', { class: 'menu-items', role: 'group', 'aria-label': `Export ${expName(e)}` }, EXPORTS.map(([what, label]) =>
         h('button', { type: 'button', class: 'small', disabled: !e.metrics && what.startsWith('metrics') || (e.status !== 'succeeded' && what !== 'spec.json' && what !== 'spec.csv'),
           onclick: async () => {
@@ -325,9 +372,11 @@ function renderOverlay({ keepZoom = false } = {}) {
         h('a', { href: `#/experiments/${o.id}`, class: 'ov-name' }, expName(e)),
         h('span', { class: 'ov-meta' }, `${controllerLabel(ctlOf(e))} · `, h('span', { class: `badge status-${e.status}` }, e.status),
           ` · ${e.spec?.noise ? 'noise' : 'no noise'} · T = ${fmt(e.spec?.solver?.duration)} s · h = ${fmt(e.spec?.solver?.dt)} s · id ${shortId(o.id)}`),
+        diffs.length ? h('span', { class: 'ov-diff', dataset: { role: 'differs' } },
+          diffs.map((d) => `${d.sym} = ${d.values[state.overlay.indexOf(o)]}`).join(' · ')) : null,
         e.error ? h('span', { class: 'run-error' }, e.error.message) : null),
       h('div', { class: 'ov-actions' }, menu,
-        h('button', { type: 'button', class: 'small', onclick: () => { form.apply(e.spec ?? {}); say(`Loaded the spec of “${expName(e)}” into the form.`); $('#compose-h').scrollIntoView({ behavior: 'smooth' }); } }, 'Edit a copy'),
+        h('button', { type: 'button', class: 'small', 'aria-label': `Edit a copy of ${expName(e)}`, onclick: () => { loadIntoForm(e); say(`Loaded the spec of “${expName(e)}” into the form.`); $('#compose-h').scrollIntoView({ behavior: 'smooth' }); } }, 'Edit a copy'),
         h('button', { type: 'button', class: 'small', 'aria-label': `Remove ${expName(e)} from the charts`, onclick: () => removeFromOverlay(o.id) }, 'Remove')));
   }));
   $('#overlay-clear').hidden = state.overlay.length === 0;
@@ -340,7 +389,7 @@ function renderOverlay({ keepZoom = false } = {}) {
   $('.chart-toolbar').hidden = chartItems.length === 0;
   $('.chart-help').hidden = chartItems.length === 0;
   $('#charts').dataset.ready = String(chartItems.length);
-  renderMetrics($('#metrics'), state.overlay.map((o) => ({ id: o.id, label: labels.get(o.id), fullName: expName(o.exp), color: o.color, exp: o.exp })));
+  renderMetrics($('#metrics'), state.overlay.map((o) => ({ id: o.id, label: labels.get(o.id), fullName: expName(o.exp), color: o.color, exp: o.exp })), diffs);
   renderResolution();
   for (const [id, run] of state.runs) {
     const o = state.overlay.find((x) => x.id === id);
@@ -435,16 +484,39 @@ async function refreshHistory({ append = false } = {}) {
 }
 const refreshHistorySoon = debounce(() => refreshHistory(), 300);
 
+const SORT_KEYS = {
+  created: (e) => e.created_at ?? '',
+  name: (e) => expName(e).toLowerCase(),
+  status: (e) => e.status,
+  iae: (e) => (e.metrics?.iae ? e.metrics.iae[0] + e.metrics.iae[1] : Infinity),
+  rms: (e) => (e.metrics?.rms_error_after_transient?.[0] ?? Infinity),
+  tau: (e) => (e.metrics?.max_abs_torque ? Math.max(...e.metrics.max_abs_torque) : Infinity),
+};
+
 function renderHistory() {
-  const rows = state.history.items.map((e) => {
+  const q = $('#history-search').value.trim().toLowerCase();
+  const { key, dir } = state.history.sort;
+  const shown = state.history.items.filter((e) => !q || expName(e).toLowerCase().includes(q));
+  const k = SORT_KEYS[key];
+  shown.sort((a, b) => { const x = k(a); const y = k(b); return (x < y ? -1 : x > y ? 1 : 0) * dir; });
+  for (const th of document.querySelectorAll('.history-table th[data-sort]')) {
+    if (th.dataset.sort === key) th.setAttribute('aria-sort', dir > 0 ? 'ascending' : 'descending');
+    else th.removeAttribute('aria-sort');
+  }
+  const diffs = differingParams(shown);
+  const rows = shown.map((e, i) => {
     const m = e.metrics;
     const onChart = state.overlay.some((o) => o.id === e.id);
+    const box = h('input', { type: 'checkbox', class: 'pick', 'aria-label': `Select ${expName(e)}`, checked: state.history.picked.has(e.id),
+      onchange: (ev) => { if (ev.target.checked) state.history.picked.add(e.id); else state.history.picked.delete(e.id); syncPicked(); } });
     return h('tr', { dataset: { id: e.id, status: e.status } },
+      h('td', {}, box),
       h('td', {}, h('time', { datetime: e.created_at }, fmtTime(e.created_at))),
       h('td', { class: 'name' }, h('a', { href: `#/experiments/${e.id}` }, expName(e)),
         h('small', { class: `ctl ctl-${ctlOf(e)}` }, controllerLabel(ctlOf(e)))),
       h('td', {}, h('span', { class: `badge status-${e.status}` }, e.status),
         e.status === 'running' ? ` ${Math.round((e.progress ?? 0) * 100)} %` : ''),
+      h('td', { class: 'params' }, diffs.filter((d) => d.ptr !== '/controller/type').slice(0, 4).map((d) => `${d.sym} = ${d.values[i]}`).join(' · ')),
       h('td', { class: 'num' }, m ? `${fmt(m.iae?.[0])} / ${fmt(m.iae?.[1])}` : '—'),
       h('td', { class: 'num' }, m ? `${fmt(m.rms_error_after_transient?.[0])} / ${fmt(m.rms_error_after_transient?.[1])}` : '—'),
       h('td', { class: 'num' }, m ? fmt(Math.max(...(m.max_abs_torque ?? [NaN]))) : '—'),
@@ -457,6 +529,32 @@ function renderHistory() {
   $('#history-body').replaceChildren(...rows);
   $('#history-status').textContent = rows.length ? '' : 'No experiments match the filters.';
   $('#history-more').hidden = !state.history.next;
+  syncPicked();
+}
+
+function syncPicked() {
+  const n = state.history.picked.size;
+  const btn = $('#history-overlay');
+  btn.disabled = n === 0;
+  btn.textContent = n ? `Overlay selected (${n})` : 'Overlay selected';
+}
+
+$('#history-overlay').addEventListener('click', () => {
+  const picked = state.history.items.filter((e) => state.history.picked.has(e.id));
+  setOverlay([]);
+  for (const e of picked) addToOverlay(e);
+  state.history.picked.clear();
+  renderHistory();
+  $('#results-h').focus();
+});
+$('#history-search').addEventListener('input', () => renderHistory());
+for (const th of document.querySelectorAll('.history-table th[data-sort]')) {
+  th.querySelector('button').addEventListener('click', () => {
+    const key = th.dataset.sort;
+    const cur = state.history.sort;
+    state.history.sort = { key, dir: cur.key === key ? -cur.dir : key === 'created' ? -1 : 1 };
+    renderHistory();
+  });
 }
 
 async function deleteExperiment(e) {
@@ -499,7 +597,18 @@ async function route() {
   for (const exp of found) addToOverlay(exp);
   renderOverlay();
   updateHash();
+  // "Run again with one change" starts from the permalink's spec: the first run's spec, and the gains of a run of the
+  // other controller, go into the form.
+  if (found.length) {
+    loadIntoForm(found[0]);
+    const other = found.find((e) => ctlOf(e) !== ctlOf(found[0]));
+    if (other) form.applyGains(other.spec.controller);
+  }
   $('#results-h').scrollIntoView({ block: 'start' });
+}
+
+function loadIntoForm(exp) {
+  form.apply({ ...(exp.spec ?? {}), name: exp.name ?? exp.spec?.name ?? '' });
 }
 window.addEventListener('hashchange', route);
 

@@ -30,7 +30,7 @@ function cell(value, attrs, best) {
 /**
  * Renders the table for `items`: [{id, label, color, exp}] (exp is the API's Experiment, metrics may be null).
  */
-export function renderMetrics(root, items) {
+export function renderMetrics(root, items, diffs = []) {
   if (!items.length) {
     root.replaceChildren(h('p', { class: 'empty' }, 'Metrics of the experiments on the charts appear here.'));
     return;
@@ -42,6 +42,13 @@ export function renderMetrics(root, items) {
       h('a', { href: `#/experiments/${it.id}` }, it.label),
       h('small', {}, `${it.fullName && it.fullName !== it.label ? it.fullName : controllerLabel(it.exp.spec?.controller?.type)}${it.exp.status !== 'succeeded' ? ` · ${it.exp.status}` : ''}`))));
   const body = [];
+  if (diffs.length) {
+    body.push(h('tr', { class: 'section' }, h('th', { colspan: 2 + items.length, scope: 'colgroup' }, 'Parameters that differ')));
+    for (const d of diffs) {
+      body.push(h('tr', { class: 'param', dataset: { param: d.ptr } }, h('th', { scope: 'row' }, d.sym), h('td', { class: 'unit' }, ''),
+        items.map((it, k) => h('td', { class: 'num' }, d.values[k]))));
+    }
+  }
   body.push(h('tr', { class: 'section' }, h('th', { colspan: 2 + items.length, scope: 'colgroup' }, 'Tracking and control (true error q̄ = q − q_d)')));
   for (const [key, label, unit, note] of METRIC_ROWS) {
     for (let j = 0; j < joints; j++) {

@@ -93,6 +93,13 @@ export const PRESETS = {
 
 let uid = 0;
 
+/** The leaves of a JSON value as a Map pointer → value. */
+export function leaves(v, prefix = '', out = new Map()) {
+  if (v !== null && typeof v === 'object') for (const [k, x] of Object.entries(v)) leaves(x, `${prefix}/${k}`, out);
+  else out.set(prefix, v);
+  return out;
+}
+
 /** The compose form. `root` is an empty element; the form's buttons are wired by the caller. */
 export class SpecForm {
   /** `schema` is the service's spec schema (schema.js `loadSpecSchema`). */
@@ -418,6 +425,54 @@ export class SpecForm {
     for (const [k, v] of Object.entries(spec.metrics ?? {})) set(`/metrics/${k}`, v);
     this.syncToggles();
     this.syncControllerGroups();
+    // What the form was set to: a run whose name the user left alone is named after what changed from this.
+    this.base = { name: spec.name ?? '', specs: { foftntsm: this.read('foftntsm').spec, ftsmc: this.read('ftsmc').spec } };
+  }
+
+  /** Sets the gains of `controller` (a ControllerSpec) in its group, leaving the rest of the form alone. */
+  applyGains(controller) {
+    for (const [k, v] of Object.entries(controller ?? {})) {
+      const inp = k !== 'type' && this.input(`/controller/${k}`, controller.type);
+      if (inp && v !== undefined && v !== null) inp.value = String(v);
+    }
+    if (this.base) this.base.specs[controller.type] = this.read(controller.type).spec;
+  }
+
+  /** The paper's symbol of the field at `pointer` ("β", "k₁", "T"), for controller `ctl`; the pointer if none. */
+  symbolOf(pointer, ctl) {
+    const f = this.fields.get(ctl ? `${ctl}:${pointer}` : pointer) ?? this.fields.get(pointer);
+    const sym = f?.field.querySelector('.sym')?.textContent;
+    if (sym) return sym;
+    const aria = f?.input?.getAttribute('aria-label');
+    return aria ? aria.replace(/ in .*$/, '') : pointer;
+  }
+
+  /** The unit shown next to the field at `pointer`, or ''. */
+  unitOf(pointer, ctl) {
+    const f = this.fields.get(ctl ? `${ctl}:${pointer}` : pointer) ?? this.fields.get(pointer);
+    return f?.field.querySelector('.unit')?.textContent ?? '';
+  }
+
+  /** "β = 0.7" for every leaf of `spec` that differs from the spec the form was last set to. */
+  changes(spec) {
+    const base = this.base?.specs?.[spec.controller.type];
+    if (!base) return [];
+    const a = leaves(base);
+    const b = leaves(spec);
+    const out = [];
+    if (!!base.noise !== !!spec.noise) out.push(spec.noise ? 'noise on' : 'no noise');
+    for (const [ptr, v] of b) {
+      if (ptr === '/name' || ptr.startsWith('/noise/') && !base.noise || a.get(ptr) === v) continue;
+      out.push(this.describe(ptr, v, spec.controller.type));
+    }
+    return out;
+  }
+
+  /** "β = 0.7", "T = 2 s", "noise on". */
+  describe(ptr, v, ctl) {
+    const unit = this.unitOf(ptr, ctl);
+    const value = typeof v === 'number' ? fmt(v) : v;
+    return `${this.symbolOf(ptr, ctl)} = ${value}${unit ? ` ${unit}` : ''}`;
   }
 
   /**
