@@ -30,6 +30,7 @@ let userDataDir;
 const consoleErrors = [];
 const foreignRequests = [];
 let expected422 = 0;
+let withdrawing = false;
 
 before(async () => {
   if (!base) throw new Error('FOFTSIM_URL is not set: run scripts/test-browser.sh');
@@ -55,6 +56,8 @@ before(async () => {
     // The one error a person causes on purpose below: the service answers 422 to β = 1.5, and Chromium logs every
     // non-2xx response as "Failed to load resource". Anything else fails the test.
     if (expected422 > 0 && /status of 422/.test(text)) { expected422 -= 1; return; }
+    // Withdrawing the accepted half of a rejected comparison may race its (millisecond) run: cancel then answers 409.
+    if (withdrawing && /status of 409/.test(text) && /\/cancel$/.test(msg.location()?.url ?? '')) return;
     consoleErrors.push(`${text} (${msg.location()?.url ?? ''})`);
   });
   page.on('pageerror', (err) => consoleErrors.push(`uncaught: ${err.message}`));
@@ -556,10 +559,12 @@ test('an invalid field shows the service error next to it', { timeout: 30_000 },
   const runsBefore = await page.locator('#runs-list .run').count();
   await beta.fill('1.5');
   expected422 += 1;
+  withdrawing = true;
   await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
   await error.waitFor({ state: 'visible', timeout: 10_000 });
   await page.waitForFunction(() => /Nothing was started/.test(document.querySelector('#form-summary').textContent), null, { timeout: 10_000 });
   await page.waitForTimeout(300);
+  withdrawing = false;
   assert.equal((await api('/experiments?limit=100')).items.length, before, 'no experiment left on the service');
   assert.equal(await page.locator('#runs-list .run').count(), runsBefore, 'no run added to the page');
   assert.equal(await error.isVisible(), true, 'the error stays on screen');
@@ -627,6 +632,56 @@ test('a long run can be cancelled from its progress bar', { timeout: 60_000 }, a
   assert.equal(exp.status, 'cancelled');
   await shot(page.locator('.runs'), 'cancelled.png');
   await page.getByRole('button', { name: 'Reset to defaults' }).click();
+});
+
+test('runs you can tell apart: a permalink fills the form, names say what changed, differing parameters in symbols, history sort/search/multi-select', { timeout: 40_000 }, async () => {
+  const first = await api(`/experiments/${ids[0]}`);
+  await page.goto(`${base}/?names#/experiments/${ids[0]}`);
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '1', null, { timeout: 15_000 });
+  // The permalink's spec is in the form.
+  assert.equal(await page.getByLabel('T simulated time').inputValue(), String(first.spec.solver.duration));
+  assert.equal(await page.getByLabel('Name label shown in lists and charts').inputValue(), first.name);
+  assert.equal(await page.getByLabel('Controller used by “Run”').inputValue(), first.spec.controller.type);
+
+  // "Edit a copy", change β, Run: the new run's name says what changed.
+  await page.getByRole('button', { name: `Edit a copy of ${first.name}` }).click();
+  await page.getByLabel('β fractional order').fill('0.7');
+  await page.getByRole('button', { name: 'Run', exact: true }).click();
+  const run = page.locator('#runs-list .run', { hasText: 'β = 0.7' });
+  await run.waitFor({ timeout: 10_000 });
+  const newId = await run.getAttribute('data-id');
+  const made = await api(`/experiments/${newId}`);
+  assert.equal(made.name, `${first.name} · β = 0.7`);
+  assert.equal(made.spec.controller.beta, 0.7);
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 30_000 });
+
+  // The overlay list and the metrics table name the differing parameter by its symbol.
+  const diffs = await page.$$eval('#overlay-list .overlay-item [data-role="differs"]', (els) => els.map((e) => e.textContent));
+  assert.deepEqual(diffs, ['β = 0.9', 'β = 0.7']);
+  const paramRow = page.locator('#metrics tr.param');
+  assert.equal(await paramRow.count(), 1);
+  assert.deepEqual(await paramRow.first().locator('th, td').allTextContents(), ['β', '', '0.9', '0.7']);
+
+  // History: search by name, sort by a column, show the differing parameters, overlay a multi-selection.
+  await page.waitForFunction((id) => document.querySelector(`#history-body tr[data-id="${id}"]`), newId, { timeout: 10_000 });
+  await page.getByLabel('Search').fill('β = 0.7');
+  assert.deepEqual(await page.$$eval('#history-body tr', (rs) => rs.map((r) => r.dataset.id)), [newId]);
+  await page.getByLabel('Search').fill('');
+  await page.getByRole('button', { name: 'Name, controller' }).click();
+  const names = await page.$$eval('#history-body tr .name a', (as) => as.map((a) => a.textContent.toLowerCase()));
+  assert.deepEqual(names, [...names].sort(), 'sorted by name, ascending');
+  assert.equal(await page.locator('th[data-sort="name"]').getAttribute('aria-sort'), 'ascending');
+  await page.getByRole('button', { name: 'Name, controller' }).click();
+  const desc = await page.$$eval('#history-body tr .name a', (as) => as.map((a) => a.textContent.toLowerCase()));
+  assert.deepEqual(desc, [...names].reverse(), 'and descending');
+  const params = await page.locator(`#history-body tr[data-id="${newId}"] td.params`).textContent();
+  assert.match(params, /β = 0\.7/);
+  await page.getByRole('button', { name: 'Created' }).click();
+  for (const id of ids) await page.locator(`#history-body tr[data-id="${id}"] input.pick`).check();
+  await page.getByRole('button', { name: 'Overlay selected (2)' }).click();
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 15_000 });
+  const overlaid = await page.$$eval('#overlay-list .overlay-item', (els) => els.map((e) => e.dataset.id));
+  assert.deepEqual(overlaid.sort(), [...ids].sort());
 });
 
 test('history: filters by status and controller, deletes an experiment', { timeout: 30_000 }, async () => {

@@ -166,7 +166,10 @@ async function withdraw(exps) {
   let gone = 0;
   for (const e of exps) {
     try {
-      try { await api.cancel(e.id); } catch (err) { if (err.status !== 409) throw err; /* finished already */ }
+      // A short run may have finished already (cancel would answer 409): ask first.
+      if (!TERMINAL.has((await api.get(e.id)).status)) {
+        try { await api.cancel(e.id); } catch (err) { if (err.status !== 409) throw err; /* it finished meanwhile */ }
+      }
       // DELETE waits for a terminal status (409 while running); the cancel takes effect within milliseconds.
       for (let i = 0; i < 100 && !TERMINAL.has((await api.get(e.id)).status); i++) await new Promise((r) => setTimeout(r, 30));
       await api.remove(e.id);
