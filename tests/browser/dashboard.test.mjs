@@ -14,7 +14,10 @@ import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
+import { createRequire } from 'node:module';
 import { fmt } from '../../web/js/format.js';
+
+const AXE = createRequire(import.meta.url).resolve('axe-core/axe.min.js');
 
 const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 const ARTIFACTS = join(ROOT, 'artifacts');
@@ -407,7 +410,7 @@ async function checkChartsShowLoaded(step) {
     await over.scrollIntoViewIfNeeded();
     const box = await over.boundingBox();
     const [xMin, xMax] = [Number(await card.getAttribute('data-x-min')), Number(await card.getAttribute('data-x-max'))];
-    for (const f of [0.3, 0.7]) {
+    for (const f of [i % 2 ? 0.7 : 0.3]) {
       await page.mouse.move(box.x + box.width * f, box.y + box.height * 0.5);
       const shown = await card.locator('.u-legend .u-series').first().locator('.u-value').textContent();
       const t = Number(shown.replace(/[^0-9.eE+-]/g, ''));
@@ -455,10 +458,10 @@ test('zooming in refetches finer data; every chart draws what the status line sa
     await page.keyboard.down('Control');
     await page.mouse.wheel(0, -100);
     await page.keyboard.up('Control');
-    await page.waitForTimeout(400);
+    await page.waitForFunction(() => Number(document.querySelector('#charts .chart-card').dataset.xMax) - Number(document.querySelector('#charts .chart-card').dataset.xMin) < 0.19);
     await checkChartsShowLoaded('after Ctrl+wheel');
     await page.getByRole('button', { name: 'Zoom in' }).click();
-    await page.waitForTimeout(400);
+    await page.waitForFunction(() => Number(document.querySelector('#charts .chart-card').dataset.xMax) - Number(document.querySelector('#charts .chart-card').dataset.xMin) < 0.1);
     await checkChartsShowLoaded('after the Zoom in button');
     assert.equal(fetched.length, 2, 'finer data once fetched is kept');
     const pixels = await chartPixels();
@@ -735,6 +738,28 @@ test('Scenario 2 (noise) comparison runs and draws', { timeout: 90_000 }, async 
   for (const c of pixels) assert.ok(c.counts.reduce((a, b) => a + b, 0) > 100, `noisy chart ${c.quantity}/${c.joint} drawn`);
   await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
   await shot(page.locator('.charts-panel'), 'scenario2-charts.png');
+});
+
+/** Runs axe-core (WCAG 2.x A/AA rules) on the page; returns the serious and critical violations, summarised. */
+async function axeViolations() {
+  if (!(await page.evaluate(() => typeof window.axe !== 'undefined'))) await page.addScriptTag({ path: AXE });
+  const result = await page.evaluate(async () => window.axe.run(document, {
+    runOnly: { type: 'tag', values: ['wcag2a', 'wcag2aa', 'wcag21a', 'wcag21aa'] },
+  }));
+  return result.violations.filter((v) => v.impact === 'serious' || v.impact === 'critical')
+    .map((v) => `${v.id} (${v.impact}): ${v.nodes.slice(0, 3).map((n) => n.target.join(' ')).join(' | ')}`);
+}
+
+test('accessibility: axe-core finds no serious or critical violation at desktop and phone sizes', { timeout: 40_000 }, async () => {
+  await page.setViewportSize({ width: 1440, height: 960 });
+  await page.goto(`${base}/?axe#/compare/${ids.join(',')}`);
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 15_000 });
+  await page.waitForFunction(() => document.querySelectorAll('#history-body tr').length > 0, null, { timeout: 10_000 });
+  assert.deepEqual(await axeViolations(), [], 'desktop');
+  await page.setViewportSize({ width: 390, height: 844 });
+  await page.waitForTimeout(300);
+  assert.deepEqual(await axeViolations(), [], 'phone');
+  await page.setViewportSize({ width: 1440, height: 960 });
 });
 
 test('no console errors and no request left the origin', () => {

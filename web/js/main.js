@@ -525,7 +525,7 @@ function renderHistory() {
       h('td', { class: 'num' }, m ? fmt(Math.max(...(m.max_abs_torque ?? [NaN]))) : '—'),
       h('td', { class: 'actions-cell' }, h('div', { class: 'row-actions' },
         h('a', { class: 'button small', href: `#/experiments/${e.id}`, 'aria-label': `Open ${expName(e)}` }, 'Open'),
-        h('button', { type: 'button', class: 'small', disabled: onChart, 'aria-label': `Overlay ${expName(e)} on the charts`,
+        h('button', { type: 'button', class: 'small', disabled: onChart, 'aria-label': onChart ? `On charts: ${expName(e)}` : `Overlay ${expName(e)} on the charts`,
           onclick: () => { addToOverlay(e); renderHistory(); } }, onChart ? 'On charts' : 'Overlay'),
         h('button', { type: 'button', class: 'small danger', 'aria-label': `Delete ${expName(e)}`, onclick: () => deleteExperiment(e) }, 'Delete'))));
   });
