@@ -163,6 +163,10 @@ test('comparison preset: both runs reach 100 %, charts draw, metrics match the A
 
   // Wait through the page: two runs, each ending in a terminal status shown by its row.
   await page.locator('#runs-list .run').nth(1).waitFor({ timeout: 15_000 });
+  // Focus moved to the runs and their progress, which are in view below the sticky top bar.
+  assert.equal(await page.evaluate(() => document.activeElement?.id), 'runs-h', 'focus goes to the runs after Compare');
+  const [runsTop, barBottom] = await page.evaluate(() => [document.querySelector('#runs-list').getBoundingClientRect().top, document.querySelector('.topbar').getBoundingClientRect().bottom]);
+  assert.ok(runsTop >= barBottom && runsTop < 960, `the progress is in view (${runsTop} vs bar ${barBottom})`);
   await page.waitForFunction(() => {
     const runs = [...document.querySelectorAll('#runs-list .run')];
     return runs.length >= 2 && runs.every((r) => ['succeeded', 'failed', 'cancelled'].includes(r.dataset.status));
@@ -718,7 +722,20 @@ test('a permalink opens the experiment; the page reads well on a phone', { timeo
   const overflow = await page.evaluate(() => document.documentElement.scrollWidth - document.documentElement.clientWidth);
   assert.ok(overflow <= 1, `no horizontal scrolling on a phone (overflow ${overflow}px)`);
   await shot(page, 'phone-top.png');
+  // Wide tables scroll inside their panels; the action bar fits; a toast covers the top bar, not the charts.
+  const fit = await page.evaluate(() => {
+    const wrap = document.querySelector('#metrics .table-scroll');
+    const actions = document.querySelector('#spec-form .actions').getBoundingClientRect();
+    return { scrolls: getComputedStyle(wrap).overflowX, inner: wrap.scrollWidth, outer: wrap.clientWidth, actionsRight: actions.right,
+      historyScrolls: getComputedStyle(document.querySelector('.history-panel .table-scroll')).overflowX };
+  });
+  assert.ok(['auto', 'scroll'].includes(fit.scrolls) && ['auto', 'scroll'].includes(fit.historyScrolls), `tables scroll in their panels: ${JSON.stringify(fit)}`);
+  assert.ok(fit.actionsRight <= 390, `the Run/Compare/Reset bar is not cut off: ${fit.actionsRight}`);
   await page.evaluate(() => document.querySelector('.charts-panel').scrollIntoView());
+  await page.getByRole('button', { name: 'Reset zoom' }).click();
+  await page.evaluate(() => { document.querySelector('#toast').hidden = false; document.querySelector('#toast').textContent = 'A message'; });
+  const [toastBottom, topbarBottom] = await page.evaluate(() => [document.querySelector('#toast').getBoundingClientRect().bottom, document.querySelector('.topbar').getBoundingClientRect().bottom]);
+  assert.ok(toastBottom <= topbarBottom + 1, `the toast stays over the top bar (${toastBottom} ≤ ${topbarBottom})`);
   await shot(page, 'phone-charts.png');
   await page.setViewportSize({ width: 1440, height: 960 });
 });
@@ -756,6 +773,41 @@ test('accessibility: axe-core finds no serious or critical violation at desktop 
   await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 15_000 });
   await page.waitForFunction(() => document.querySelectorAll('#history-body tr').length > 0, null, { timeout: 10_000 });
   assert.deepEqual(await axeViolations(), [], 'desktop');
+
+  // Legends carry values without hovering; each chart has a text alternative with its key figures.
+  await page.mouse.move(5, 5);
+  const legends = await page.$$eval('#charts .chart-card', (cards) => cards.map((c) => [...c.querySelectorAll('.u-legend .u-series .u-value')].map((v) => v.textContent)));
+  for (const l of legends) assert.ok(l.every((v) => /[0-9]/.test(v)), `legend values shown at rest: ${l}`);
+  const exps = await Promise.all(ids.map((id) => api(`/experiments/${id}`)));
+  const alt = await page.$$eval('#charts .chart-card', (cards) => cards.map((c) => {
+    const d = document.getElementById(c.getAttribute('aria-describedby'));
+    return { q: c.dataset.quantity, j: Number(c.dataset.joint), text: d?.querySelector('p')?.textContent ?? '',
+      rows: [...(d?.querySelectorAll('tbody tr') ?? [])].map((r) => [...r.children].map((x) => x.textContent)) };
+  }));
+  for (const a of alt) {
+    assert.match(a.text, /from t = 0 s to 2 s/, `text alternative of ${a.q}${a.j + 1}: ${a.text}`);
+    assert.ok(a.rows.length >= 2, `a row per series on ${a.q}${a.j + 1}`);
+    if (a.q === 'q_err') {
+      for (const e of exps) {
+        const row = a.rows.find((r) => r[0].startsWith(e.name.endsWith('FTSMC') ? 'FTSMC' : 'FoFtNTSM'));
+        const ts = e.metrics.settling_time[a.j];
+        assert.equal(row?.[4], ts === null ? 'never' : `${fmt(ts)} s`, `settling time of ${e.name} in the text alternative`);
+      }
+    }
+  }
+  // Repeated buttons say which run they act on.
+  const names = await page.$$eval('#overlay-list button, #overlay-list summary', (els) => els.map((e) => e.getAttribute('aria-label') ?? e.textContent));
+  assert.equal(new Set(names).size, names.length, `unique button names: ${names}`);
+  for (const n of names) assert.match(n, /FoFtNTSM|FTSMC/, `names its run: ${n}`);
+
+  // A field focused in the compose panel is not hidden by the sticky Run/Compare/Reset bar (scroll margins).
+  await page.evaluate(() => { document.querySelector('.compose').scrollTop = 0; window.scrollTo(0, 0); });
+  await openGroup('solver');
+  await page.evaluate(() => { document.querySelector('.compose').scrollTop = 0; });
+  await page.getByLabel('h control period and RK4 step').focus();
+  const [fieldBottom, barTop] = await page.evaluate(() => [document.activeElement.closest('.field').getBoundingClientRect().bottom,
+    document.querySelector('#spec-form .actions').getBoundingClientRect().top]);
+  assert.ok(fieldBottom <= barTop, `the focused field (bottom ${fieldBottom}) is above the action bar (top ${barTop})`);
   await page.setViewportSize({ width: 390, height: 844 });
   await page.waitForTimeout(300);
   assert.deepEqual(await axeViolations(), [], 'phone');

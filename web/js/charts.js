@@ -317,6 +317,41 @@ export class ChartGrid {
     card.dataset.marks = JSON.stringify(marks);
   }
 
+  /**
+   * The chart's text alternative: a sentence and a table of the key figures of each run in the visible range (min,
+   * max and the value at the end of the view, plus the settling time on the error charts).
+   */
+  describe(u, rec) {
+    const { min, max } = u.scales.x;
+    const key = `${min}|${max}|${JSON.stringify(rec.lens)}|${[...this.hidden].join()}`;
+    if (rec.described === key) return;
+    rec.described = key;
+    const t = u.data[0];
+    let i0 = 0;
+    while (i0 < t.length - 1 && t[i0] < min) i0++;
+    let i1 = t.length - 1;
+    while (i1 > i0 && t[i1] > max) i1--;
+    const unit = rec.q.unit ? ` ${rec.q.unit}` : '';
+    const rows = u.series.slice(1).map((s, k) => {
+      if (!s.show) return null;
+      const y = u.data[k + 1];
+      let lo = Infinity;
+      let hi = -Infinity;
+      let last = null;
+      for (let i = i0; i <= i1; i++) { const v = y[i]; if (v === null || v === undefined) continue; if (v < lo) lo = v; if (v > hi) hi = v; last = v; }
+      const it = this.drawOrder()[k];
+      const settle = rec.q.key === 'q_err' && it ? it.settling?.[rec.j] : undefined;
+      return h('tr', {}, h('th', { scope: 'row' }, s.label), h('td', {}, `${fmt(lo)}${unit}`), h('td', {}, `${fmt(hi)}${unit}`),
+        h('td', {}, `${fmt(last)}${unit}`), rec.q.key === 'q_err' ? h('td', {}, settle === null || settle === undefined ? 'never' : `${fmt(settle)} s`) : null);
+    }).filter(Boolean);
+    rec.summary.replaceChildren(
+      h('p', {}, `${rec.title}, from t = ${fmt(min)} s to ${fmt(max)} s; ${rows.length} series.`),
+      h('table', {}, h('caption', {}, `Key figures of ${rec.title}`),
+        h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'series'), h('th', { scope: 'col' }, 'minimum'), h('th', { scope: 'col' }, 'maximum'),
+          h('th', { scope: 'col' }, `at t = ${fmt(max)} s`), rec.q.key === 'q_err' ? h('th', { scope: 'col' }, 'settling time') : null)),
+        h('tbody', {}, rows)));
+  }
+
   /** A drag selected a box: zoom x on every chart (if the box is narrower than the plot), y on this one (if lower). */
   onSelect(u, rec) {
     const { left, top, width, height } = u.select;
@@ -381,19 +416,23 @@ export class ChartGrid {
         const sym = q.sym(j);
         const data = this.data(q, j);
         const index = this.charts.length;
+        const cardId = `chart-${q.key}-${j}`;
         const title = `${q.title} ${log ? `|${sym}|` : sym}${q.ref ? ` and q_d${SUB[j]}` : ''} · joint ${j + 1}`;
         const body = h('div', { class: 'chart-body' });
         const card = h('figure', {
           class: 'chart-card', role: 'group', 'aria-label': title,
           dataset: { quantity: q.key, joint: String(j), colors: JSON.stringify(this.items.map((it) => it.color)) },
-        }, h('figcaption', {}, h('span', { class: 'fig-title' }, title),
+        }, h('figcaption', { id: `${cardId}-cap` }, h('span', { class: 'fig-title' }, title),
           h('span', { class: 'fig-actions' },
             h('button', { type: 'button', class: 'tiny', 'aria-label': `Export “${title}” as SVG`, onclick: () => this.opts.onExport?.([index], 'svg') }, 'SVG'),
             h('button', { type: 'button', class: 'tiny', 'aria-label': `Export “${title}” as PNG (2×)`, onclick: () => this.opts.onExport?.([index], 'png') }, 'PNG'))), body);
+        const summary = h('div', { class: 'visually-hidden chart-summary', id: `${cardId}-sum` });
+        card.append(summary);
+        card.setAttribute('aria-describedby', `${cardId}-sum`);
         grid.append(card);
         const unit = q.unit ? ` [${q.unit}]` : '';
         const yLabel = `${log ? `|${sym}|` : sym}${unit}${log ? ' (log)' : ash ? ' (asinh)' : ''}`;
-        const rec = { q, j, card, body, lens: this.lens(), yRange: null, title, yLabel };
+        const rec = { q, j, card, body, summary, lens: this.lens(), yRange: null, title, yLabel };
         const yScale = { range: this.yRangeFn(rec, log ? 'log' : ash ? 'asinh' : 'lin'),
           ...(log ? { distr: 3 } : ash ? { distr: 4, asinh: asinhThreshold(data.slice(1).flat()) } : {}) };
         const axisStyle = { stroke: '#495057', font: '11px system-ui, sans-serif', labelFont: '600 12px system-ui, sans-serif',
@@ -417,8 +456,11 @@ export class ChartGrid {
             setScale: [(u, key) => this.onSetScale(u, key)],
             setSelect: [(u) => this.onSelect(u, rec)],
             setSeries: [(u, sidx, o) => this.onSetSeries(u, sidx, o)],
+            setCursor: [(u) => { if (u.cursor.idx === null || u.cursor.idx === undefined) restLegend(u); }],
             draw: [(u) => {
               this.drawMarks(u, rec);
+              restLegend(u);
+              this.describe(u, rec);
               card.dataset.xMin = String(u.scales.x.min);
               card.dataset.xMax = String(u.scales.x.max);
               card.dataset.yMin = String(u.scales.y.min);
@@ -515,6 +557,17 @@ export class ChartGrid {
     for (const u of this.charts) u.setScale('y', {});
     this.recordY();
   }
+}
+
+/** With the cursor away, the legend shows each series' value at the right edge of the view, not "—". */
+function restLegend(u) {
+  if (u.cursor.left >= 0 && u.cursor.idx !== null && u.cursor.idx !== undefined) return;
+  const t = u.data[0];
+  if (!t?.length) return;
+  let i = t.length - 1;
+  while (i > 0 && t[i] > u.scales.x.max) i--;
+  if (u.legend.idx === i) return;
+  u.setLegend({ idx: i }, false);
 }
 
 /** Ctrl/⌘+wheel zooms around the cursor; Shift+drag pans. Plain drag (uPlot's own) selects a range to zoom. */

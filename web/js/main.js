@@ -152,6 +152,12 @@ async function submit(types, compare) {
       addToOverlay(exp);
       trackRun(exp);
     }
+    if (compare && created.length) {
+      // Focus (and the view) goes to the runs and their progress, just above the charts they will fill.
+      const runsH = $('#runs-h');
+      runsH.focus({ preventScroll: true });
+      runsH.scrollIntoView({ block: 'start' });
+    }
     if (created.length) {
       say(`Submitted ${created.map((e) => `“${expName(e)}”`).join(' and ')}.`);
       refreshHistory();
@@ -364,7 +370,7 @@ function renderOverlay({ keepZoom = false } = {}) {
     const e = o.exp;
     const menu = h('details', { class: 'menu' }, h('summary', { class: 'button small', 'aria-label': `Export ${expName(e)}` }, 'Export'),
       h('div', { class: 'menu-items', role: 'group', 'aria-label': `Export ${expName(e)}` }, EXPORTS.map(([what, label]) =>
-        h('button', { type: 'button', class: 'small', disabled: !e.metrics && what.startsWith('metrics') || (e.status !== 'succeeded' && what !== 'spec.json' && what !== 'spec.csv'),
+        h('button', { type: 'button', class: 'small', 'aria-label': `${label} of ${expName(e)}`, disabled: !e.metrics && what.startsWith('metrics') || (e.status !== 'succeeded' && what !== 'spec.json' && what !== 'spec.csv'),
           onclick: async () => {
             try { await exportExperiment(e, what); } catch (err) { say(`Export failed: ${err.message}`, 'error'); }
             menu.open = false;
