@@ -231,7 +231,7 @@ test('comparison preset: both runs reach 100 %, charts draw, metrics match the A
   await shot(page.locator('.charts-panel'), 'comparison-charts.png');
   await shot(page.locator('.metrics-panel'), 'comparison-metrics.png');
   // The README's picture: a tall laptop-width window scrolled to the results, so all eight charts fit.
-  await page.setViewportSize({ width: 1440, height: 1760 });
+  await page.setViewportSize({ width: 1440, height: 1860 });
   await page.evaluate(() => window.scrollTo(0, document.querySelector('.runs').getBoundingClientRect().top + window.scrollY - 64));
   await page.waitForTimeout(300);
   await shot(page, 'comparison-view.png');
