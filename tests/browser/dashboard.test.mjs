@@ -746,7 +746,15 @@ test('Scenario 2 (noise) comparison runs and draws', { timeout: 90_000 }, async 
   await page.getByLabel('T simulated time').fill(DURATION);
   await openGroup('output');
   await page.getByLabel('t_tr start of the steady-state window').fill(TRANSIENT);
+  // On a phone: after Compare the page shows the runs' progress (the form is above it in one column).
+  await page.setViewportSize({ width: 390, height: 844 });
   await page.getByRole('button', { name: 'Compare FoFtNTSM vs FTSMC' }).click();
+  await page.locator('#runs-list .run').nth(1).waitFor({ timeout: 15_000 });
+  assert.equal(await page.evaluate(() => document.activeElement?.id), 'runs-h');
+  const [runsTop, barBottom] = await page.evaluate(() => [document.querySelector('#runs-list').getBoundingClientRect().top, document.querySelector('.topbar').getBoundingClientRect().bottom]);
+  assert.ok(runsTop >= barBottom - 1 && runsTop < 844 - 40, `the progress is in view on a phone (${runsTop}, bar ${barBottom})`);
+  await shot(page, 'phone-progress.png');
+  await page.setViewportSize({ width: 1440, height: 960 });
   await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2', null, { timeout: 60_000 });
   const specs = await Promise.all((await page.$$eval('#overlay-list .overlay-item', (els) => els.map((e) => e.dataset.id)))
     .map(async (id) => (await api(`/experiments/${id}`)).spec));
