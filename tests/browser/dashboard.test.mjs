@@ -360,6 +360,10 @@ test('error charts show the settling band ±ε, each run\'s settling time and t_
 });
 
 test('a legend click hides a run in every chart', { timeout: 20_000 }, async () => {
+  // Legends list the runs in overlay order (FoFtNTSM first) although FTSMC is drawn underneath.
+  const order = await page.$$eval('#charts .chart-card', (cards) => cards.map((c) => [...c.querySelectorAll('.u-legend .u-series')]
+    .map((r) => r.textContent).filter((t) => /FoFtNTSM|FTSMC/.test(t)).map((t) => (t.includes('FoFtNTSM') ? 'FoFtNTSM' : 'FTSMC'))));
+  for (const o of order) assert.deepEqual(o, ['FoFtNTSM', 'FTSMC']);
   const first = page.locator('#charts .chart-card').first();
   await first.locator('.u-legend .u-series', { hasText: 'FTSMC' }).first().click();
   const off = await page.$$eval('#charts .chart-card', (cards) => cards.map((c) => [...c.querySelectorAll('.u-legend .u-series')]

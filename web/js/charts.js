@@ -472,6 +472,7 @@ export class ChartGrid {
           plugins: [panZoomPlugin(this, rec)],
         };
         const u = new uPlot(opts, data, body);
+        orderLegend(u, this.items.length);
         this.charts.push(u);
         this.cards.push(rec);
       }
@@ -557,6 +558,18 @@ export class ChartGrid {
     for (const u of this.charts) u.setScale('y', {});
     this.recordY();
   }
+}
+
+/**
+ * Series are drawn last-overlaid first (so the first run is on top); the legend lists them in overlay order. uPlot
+ * keeps references to its legend cells, so moving the rows leaves the live values working.
+ */
+function orderLegend(u, n) {
+  const rows = [...u.root.querySelectorAll('.u-legend .u-series')];
+  if (rows.length < 3 || n < 2) return;
+  const parent = rows[0].parentNode;
+  const runs = rows.slice(1, n + 1).reverse();
+  for (const r of [rows[0], ...runs, ...rows.slice(n + 1)]) parent.append(r);
 }
 
 /** With the cursor away, the legend shows each series' value at the right edge of the view, not "—". */
