@@ -105,8 +105,10 @@ function chartFragment(u, rec, items, w, h) {
     out.push(`<polyline fill="none" stroke="${color}" stroke-width="${s.width ?? 1.5}" stroke-linejoin="round"${dash} points="${pts.map(([X, Y]) => `${num(X)},${num(Y)}`).join(' ')}"/>`);
   }
   out.push('</g>');
-  // Legend: a line sample in each series' colour and dash, two per row.
-  shown.forEach(({ s, color }, k) => {
+  // Legend: a line sample in each series' colour and dash, two per row, runs in overlay order (as on screen).
+  const n = items.length;
+  const legend = [...shown.filter(({ i }) => i <= n).reverse(), ...shown.filter(({ i }) => i > n)];
+  legend.forEach(({ s, color }, k) => {
     const row = Math.floor(k / 2);
     const colX = plot.x + (k % 2) * (plot.w / 2);
     const y = h - legendRows * LEGEND_ROW + row * LEGEND_ROW + 2;
