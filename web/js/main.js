@@ -3,18 +3,23 @@
 
 import { api, ApiError, TERMINAL, watch } from './api.js';
 import { ChartGrid } from './charts.js';
-import { EXPORTS, exportExperiment } from './export.js';
-import { controllerLabel, expName, fmt, fmtTime, h, shortId } from './format.js';
+import { comparisonMetricsCsv, comparisonTrajectoryCsv, download, EXPORTS, exportExperiment } from './export.js';
+import { figureSvg, svgToPng } from './figure.js';
+import { controllerLabel, expName, fmt, fmtTime, h, shortId, slug } from './format.js';
 import { renderMetrics } from './metrics.js';
 import { loadSpecSchema } from './schema.js';
-import { PRESETS, SpecForm } from './spec-form.js';
+import { leaves, PRESETS, SpecForm } from './spec-form.js';
 
-/** Cool colours for FoFtNTSM, warm ones for FTSMC: the controller shows at a glance, each experiment stays distinct. */
+/**
+ * Okabe–Ito colours (safe for the common colour-vision deficiencies): blue and its neighbours for FoFtNTSM, vermilion
+ * and warm ones for FTSMC, so the controller shows at a glance. Each run on the charts also gets its own dash pattern
+ * (by its place in the overlay), so the runs stay apart in greyscale print.
+ */
 const PALETTE = {
-  foftntsm: ['#1c64d6', '#0c8599', '#7048e8', '#2b8a3e', '#364fc7', '#5c940d'],
-  ftsmc: ['#e8590c', '#c92a2a', '#d6336c', '#9c6644', '#f59f00', '#a61e4d'],
+  foftntsm: ['#0072B2', '#009E73', '#56B4E9', '#000000'],
+  ftsmc: ['#D55E00', '#E69F00', '#CC79A7', '#8C510A'],
 };
-const DASHES = [undefined, [10, 4], [3, 3], [12, 4, 3, 4]];
+const DASHES = [undefined, [9, 4], [2, 3], [12, 4, 3, 4], [5, 5]];
 
 const $ = (sel) => document.querySelector(sel);
 
@@ -23,14 +28,18 @@ const state = {
   overlay: [],
   /** Runs of this page session: id → {exp, stop, el} */
   runs: new Map(),
-  history: { items: [], next: null },
+  history: { items: [], next: null, sort: { key: 'created', dir: -1 }, picked: new Set() },
   hashSelf: false,
 };
 
 // The form's ranges, defaults and descriptions come from the service's OpenAPI document, the one place they are
 // published; without it the page cannot offer a form.
 const form = new SpecForm($('#form-fields'), await loadSpecSchema());
-const charts = new ChartGrid($('#charts'), { onXRange: debounce(onXRange, 250) });
+const refetchSoon = debounce(onXRange, 250);
+const charts = new ChartGrid($('#charts'), {
+  onXRange: (min, max, ext) => { showRange(min, max); refetchSoon(min, max, ext); },
+  onExport: (indices, kind) => exportFigure(indices, kind),
+});
 
 // ------------------------------------------------------------------ helpers
 
@@ -54,11 +63,11 @@ function ctlOf(exp) {
 
 function pickColor(ctl) {
   const fam = PALETTE[ctl] ?? PALETTE.foftntsm;
-  const used = new Set(state.overlay.map((o) => `${o.color}|${o.dash ?? ''}`));
-  for (const dash of DASHES) {
-    for (const color of fam) if (!used.has(`${color}|${dash ?? ''}`)) return { color, dash };
-  }
-  return { color: fam[state.overlay.length % fam.length], dash: DASHES[1] };
+  const used = new Set(state.overlay.map((o) => o.color));
+  const usedDash = new Set(state.overlay.map((o) => JSON.stringify(o.dash ?? null)));
+  const color = fam.find((c) => !used.has(c)) ?? fam[state.overlay.length % fam.length];
+  const dash = DASHES.find((d) => !usedDash.has(JSON.stringify(d ?? null))) ?? DASHES[state.overlay.length % DASHES.length];
+  return { color, dash };
 }
 
 function totalRows(exp) {
@@ -102,9 +111,17 @@ async function submit(types, compare) {
     form.showErrors(localErrors, { title: 'Please fix these fields:' });
     return;
   }
-  if (compare) {
-    const base = specs[0].name || 'Comparison';
-    for (const s of specs) s.name = `${base} · ${controllerLabel(s.controller.type)}`;
+  // A name the user left as the form was set (by a preset, "Edit a copy" or a permalink) gets what changed appended:
+  // "Paper Scenario 1 · FoFtNTSM · β = 0.7". A name the user typed is kept as typed.
+  const typed = (specs[0].name ?? '') !== (form.base?.name ?? '');
+  for (const s of specs) {
+    const label = controllerLabel(s.controller.type);
+    const changed = typed ? [] : form.changes(s);
+    let name = s.name || (compare ? 'Comparison' : '');
+    const what = changed.length ? ` · ${changed.join(', ')}` : '';
+    if (compare) name = `${name.replace(/ · (FoFtNTSM|FTSMC)( · .*)?$/, '')}${what} · ${label}`;
+    else if (changed.length) name = `${name.includes(label) ? name : name ? `${name} · ${label}` : label}${what}`;
+    if (name) s.name = name.slice(0, 200);
   }
   const buttons = [$('#run-btn'), $('#compare-btn')];
   buttons.forEach((b) => { b.disabled = true; });
@@ -121,15 +138,25 @@ async function submit(types, compare) {
       }
     });
     if (errors.length) {
+      // All or nothing: when either half of a comparison is rejected, the accepted half is withdrawn (cancelled and
+      // deleted), so no lone run is left and the errors stay on screen.
+      const withdrawn = compare && created.length ? await withdraw(created) : 0;
       const n = form.showErrors(errors, {
-        title: created.length ? `Only ${created.length} of ${specs.length} experiments were submitted; the service rejected:` : 'The service rejected the spec:',
+        title: compare ? `Nothing was started${withdrawn ? ` (the accepted half was withdrawn)` : ''}; the service rejected:` : 'The service rejected the spec:',
       });
       say(`${n} problem${n === 1 ? '' : 's'} in the spec — see the marked fields.`, 'error');
+      if (compare) return;
     }
     if (compare && created.length) setOverlay([]);
     for (const exp of created) {
       addToOverlay(exp);
       trackRun(exp);
+    }
+    if (compare && created.length) {
+      // Focus (and the view) goes to the runs and their progress, just above the charts they will fill.
+      const runsH = $('#runs-h');
+      runsH.focus({ preventScroll: true });
+      runsH.scrollIntoView({ block: 'start' });
     }
     if (created.length) {
       say(`Submitted ${created.map((e) => `“${expName(e)}”`).join(' and ')}.`);
@@ -138,6 +165,24 @@ async function submit(types, compare) {
   } finally {
     buttons.forEach((b) => { b.disabled = false; });
   }
+}
+
+/** Cancels and deletes experiments just created; returns how many are gone. */
+async function withdraw(exps) {
+  let gone = 0;
+  for (const e of exps) {
+    try {
+      // A short run may have finished already (cancel would answer 409): ask first.
+      if (!TERMINAL.has((await api.get(e.id)).status)) {
+        try { await api.cancel(e.id); } catch (err) { if (err.status !== 409) throw err; /* it finished meanwhile */ }
+      }
+      // DELETE waits for a terminal status (409 while running); the cancel takes effect within milliseconds.
+      for (let i = 0; i < 100 && !TERMINAL.has((await api.get(e.id)).status); i++) await new Promise((r) => setTimeout(r, 30));
+      await api.remove(e.id);
+      gone += 1;
+    } catch { /* it finished or went already: the history shows what is left */ }
+  }
+  return gone;
 }
 
 // ------------------------------------------------------------------ runs and progress (SSE)
@@ -244,6 +289,11 @@ async function loadTrajectory(item, maxPoints = basePoints(), { keepZoom = false
   renderOverlay({ keepZoom });
 }
 
+function showRange(min, max) {
+  const input = $('#range-input');
+  if (document.activeElement !== input) input.value = `${fmt(min)} – ${fmt(max)}`;
+}
+
 function onXRange(min, max, extent) {
   if (!extent) return;
   const frac = Math.max(1e-9, (max - min) / (extent[1] - extent[0]));
@@ -269,19 +319,58 @@ function renderResolution() {
 function shortLabels(items) {
   const names = items.map((o) => expName(o.exp));
   if (names.length < 2) return names;
-  const heads = names.map((n) => (n.includes(' · ') ? n.slice(0, n.lastIndexOf(' · ')) : null));
-  const tails = names.map((n) => n.slice(n.lastIndexOf(' · ') + 3));
-  if (heads.every((x) => x !== null && x === heads[0]) && new Set(tails).size === tails.length) return tails;
-  return names;
+  const parts = names.map((n) => n.split(' · '));
+  let head = 0;
+  while (parts.every((p) => p.length > head + 1 && p[head] === parts[0][head])) head += 1;
+  let tail = 0;
+  while (parts.every((p) => p.length > head + tail + 1 && p[p.length - 1 - tail] === parts[0][parts[0].length - 1 - tail])) tail += 1;
+  const short = parts.map((p) => p.slice(head, p.length - tail).join(' · '));
+  return new Set(short).size === short.length && short.every(Boolean) ? short : names;
+}
+
+/**
+ * The parameters that differ between `exps` (MLflow's compare view), with the paper's symbols:
+ * [{ptr, sym, values: [text per exp]}]. Gains are compared between runs of the same controller only.
+ */
+function differingParams(exps) {
+  if (exps.length < 2) return [];
+  const maps = exps.map((e) => leaves(e.spec ?? {}));
+  const ptrs = [...new Set(maps.flatMap((m) => [...m.keys()]))].filter((p) => p !== '/name');
+  const out = [];
+  for (const ptr of ptrs) {
+    const has = maps.map((m) => m.has(ptr));
+    if (ptr.startsWith('/controller/') && ptr !== '/controller/type' && has.filter(Boolean).length < 2) continue;
+    const vals = maps.map((m) => (m.has(ptr) ? JSON.stringify(m.get(ptr)) : undefined));
+    const present = vals.filter((v, i) => has[i] || !ptr.startsWith('/controller/'));
+    if (new Set(present).size < 2) continue;
+    const ctl = ctlOf(exps[has.indexOf(true)]);
+    const unit = form.unitOf(ptr, ctl);
+    out.push({
+      ptr, sym: ptr === '/controller/type' ? 'controller' : form.symbolOf(ptr, ctl),
+      values: maps.map((m) => {
+        if (!m.has(ptr)) return ptr.startsWith('/noise/') ? 'no noise' : '—';
+        const v = m.get(ptr);
+        if (ptr === '/controller/type') return controllerLabel(v);
+        return `${typeof v === 'number' ? fmt(v) : v ?? '—'}${unit && typeof v === 'number' ? ` ${unit}` : ''}`;
+      }),
+    });
+  }
+  // Noise switched on in one run only: one row, not one per noise field.
+  const noise = out.filter((d) => d.ptr.startsWith('/noise/'));
+  if (noise.length && exps.some((e) => !e.spec?.noise)) {
+    return [...out.filter((d) => !d.ptr.startsWith('/noise/')), { ptr: '/noise', sym: 'noise', values: exps.map((e) => (e.spec?.noise ? 'on' : 'off')) }];
+  }
+  return out;
 }
 
 function renderOverlay({ keepZoom = false } = {}) {
   const list = $('#overlay-list');
+  const diffs = differingParams(state.overlay.map((o) => o.exp));
   list.replaceChildren(...state.overlay.map((o) => {
     const e = o.exp;
-    const menu = h('details', { class: 'menu' }, h('summary', { class: 'button small' }, 'Export'),
+    const menu = h('details', { class: 'menu' }, h('summary', { class: 'button small', 'aria-label': `Export ${expName(e)}` }, 'Export'),
       h('div', { class: 'menu-items', role: 'group', 'aria-label': `Export ${expName(e)}` }, EXPORTS.map(([what, label]) =>
-        h('button', { type: 'button', class: 'small', disabled: !e.metrics && what.startsWith('metrics') || (e.status !== 'succeeded' && what !== 'spec.json' && what !== 'spec.csv'),
+        h('button', { type: 'button', class: 'small', 'aria-label': `${label} of ${expName(e)}`, disabled: !e.metrics && what.startsWith('metrics') || (e.status !== 'succeeded' && what !== 'spec.json' && what !== 'spec.csv'),
           onclick: async () => {
             try { await exportExperiment(e, what); } catch (err) { say(`Export failed: ${err.message}`, 'error'); }
             menu.open = false;
@@ -292,21 +381,24 @@ function renderOverlay({ keepZoom = false } = {}) {
         h('a', { href: `#/experiments/${o.id}`, class: 'ov-name' }, expName(e)),
         h('span', { class: 'ov-meta' }, `${controllerLabel(ctlOf(e))} · `, h('span', { class: `badge status-${e.status}` }, e.status),
           ` · ${e.spec?.noise ? 'noise' : 'no noise'} · T = ${fmt(e.spec?.solver?.duration)} s · h = ${fmt(e.spec?.solver?.dt)} s · id ${shortId(o.id)}`),
+        diffs.length ? h('span', { class: 'ov-diff', dataset: { role: 'differs' } },
+          diffs.map((d) => `${d.sym} = ${d.values[state.overlay.indexOf(o)]}`).join(' · ')) : null,
         e.error ? h('span', { class: 'run-error' }, e.error.message) : null),
       h('div', { class: 'ov-actions' }, menu,
-        h('button', { type: 'button', class: 'small', onclick: () => { form.apply(e.spec ?? {}); say(`Loaded the spec of “${expName(e)}” into the form.`); $('#compose-h').scrollIntoView({ behavior: 'smooth' }); } }, 'Edit a copy'),
+        h('button', { type: 'button', class: 'small', 'aria-label': `Edit a copy of ${expName(e)}`, onclick: () => { loadIntoForm(e); say(`Loaded the spec of “${expName(e)}” into the form.`); $('#compose-h').scrollIntoView({ behavior: 'smooth' }); } }, 'Edit a copy'),
         h('button', { type: 'button', class: 'small', 'aria-label': `Remove ${expName(e)} from the charts`, onclick: () => removeFromOverlay(o.id) }, 'Remove')));
   }));
   $('#overlay-clear').hidden = state.overlay.length === 0;
   const labels = new Map(shortLabels(state.overlay).map((l, i) => [state.overlay[i].id, l]));
   const chartItems = state.overlay.filter((o) => o.traj && o.exp.status === 'succeeded').map((o) => ({
     id: o.id, label: labels.get(o.id), color: o.color, dash: o.dash, traj: o.traj, refKey: JSON.stringify(o.exp.spec?.reference ?? null),
+    eps: o.exp.spec?.metrics?.settling_tolerance, settling: o.exp.metrics?.settling_time, transient: o.exp.spec?.metrics?.transient_time,
   }));
   charts.setItems(chartItems, { keepZoom });
   $('.chart-toolbar').hidden = chartItems.length === 0;
   $('.chart-help').hidden = chartItems.length === 0;
   $('#charts').dataset.ready = String(chartItems.length);
-  renderMetrics($('#metrics'), state.overlay.map((o) => ({ id: o.id, label: labels.get(o.id), fullName: expName(o.exp), color: o.color, exp: o.exp })));
+  renderMetrics($('#metrics'), state.overlay.map((o) => ({ id: o.id, label: labels.get(o.id), fullName: expName(o.exp), color: o.color, exp: o.exp })), diffs);
   renderResolution();
   for (const [id, run] of state.runs) {
     const o = state.overlay.find((x) => x.id === id);
@@ -323,6 +415,65 @@ $('#zoom-out').addEventListener('click', () => charts.zoom(2));
 $('#pan-left').addEventListener('click', () => charts.pan(-0.25));
 $('#pan-right').addEventListener('click', () => charts.pan(0.25));
 $('#zoom-reset').addEventListener('click', () => charts.reset());
+
+/** "10 – 10.1", "10-10.1 s", "10 to 10.1", "10..10.1": a time range in seconds, or null. */
+function parseRange(text) {
+  const m = String(text).trim().replace(/,/g, '.').match(/^([+]?[0-9]*\.?[0-9]+(?:e[-+]?[0-9]+)?)\s*(?:–|—|-|to|\.\.)\s*([+]?[0-9]*\.?[0-9]+(?:e[-+]?[0-9]+)?)\s*s?$/i);
+  if (!m) return null;
+  const a = Number(m[1]);
+  const b = Number(m[2]);
+  return Number.isFinite(a) && Number.isFinite(b) && b > a ? [a, b] : null;
+}
+$('#range-form').addEventListener('submit', (ev) => {
+  ev.preventDefault();
+  const input = $('#range-input');
+  const r = parseRange(input.value);
+  if (!r) {
+    input.setAttribute('aria-invalid', 'true');
+    say('Type a time range in seconds, e.g. “10 – 10.1”.', 'error');
+    return;
+  }
+  input.removeAttribute('aria-invalid');
+  charts.setX(r[0], r[1]);
+});
+
+// ------------------------------------------------------------------ figures and comparison data
+
+function figureName(indices) {
+  const runs = state.overlay.filter((o) => o.traj).map((o) => slug(expName(o.exp))).join('-vs-').slice(0, 60);
+  const what = indices.length === 1 ? `${charts.cards[indices[0]].q.key}${charts.cards[indices[0]].j + 1}` : 'charts';
+  return `foftsim-${what}-${runs}`;
+}
+
+async function exportFigure(indices, kind) {
+  try {
+    const title = state.overlay.filter((o) => o.traj).map((o) => expName(o.exp)).join(' vs ');
+    const fig = figureSvg(charts, indices, { title });
+    if (kind === 'svg') download(`${figureName(indices)}.svg`, 'image/svg+xml', fig.svg);
+    else download(`${figureName(indices)}@2x.png`, 'image/png', await svgToPng(fig, 2));
+  } catch (err) {
+    say(`Figure export failed: ${err.message}`, 'error');
+  }
+  $('#figure-menu').open = false;
+}
+
+const allCharts = () => charts.charts.map((_, i) => i);
+$('#fig-svg').addEventListener('click', () => exportFigure(allCharts(), 'svg'));
+$('#fig-png').addEventListener('click', () => exportFigure(allCharts(), 'png'));
+$('#cmp-csv').addEventListener('click', async () => {
+  const shown = state.overlay.filter((o) => o.exp.status === 'succeeded');
+  try {
+    const text = await comparisonTrajectoryCsv(shown.map((o) => o.exp), shown.map((o) => expName(o.exp)));
+    download(`foftsim-comparison-${shown.map((o) => shortId(o.id)).join('-')}.csv`, 'text/csv', text);
+  } catch (err) { say(`Export failed: ${err.message}`, 'error'); }
+  $('#figure-menu').open = false;
+});
+$('#cmp-metrics-csv').addEventListener('click', () => {
+  const shown = state.overlay.filter((o) => o.exp.metrics);
+  download(`foftsim-metrics-${shown.map((o) => shortId(o.id)).join('-')}.csv`, 'text/csv',
+    comparisonMetricsCsv(shown.map((o) => o.exp), shown.map((o) => expName(o.exp))));
+  $('#figure-menu').open = false;
+});
 
 // ------------------------------------------------------------------ history
 
@@ -342,28 +493,77 @@ async function refreshHistory({ append = false } = {}) {
 }
 const refreshHistorySoon = debounce(() => refreshHistory(), 300);
 
+const SORT_KEYS = {
+  created: (e) => e.created_at ?? '',
+  name: (e) => expName(e).toLowerCase(),
+  status: (e) => e.status,
+  iae: (e) => (e.metrics?.iae ? e.metrics.iae[0] + e.metrics.iae[1] : Infinity),
+  rms: (e) => (e.metrics?.rms_error_after_transient?.[0] ?? Infinity),
+  tau: (e) => (e.metrics?.max_abs_torque ? Math.max(...e.metrics.max_abs_torque) : Infinity),
+};
+
 function renderHistory() {
-  const rows = state.history.items.map((e) => {
+  const q = $('#history-search').value.trim().toLowerCase();
+  const { key, dir } = state.history.sort;
+  const shown = state.history.items.filter((e) => !q || expName(e).toLowerCase().includes(q));
+  const k = SORT_KEYS[key];
+  shown.sort((a, b) => { const x = k(a); const y = k(b); return (x < y ? -1 : x > y ? 1 : 0) * dir; });
+  for (const th of document.querySelectorAll('.history-table th[data-sort]')) {
+    if (th.dataset.sort === key) th.setAttribute('aria-sort', dir > 0 ? 'ascending' : 'descending');
+    else th.removeAttribute('aria-sort');
+  }
+  const diffs = differingParams(shown);
+  const rows = shown.map((e, i) => {
     const m = e.metrics;
     const onChart = state.overlay.some((o) => o.id === e.id);
+    const box = h('input', { type: 'checkbox', class: 'pick', 'aria-label': `Select ${expName(e)}`, checked: state.history.picked.has(e.id),
+      onchange: (ev) => { if (ev.target.checked) state.history.picked.add(e.id); else state.history.picked.delete(e.id); syncPicked(); } });
     return h('tr', { dataset: { id: e.id, status: e.status } },
+      h('td', {}, box),
       h('td', {}, h('time', { datetime: e.created_at }, fmtTime(e.created_at))),
       h('td', { class: 'name' }, h('a', { href: `#/experiments/${e.id}` }, expName(e)),
         h('small', { class: `ctl ctl-${ctlOf(e)}` }, controllerLabel(ctlOf(e)))),
       h('td', {}, h('span', { class: `badge status-${e.status}` }, e.status),
         e.status === 'running' ? ` ${Math.round((e.progress ?? 0) * 100)} %` : ''),
+      h('td', { class: 'params' }, diffs.filter((d) => d.ptr !== '/controller/type').slice(0, 4).map((d) => `${d.sym} = ${d.values[i]}`).join(' · ')),
       h('td', { class: 'num' }, m ? `${fmt(m.iae?.[0])} / ${fmt(m.iae?.[1])}` : '—'),
       h('td', { class: 'num' }, m ? `${fmt(m.rms_error_after_transient?.[0])} / ${fmt(m.rms_error_after_transient?.[1])}` : '—'),
       h('td', { class: 'num' }, m ? fmt(Math.max(...(m.max_abs_torque ?? [NaN]))) : '—'),
       h('td', { class: 'actions-cell' }, h('div', { class: 'row-actions' },
         h('a', { class: 'button small', href: `#/experiments/${e.id}`, 'aria-label': `Open ${expName(e)}` }, 'Open'),
-        h('button', { type: 'button', class: 'small', disabled: onChart, 'aria-label': `Overlay ${expName(e)} on the charts`,
+        h('button', { type: 'button', class: 'small', disabled: onChart, 'aria-label': onChart ? `On charts: ${expName(e)}` : `Overlay ${expName(e)} on the charts`,
           onclick: () => { addToOverlay(e); renderHistory(); } }, onChart ? 'On charts' : 'Overlay'),
         h('button', { type: 'button', class: 'small danger', 'aria-label': `Delete ${expName(e)}`, onclick: () => deleteExperiment(e) }, 'Delete'))));
   });
   $('#history-body').replaceChildren(...rows);
   $('#history-status').textContent = rows.length ? '' : 'No experiments match the filters.';
   $('#history-more').hidden = !state.history.next;
+  syncPicked();
+}
+
+function syncPicked() {
+  const n = state.history.picked.size;
+  const btn = $('#history-overlay');
+  btn.disabled = n === 0;
+  btn.textContent = n ? `Overlay selected (${n})` : 'Overlay selected';
+}
+
+$('#history-overlay').addEventListener('click', () => {
+  const picked = state.history.items.filter((e) => state.history.picked.has(e.id));
+  setOverlay([]);
+  for (const e of picked) addToOverlay(e);
+  state.history.picked.clear();
+  renderHistory();
+  $('#results-h').focus();
+});
+$('#history-search').addEventListener('input', () => renderHistory());
+for (const th of document.querySelectorAll('.history-table th[data-sort]')) {
+  th.querySelector('button').addEventListener('click', () => {
+    const key = th.dataset.sort;
+    const cur = state.history.sort;
+    state.history.sort = { key, dir: cur.key === key ? -cur.dir : key === 'created' ? -1 : 1 };
+    renderHistory();
+  });
 }
 
 async function deleteExperiment(e) {
@@ -406,7 +606,18 @@ async function route() {
   for (const exp of found) addToOverlay(exp);
   renderOverlay();
   updateHash();
+  // "Run again with one change" starts from the permalink's spec: the first run's spec, and the gains of a run of the
+  // other controller, go into the form.
+  if (found.length) {
+    loadIntoForm(found[0]);
+    const other = found.find((e) => ctlOf(e) !== ctlOf(found[0]));
+    if (other) form.applyGains(other.spec.controller);
+  }
   $('#results-h').scrollIntoView({ block: 'start' });
+}
+
+function loadIntoForm(exp) {
+  form.apply({ ...(exp.spec ?? {}), name: exp.name ?? exp.spec?.name ?? '' });
 }
 window.addEventListener('hashchange', route);
 
