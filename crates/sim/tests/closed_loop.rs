@@ -110,47 +110,118 @@ fn fast_and_exact_closed_loops_agree() {
     }
 }
 
-/// The closed loop converges as h shrinks: q at fixed times changes by O(h) (first-order GL dominates).
-#[test]
-fn closed_loop_converges_in_the_step_size() {
+/// q(t) and q̇(t) at t = 1, 2, 4 s for h, h/2, h/4, h/8 (h = 1 ms): the observed order of convergence from successive
+/// differences, log2(|x(h) − x(h/2)| / |x(h/2) − x(h/4)|) in the max norm over those samples (no reference run
+/// needed: the leading error term cancels in the differences).
+fn observed_orders(controller: ControllerConfig) -> Vec<f64> {
     let at = |dt: f64| -> Vec<f64> {
-        let steps = (4.0 / dt).round() as usize;
-        let out = run(&paper(steps, dt), &mut NoObserver).expect("run");
+        let mut sc = paper((4.0 / dt).round() as usize, dt);
+        sc.controller = controller.clone();
+        let tr = run(&sc, &mut NoObserver).expect("run").trajectory;
         [1.0, 2.0, 4.0]
             .iter()
             .flat_map(|t| {
                 let k = (t / dt).round() as usize;
-                [out.trajectory.q[0][k], out.trajectory.q[1][k]]
+                [tr.q[0][k], tr.q[1][k], tr.dq[0][k], tr.dq[1][k]]
             })
             .collect()
     };
-    let fine = at(1.25e-4);
-    let err = |dt: f64| at(dt).iter().zip(&fine).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-    let (e1, e2) = (err(1e-3), err(5e-4));
-    assert!(e1 < 1e-5, "q(h = 1e-3) differs from the fine run by {e1}");
-    assert!(e2 < e1, "no convergence: {e1} then {e2}");
+    let runs: Vec<Vec<f64>> = [1e-3, 5e-4, 2.5e-4, 1.25e-4].into_iter().map(at).collect();
+    let diff = |a: &[f64], b: &[f64]| a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    let d: Vec<f64> = runs.windows(2).map(|w| diff(&w[0], &w[1])).collect();
+    assert!(d[0] < 2e-6, "q, q̇ at h = 1 ms and 0.5 ms differ by {:e}", d[0]);
+    d.windows(2).map(|w| (w[0] / w[1]).log2()).collect()
 }
 
-/// Scenario 1: both controllers track, FoFtNTSM settles within the paper's bounds and its torque is smoother.
+/// Expected order 1: the torque is held over each step (zero-order hold, an O(h) error against the continuous
+/// loop) and Grünwald–Letnikov is first order for smooth signals; RK4's O(h⁴) is negligible beside both. That holds
+/// when the fractional signals are smooth from t = 0, i.e. with `fractional_definition: "caputo"` (measured 0.86,
+/// 0.94). With the paper's Riemann–Liouville s the order is lower and falls as h shrinks (0.35, 0.33 at these
+/// step sizes, measured 0.92 from 2 ms to 1 ms and 0.17 from 0.25 ms down): s(t) ~ e(0)t^(−β) near 0, so the reaching
+/// integral I^β(K₁⌈s⌋^ω₁ + K₂⌈s⌋^ω₂) integrates t^(−βω₁) and t^(−βω₂), whose GL quadrature errors near t = 0 are
+/// O(h^(1−βω₁)) = O(h^0.19) and O(h^(1−βω₂)) = O(h^0.09): the asymptotic order is 1 − βω₂ ≈ 0.09.
 #[test]
-fn scenario_one_reproduces_the_papers_qualitative_claims() {
+fn closed_loop_converges_in_the_step_size_with_the_expected_order() {
+    use foftsim_sim::control::{Definition, FoftntsmParams};
+    let caputo = observed_orders(ControllerConfig::Foftntsm(FoftntsmParams {
+        definition: Definition::Caputo,
+        ..FoftntsmParams::default()
+    }));
+    eprintln!("observed order, Caputo: {caputo:.3?}");
+    for o in &caputo {
+        assert!((0.8..1.2).contains(o), "Caputo closed loop: observed order {o}, expected 1 (ZOH, first-order GL)");
+    }
+    let rl = observed_orders(ControllerConfig::Foftntsm(FoftntsmParams::default()));
+    eprintln!("observed order, Riemann–Liouville: {rl:.3?}");
+    let p = FoftntsmParams::default();
+    let asymptotic = 1.0 - p.beta * p.omega2;
+    for o in &rl {
+        // Still converging, but clearly below first order and above the asymptotic one.
+        assert!(*o > asymptotic && *o < 0.6, "RL closed loop: observed order {o}, expected in ({asymptotic:.2}, 0.6)");
+    }
+}
+
+fn round_sig(x: f64, digits: usize) -> f64 {
+    format!("{:.*e}", digits - 1, x).parse().expect("a number")
+}
+
+/// Scenario 1, and README's sentence about it: "Without noise FoFtNTSM converges about twice as fast as FTSMC with a
+/// lower IAE and a torque free of chattering (HF rms 0.002 vs 26 N·m) […]; its steady-state error is larger (7e-5 vs
+/// 3e-6 rad) […]; the measured settling is 0.25 s", each at the precision it is printed (the figures are joint 1's;
+/// every metric of both runs is also pinned at 3 digits by `tests/examples.rs`). Settling stays within the
+/// fixed-time bound; FTSMC has none.
+#[test]
+fn scenario_one_reproduces_the_published_comparison() {
     let fo = run(&Scenario::paper(), &mut NoObserver).expect("foftntsm");
     let mut sc = Scenario::paper();
     sc.controller = ControllerConfig::Ftsmc(FtsmcParams::default());
     let ft = run(&sc, &mut NoObserver).expect("ftsmc");
-    let bounds = fo.metrics.fixed_time_bounds.expect("bounds");
+    let (fm, tm) = (&fo.metrics, &ft.metrics);
+    let bounds = fm.fixed_time_bounds.expect("bounds");
+    assert!(tm.fixed_time_bounds.is_none());
     for i in 0..2 {
-        let ts = fo.metrics.settling_time[i].expect("FoFtNTSM settles");
-        assert!(ts < bounds.total(), "settling {ts} beyond the bound {}", bounds.total());
-        assert!(ts < 2.0, "joint {i} settles late: {ts}");
-        assert!(fo.metrics.max_abs_error_after_transient[i].is_some_and(|e| e < 1e-3));
-        assert!(ft.metrics.max_abs_error_after_transient[i].is_some_and(|e| e < 1e-3));
-        // Chattering index: FTSMC's sign() term switches every step.
-        let (hf_ft, hf_fo) =
-            (ft.metrics.control_hf_rms[i].unwrap_or(0.0), fo.metrics.control_hf_rms[i].unwrap_or(f64::MAX));
-        assert!(hf_ft > 100.0 * hf_fo, "{hf_ft} vs {hf_fo}");
+        let ts_fo = fm.settling_time[i].expect("FoFtNTSM settles");
+        let ts_ft = tm.settling_time[i].expect("FTSMC settles");
+        assert!(ts_fo < bounds.total(), "settling {ts_fo} beyond the bound {}", bounds.total());
+        // "about twice as fast": the ratio is 2 at one significant digit.
+        let ratio = ts_ft / ts_fo;
+        assert_eq!(round_sig(ratio, 1), 2.0, "joint {}: FTSMC settles {ratio:.2}× later", i + 1);
+        assert!(fm.iae[i] < tm.iae[i], "joint {}: IAE {} against {}", i + 1, fm.iae[i], tm.iae[i]);
+        // "free of chattering": the HF ratio is about 10⁴ (10^3.5 to 10^4.5).
+        let (hf_fo, hf_ft) = (fm.control_hf_rms[i].expect("hf"), tm.control_hf_rms[i].expect("hf"));
+        let decades = (hf_ft / hf_fo).log10();
+        assert!((3.5..4.5).contains(&decades), "joint {}: HF rms {hf_ft} against {hf_fo}", i + 1);
+        // Steady state larger with FoFtNTSM.
+        let (e_fo, e_ft) =
+            (fm.rms_error_after_transient[i].expect("rms"), tm.rms_error_after_transient[i].expect("rms"));
+        assert!(e_fo > 10.0 * e_ft, "joint {}: {e_fo} against {e_ft}", i + 1);
     }
-    assert!(ft.metrics.fixed_time_bounds.is_none());
+    assert_eq!(round_sig(fm.control_hf_rms[0].expect("hf"), 1), 0.002);
+    assert_eq!(round_sig(tm.control_hf_rms[0].expect("hf"), 2), 26.0);
+    assert_eq!(round_sig(fm.rms_error_after_transient[0].expect("rms"), 1), 7e-5);
+    assert_eq!(round_sig(tm.rms_error_after_transient[0].expect("rms"), 1), 3e-6);
+    assert_eq!(round_sig(fm.settling_time[0].expect("settles"), 2), 0.25);
+}
+
+/// README on Scenario 2: "FoFtNTSM's torque is as noisy as FTSMC's (HF rms 33 vs 26 N·m)" (joint 1; Scenario 2's
+/// noise: std 1e-3 rad and 1e-2 rad/s, seed 1 as in `examples/`).
+#[test]
+fn scenario_two_noise_makes_both_torques_chatter() {
+    let noisy = |controller| {
+        let mut sc = Scenario::paper();
+        sc.controller = controller;
+        sc.noise = Some(NoiseConfig { seed: 1, position_std: [1e-3; 2], velocity_std: [1e-2; 2] });
+        run(&sc, &mut NoObserver).expect("run").metrics
+    };
+    let fo = noisy(ControllerConfig::Foftntsm(foftsim_sim::control::FoftntsmParams::default()));
+    let ft = noisy(ControllerConfig::Ftsmc(FtsmcParams::default()));
+    let hf = |m: &foftsim_sim::metrics::Metrics, i: usize| m.control_hf_rms[i].expect("hf");
+    assert_eq!(round_sig(hf(&fo, 0), 2), 33.0);
+    assert_eq!(round_sig(hf(&ft, 0), 2), 26.0);
+    for i in 0..2 {
+        let r = hf(&fo, i) / hf(&ft, i);
+        assert!((1.0..2.0).contains(&r), "joint {}: FoFtNTSM's HF rms is {r:.2}× FTSMC's", i + 1);
+    }
 }
 
 /// The default ζ = 1.3 is documented as just above sup‖M⁻¹(q)d(t)‖ for the paper's plant and disturbance
@@ -193,15 +264,26 @@ fn paper_run_q(steps: usize) -> [Vec<f64>; 2] {
     run(&paper(steps, 1e-3), &mut NoObserver).expect("run").trajectory.q
 }
 
-/// A diverging run ends with an error naming the time, not a panic.
+/// A diverging run ends with an error naming the time, not a panic: FTSMC with b = 1e-6 (its (bγ₂)⁻¹ term is
+/// enormous) blows the plant state up within three steps of h = 10 ms, and the error names the end of the step
+/// whose RK4 result was non-finite (t = 0.03 s), on the grid.
 #[test]
 fn divergence_is_an_error_with_its_time() {
     let mut sc = paper(10_000, 1e-2);
     sc.controller = ControllerConfig::Ftsmc(FtsmcParams { b: 1e-6, ..FtsmcParams::default() });
     match run(&sc, &mut NoObserver) {
-        Err(SimError::NonFinite { time, .. }) => assert!(time > 0.0 && time <= 100.0, "{time}"),
+        Err(e @ SimError::NonFinite { time, quantity }) => {
+            assert_eq!(quantity, "plant state");
+            assert!((time - 0.03).abs() < 1e-12, "{time}");
+            assert_eq!(e.time(), time);
+            assert_eq!(e.to_string(), format!("plant state became non-finite at t = {time} s"));
+        }
         other => panic!("expected a non-finite error, got {:?}", other.map(|o| o.metrics)),
     }
+    // One step shorter, the same run ends before the blow-up: the time is where it happens, not the horizon.
+    let mut short = sc.clone();
+    short.steps = 2;
+    assert!(run(&short, &mut NoObserver).is_ok());
 }
 
 /// The observer is called while running and can stop the run.
@@ -218,11 +300,20 @@ fn observer_sees_progress_and_can_cancel() {
     sc.method = Method::Exact; // slow enough to be observed many times
     sc.steps = 60_000;
     let mut obs = Stopper(Vec::new());
-    match run(&sc, &mut obs) {
-        Err(SimError::Cancelled { time }) => assert!(time > 0.0 && time < 6.0),
+    let time = match run(&sc, &mut obs) {
+        Err(SimError::Cancelled { time }) => time,
         other => panic!("expected cancellation, got {:?}", other.map(|o| o.metrics)),
-    }
-    assert!(obs.0.len() >= 2 && obs.0.windows(2).all(|w| w[1] >= w[0]));
+    };
+    let f = &obs.0;
+    assert!(f.len() >= 2 && f.windows(2).all(|w| w[1] >= w[0]), "{f:?}");
+    // It stopped at the first report past 20 %, at that report's time (fraction × steps × h), and was not called
+    // again; the step before was still at or below 20 %.
+    let (last, before) = (f[f.len() - 1], f[f.len() - 2]);
+    assert!(before <= 0.2 && last > 0.2, "stopped after reports {before} and {last}");
+    let horizon = sc.steps as f64 * sc.dt;
+    assert!((time - last * horizon).abs() < 1e-9, "stopped at {time}, the last report was at {}", last * horizon);
+    // Reports come every few milliseconds of wall time (a step here is a few µs), so the stop is close to 20 %.
+    assert!(time > 0.2 * horizon && time < 0.3 * horizon, "stopped at {time} of {horizon}");
 }
 
 /// Thinning the trajectory output leaves the metrics alone: they are computed on every grid point either way.
@@ -247,13 +338,47 @@ fn torque_limit_is_respected() {
     assert!(out.metrics.max_abs_torque[1] <= 25.0);
 }
 
-/// Model uncertainty: a heavier true plant changes the run; the nominal one is what the controller uses.
+/// The first FoFtNTSM torque written out from Eq. 13 for a plant's M, C q̇, G at the paper's initial state (q̈_d(0)
+/// = 0): τ = C q̇ + G − M v with v = ζ + k̄₁ψ₁₁|q̄|^(ψ₁₁−1)q̄̇ + k̄₂ψ₂₂|q̄|^(ψ₂₂−1)q̄̇ + k₁⌈e⌋^ψ₁ + k₂⌈e⌋^ψ₂ +
+/// h^β(K₁⌈s₀⌋^ω₁ + K₂⌈s₀⌋^ω₂) (the first GL weight is 1), s₀ the run's own first s.
+fn first_torque_by_hand(plant: &TwoLink, s0: [f64; 2], h: f64) -> SVector<f64, 2> {
+    use foftsim_sim::control::{FoftntsmParams, sig};
+    use foftsim_sim::plant::Plant;
+    let p = FoftntsmParams::default();
+    let (q, dq) = (SVector::<f64, 2>::new(0.3, 0.1), SVector::<f64, 2>::zeros());
+    // q_d(0) = (0.2, 0), q̇_d(0) = (0.3, 0.15).
+    let (qb, dqb) = ([0.1, 0.1], [-0.3, -0.15]);
+    let (m, cq, g) = plant.terms(&q, &dq);
+    let v = SVector::<f64, 2>::from_fn(|i, _| {
+        let e = dqb[i] + p.kbar1 * sig(qb[i], p.psi11) + p.kbar2 * sig(qb[i], p.psi22);
+        p.zeta
+            + p.kbar1 * p.psi11 * qb[i].abs().powf(p.psi11 - 1.0) * dqb[i]
+            + p.kbar2 * p.psi22 * qb[i].abs().powf(p.psi22 - 1.0) * dqb[i]
+            + p.k1 * sig(e, p.psi1)
+            + p.k2 * sig(e, p.psi2)
+            + h.powf(p.beta) * (p.big_k1 * sig(s0[i], p.omega1) + p.big_k2 * sig(s0[i], p.omega2))
+    });
+    cq + g - m * v
+}
+
+/// Model uncertainty: a heavier true plant changes the run, and the controller computes with the nominal plant:
+/// its first torque is Eq. 13 evaluated with the nominal M, C, G (to 1e-12), not with the true plant's, which
+/// would differ by tens of N·m.
 #[test]
 fn plant_mismatch_changes_the_run() {
     let mut sc = paper(3000, 1e-3);
     sc.actual = TwoLink::new(TwoLinkParams { m2: 1.5, ..TwoLinkParams::default() }, InertiaModel::AsPrinted);
-    let mismatched = run(&sc, &mut NoObserver).expect("run").trajectory.q;
-    assert_ne!(mismatched, paper_run_q(3000));
+    let out = run(&sc, &mut NoObserver).expect("run").trajectory;
+    assert_ne!(out.q, paper_run_q(3000));
+    let tau0 = SVector::<f64, 2>::new(out.tau[0][0], out.tau[1][0]);
+    let s0 = [out.s[0][0], out.s[1][0]];
+    let nominal = first_torque_by_hand(&sc.nominal, s0, sc.dt);
+    let actual = first_torque_by_hand(&sc.actual, s0, sc.dt);
+    eprintln!("first torque {tau0:?}; by hand with the nominal plant {nominal:?}, with the true plant {actual:?}");
+    assert!((tau0 - nominal).norm() < 1e-12 * nominal.norm(), "{tau0:?} against {nominal:?}");
+    assert!((tau0 - actual).norm() > 10.0, "the true plant's torque would be {actual:?}");
+    // README: "the large first torque (≈ 650 N·m on joint 1) […] is M(q)·k₁⌈e(0)⌋^ψ₁".
+    assert_eq!(round_sig(-tau0[0], 2), 650.0);
     sc.disturbance = SumOfSinusoids::zero();
     assert!(run(&sc, &mut NoObserver).is_ok());
 }
@@ -302,6 +427,7 @@ fn sliding_variable_follows_the_closed_loop_ode() {
     };
     let (e1, e2) = (error_at(1e-3), error_at(5e-4));
     eprintln!("relative deviation of s from the closed-loop ODE: {e1:.3e} (h = 1e-3), {e2:.3e} (h = 5e-4)");
-    assert!(e1 < 5e-3, "relative deviation from the ODE at h = 1e-3: {e1}");
-    assert!(e2 < 0.7 * e1, "no convergence in h: {e1} then {e2}");
+    // README: "s follows this ODE to 0.43 % at h = 1 ms and 0.22 % at h = 0.5 ms".
+    assert_eq!(round_sig(100.0 * e1, 2), 0.43, "relative deviation from the ODE at h = 1e-3: {e1}");
+    assert_eq!(round_sig(100.0 * e2, 2), 0.22, "relative deviation from the ODE at h = 5e-4: {e2}");
 }
