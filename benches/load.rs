@@ -1,4 +1,5 @@
-//! Load benchmark of the service: prints figures, asserts nothing.
+//! Load benchmark of the service: prints figures, and fails (exit code ≠ 0) when what it times fails: a submission
+//! that is not 202, a probe GET that errs or is not 200, an experiment that does not succeed.
 //!
 //! Starts the application in-process on port 0 with a temporary database and the default worker count (the
 //! number of cores), submits `LOADBENCH_N` (default 400) default experiments (`{}`: 20 000 steps, 20 001-row
@@ -88,6 +89,7 @@ fn main() -> anyhow::Result<()> {
             let (client, base, ids, saturated) = (client.clone(), base.clone(), ids.clone(), saturated.clone());
             tokio::spawn(async move {
                 let mut lat = vec![];
+                let mut failures = vec![];
                 let mut k = 0usize;
                 while saturated.load(Ordering::Relaxed) {
                     let id = {
@@ -101,18 +103,23 @@ fn main() -> anyhow::Result<()> {
                     };
                     if let Some(id) = id {
                         let t = Instant::now();
-                        let res = client.get(format!("{base}/experiments/{id}")).send().await;
-                        if let Ok(res) = res {
-                            let ok = res.status().is_success();
-                            let _ = res.bytes().await;
-                            if ok {
-                                lat.push(t.elapsed());
+                        // A failed request is not a fast one: it is counted and fails the benchmark, never dropped.
+                        match client.get(format!("{base}/experiments/{id}")).send().await {
+                            Ok(res) => {
+                                let status = res.status();
+                                let body = res.bytes().await;
+                                match body {
+                                    Ok(_) if status == 200 => lat.push(t.elapsed()),
+                                    Ok(_) => failures.push(format!("GET answered {status}")),
+                                    Err(e) => failures.push(format!("GET body: {e}")),
+                                }
                             }
+                            Err(e) => failures.push(format!("GET: {e}")),
                         }
                     }
                     tokio::time::sleep(Duration::from_millis(2)).await;
                 }
-                lat
+                (lat, failures)
             })
         };
 
@@ -152,12 +159,21 @@ fn main() -> anyhow::Result<()> {
             if done as usize >= n {
                 break;
             }
+            anyhow::ensure!(started.elapsed() < Duration::from_secs(600), "only {done} of {n} finished in 600 s");
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
         let total = started.elapsed();
         saturated.store(false, Ordering::Relaxed);
-        let mut lat = probe.await?;
+        let (mut lat, probe_failures) = probe.await?;
         lat.sort();
+        anyhow::ensure!(
+            probe_failures.is_empty(),
+            "{} of {} probe requests failed, e.g. {}",
+            probe_failures.len(),
+            probe_failures.len() + lat.len(),
+            probe_failures[0]
+        );
+        anyhow::ensure!(!lat.is_empty(), "the latency probe made no request while the workers were saturated");
 
         let failed: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM experiments WHERE status <> 'succeeded'")
             .fetch_one(store.pool())
@@ -167,6 +183,7 @@ fn main() -> anyhow::Result<()> {
             .await?;
         stop.cancel();
         server.await??;
+        anyhow::ensure!(failed == 0, "{failed} of {n} experiments did not succeed: the throughput would be a lie");
 
         let rate = n as f64 / total.as_secs_f64();
         let per_exp = total / n as u32 * workers as u32;
@@ -175,7 +192,7 @@ fn main() -> anyhow::Result<()> {
         );
         println!("  submitted in {:.2} s ({:.0}/s)", submitted.as_secs_f64(), n as f64 / submitted.as_secs_f64());
         println!(
-            "  completed in {:.2} s: {rate:.1} experiments/s end to end ({failed} not succeeded)",
+            "  completed in {:.2} s: {rate:.1} experiments/s end to end, every one succeeded",
             total.as_secs_f64()
         );
         println!(

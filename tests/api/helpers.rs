@@ -39,6 +39,10 @@ pub struct Options {
     pub api_token: Option<String>,
     pub shutdown_grace: Duration,
     pub max_attempts: u32,
+    /// Origins allowed by CORS (empty: CORS off, the default).
+    pub cors_origins: Vec<String>,
+    /// Milliseconds between progress writes to the database.
+    pub progress_interval_ms: u64,
     /// Reuse this directory's database (restart tests); `None`: a fresh one.
     pub dir: Option<Arc<tempfile::TempDir>>,
 }
@@ -51,6 +55,8 @@ impl Default for Options {
             api_token: None,
             shutdown_grace: Duration::from_secs(5),
             max_attempts: 3,
+            cors_origins: Vec::new(),
+            progress_interval_ms: 100,
             dir: None,
         }
     }
@@ -74,7 +80,7 @@ pub async fn spawn_app_with(opts: Options) -> TestApp {
     foftsim::telemetry::init_subscriber("warn");
     let dir = opts.dir.clone().unwrap_or_else(|| Arc::new(tempfile::tempdir().expect("temp dir")));
     let db_path = dir.path().join("test.db");
-    // Limits, body limit, CORS (off) and the dashboard folder are those of `foftsim serve` without flags.
+    // Limits, body limit and the dashboard folder are those of `foftsim serve` without flags.
     let cfg = Config {
         bind: "127.0.0.1:0".parse().expect("address"),
         database: format!("sqlite://{}", db_path.display()),
@@ -82,8 +88,9 @@ pub async fn spawn_app_with(opts: Options) -> TestApp {
         queue_capacity: opts.queue_capacity,
         api_token: opts.api_token.clone(),
         shutdown_grace: opts.shutdown_grace,
-        progress_interval: Duration::from_millis(100),
+        progress_interval: Duration::from_millis(opts.progress_interval_ms),
         max_attempts: opts.max_attempts,
+        cors_origins: opts.cors_origins.clone(),
         ..Config::default()
     };
     let app = Application::build(cfg).await.expect("application builds");

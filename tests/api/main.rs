@@ -7,6 +7,7 @@ mod helpers;
 
 mod auth;
 mod cancel;
+mod contract;
 mod errors;
 mod events;
 mod health;

@@ -88,6 +88,59 @@ async fn kill_9_of_the_real_binary_loses_nothing() {
     server.kill9();
 }
 
+/// An experiment that runs for a second or two on one worker: 40 000 steps of the full-memory operator.
+fn medium_spec() -> Value {
+    serde_json::json!({"name": "medium", "solver": {"duration": 40.0, "fractional_method": "exact"}})
+}
+
+/// README: "On SIGINT/SIGTERM the service stops accepting, ends event streams, lets running experiments finish
+/// within the grace period". A real SIGTERM to the real binary with `--shutdown-grace 60`: the running experiment
+/// ends `succeeded` (with its trajectory) and the process exits 0; after a restart nothing is `running`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_lets_a_running_experiment_finish_within_the_grace() {
+    let dir = tempfile::tempdir().expect("dir");
+    let db = format!("sqlite://{}", dir.path().join("t.db").display());
+    let client = reqwest::Client::new();
+    let mut server = Server::start_with(&db, &["--shutdown-grace", "60"]).await;
+    let id = server.submit(&client, &medium_spec()).await;
+    server.wait_status(&client, &id, "running").await;
+    let (status, took) = server.terminate().await;
+    eprintln!("exited {status} {:.2} s after SIGTERM", took.as_secs_f64());
+    assert!(status.success(), "exit status {status}");
+
+    let server = Server::start(&db).await;
+    let exp = server.get(&client, &id).await;
+    assert_eq!(exp["status"], "succeeded", "{exp}");
+    let res =
+        client.get(server.url(&format!("/experiments/{id}/trajectory?max_points=100"))).send().await.expect("req");
+    assert_eq!(res.status(), 200);
+}
+
+/// With a grace period too short for the running experiment, SIGTERM stops it and puts it back in the queue, as
+/// README says ("puts the rest back in the queue for the next start"): after a restart it is `queued` or already
+/// `running` again (never left `running` by the dead process: its start time is new), not failed, and it runs to
+/// the end.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn sigterm_after_a_short_grace_requeues_the_running_experiment() {
+    let dir = tempfile::tempdir().expect("dir");
+    let db = format!("sqlite://{}", dir.path().join("t.db").display());
+    let client = reqwest::Client::new();
+    let mut server = Server::start_with(&db, &["--shutdown-grace", "0.2"]).await;
+    let id = server.submit(&client, &long_spec()).await;
+    server.wait_status(&client, &id, "running").await;
+    let (status, took) = server.terminate().await;
+    eprintln!("exited {status} {:.2} s after SIGTERM", took.as_secs_f64());
+    assert!(status.success(), "exit status {status}");
+    assert!(took < Duration::from_secs(10), "a 0.2 s grace took {took:?}");
+
+    // Read the row before a new process can claim it: no worker.
+    let mut server = Server::start_with(&db, &["--workers", "0"]).await;
+    let exp = server.get(&client, &id).await;
+    assert_eq!(exp["status"], "queued", "{exp}");
+    assert!(exp["started_at"].is_null() && exp["error"].is_null(), "{exp}");
+    server.terminate().await;
+}
+
 /// The real binary, started on a free port.
 struct Server {
     child: std::process::Child,
@@ -96,9 +149,15 @@ struct Server {
 
 impl Server {
     async fn start(db: &str) -> Self {
+        Self::start_with(db, &[]).await
+    }
+
+    async fn start_with(db: &str, extra: &[&str]) -> Self {
         use std::io::{BufRead, BufReader};
         let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_foftsim"))
-            .args(["serve", "--bind", "127.0.0.1:0", "--database", db, "--workers", "1"])
+            .args(["serve", "--bind", "127.0.0.1:0", "--database", db])
+            .args(if extra.contains(&"--workers") { &[][..] } else { &["--workers", "1"][..] })
+            .args(extra)
             .env("RUST_LOG", "info")
             .stderr(std::process::Stdio::piped())
             .stdout(std::process::Stdio::null())
@@ -151,6 +210,25 @@ impl Server {
             assert!(std::time::Instant::now() < deadline, "{id} never became {status}: {exp}");
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
+    }
+
+    /// Sends SIGTERM and waits (bounded) for the process to exit; returns its exit status and how long it took.
+    async fn terminate(&mut self) -> (std::process::ExitStatus, Duration) {
+        let pid = self.child.id().to_string();
+        let sent = std::time::Instant::now();
+        let kill = std::process::Command::new("kill").args(["-TERM", &pid]).status().expect("kill runs");
+        assert!(kill.success(), "kill -TERM {pid}");
+        loop {
+            if let Some(status) = self.child.try_wait().expect("try_wait") {
+                return (status, sent.elapsed());
+            }
+            assert!(sent.elapsed() < Duration::from_secs(60), "still running 60 s after SIGTERM");
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    }
+
+    async fn get(&self, client: &reqwest::Client, id: &str) -> Value {
+        client.get(self.url(&format!("/experiments/{id}"))).send().await.expect("req").json().await.expect("json")
     }
 
     fn kill9(&mut self) {
