@@ -84,7 +84,12 @@ pub fn parse(text: &[u8]) -> Result<ExperimentSpec, SpecError> {
         return Err(SpecError::Invalid(problems.into_errors()));
     }
     // Values out of range still read into the types; `validate` then reports them with the rules between fields.
+    // Except where the type cannot hold it (a negative seed for a u64): then the range problems the walk found
+    // name the field and its range better than serde's "expected u64".
     serde_path_to_error::deserialize(value).map_err(|err| {
+        if !problems.is_empty() {
+            return SpecError::Invalid(problems.into_errors());
+        }
         SpecError::Invalid(vec![FieldError {
             pointer: path_to_pointer(err.path()),
             message: err.into_inner().to_string(),
