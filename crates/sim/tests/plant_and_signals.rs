@@ -141,7 +141,8 @@ const GOLDEN_SAMPLE: [u64; 4] = [0x3f4261570c7d441e, 0x3f5a5450e683b750, 0xbf846
 
 /// A whole noisy closed loop (Scenario 2's noise, seed 1) is pinned too: the torque and state after 2000 steps, as
 /// bit patterns. This is the published "bit-reproducible from `seed`" across machines, end to end (noise, `sigpow`,
-/// the fast operators, RK4).
+/// the fast operators, RK4). An intended change of the arithmetic re-pins it, said in its commit (the table-driven
+/// signed powers moved τ₂ and s₁ here by 4 ulp).
 #[test]
 fn a_noisy_run_is_pinned_to_golden_bits() {
     let mut sc = Scenario { steps: 2000, ..Scenario::paper() };
@@ -153,4 +154,4 @@ fn a_noisy_run_is_pinned_to_golden_bits() {
 }
 
 const GOLDEN_RUN: [u64; 5] =
-    [0xc037810633e21a95, 0xc02f5bb07ccc6be0, 0x3fde40e8abe1fd65, 0x3fd01b300f982109, 0x3ffca8ad8a1b2ff5];
+    [0xc037810633e21a95, 0xc02f5bb07ccc6bdc, 0x3fde40e8abe1fd65, 0x3fd01b300f982109, 0x3ffca8ad8a1b2ff1];
