@@ -93,8 +93,15 @@ pub enum ApiError {
 }
 
 impl From<StoreError> for ApiError {
+    /// A database that cannot serve now (full disk, I/O error, file gone) is a 503 naming why; anything else a 500.
     fn from(e: StoreError) -> Self {
-        Self::Internal(e.into())
+        match e.unavailable() {
+            Some(why) => {
+                tracing::warn!(error = %e, "the database cannot serve this request");
+                Self::Unavailable(why)
+            }
+            None => Self::Internal(e.into()),
+        }
     }
 }
 

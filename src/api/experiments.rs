@@ -118,7 +118,9 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
         (status = 422, description = "The spec is invalid: `errors` lists every invalid field with its JSON pointer \
             and the allowed range; or the Idempotency-Key was used with a different spec.", body = Problem,
             content_type = "application/problem+json"),
-        (status = 503, description = "The queue is full (nothing was accepted) or the service is stopping.",
+        (status = 503, description = "The queue is full (`Retry-After` says when to try again), the service is \
+            stopping, or the database cannot store the experiment now (full disk, I/O error, file gone or \
+            replaced). Nothing was accepted: a `202` means the row is committed.",
             body = Problem, content_type = "application/problem+json",
             headers(("Retry-After" = u64, description = "Seconds to wait before trying again."))),
     ),
@@ -165,7 +167,17 @@ async fn submit_experiment(
                 .await?
                 .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("idempotency key {key:?} is taken but not found")))
         }
-        Err(e) => Err(e.into()),
+        // Rolled back: nothing is stored, and the reserved place is given back.
+        Err(e) => {
+            drop(permit);
+            Err(match e.unavailable() {
+                Some(why) => {
+                    tracing::warn!(error = %e, "submission refused: the database cannot store it");
+                    ApiError::Unavailable(format!("{why}; nothing was accepted"))
+                }
+                None => e.into(),
+            })
+        }
     }
 }
 

@@ -1,4 +1,6 @@
-//! `GET /healthz` (the process answers) and `GET /readyz` (the database answers too).
+//! `GET /healthz` (the process answers) and `GET /readyz` (the database can serve: see [`Store::readiness`]).
+//!
+//! [`Store::readiness`]: crate::store::Store::readiness
 
 use axum::Json;
 use axum::extract::State;
@@ -29,7 +31,10 @@ async fn healthz(State(st): State<AppState>) -> Json<Health> {
     Json(health(&st))
 }
 
-/// Readiness: the database is reachable.
+/// Readiness: the database can store work.
+///
+/// 503 (a problem naming the reason) when the database file opened at start-up was deleted or replaced, its
+/// schema is not this build's, a write transaction cannot start or write, or its disk has less than 4 MiB free.
 #[utoipa::path(
     get,
     path = "/readyz",
@@ -37,14 +42,15 @@ async fn healthz(State(st): State<AppState>) -> Json<Health> {
     operation_id = "readyz",
     responses(
         (status = 200, description = "Ready.", body = Health),
-        (status = 503, description = "The database does not answer.", body = Problem,
+        (status = 503, description = "The database cannot store work: gone or replaced, wrong schema, not \
+            writable, or its disk is (nearly) full; `detail` says which.", body = Problem,
             content_type = "application/problem+json"),
     ),
 )]
 async fn readyz(State(st): State<AppState>) -> Result<Json<Health>, ApiError> {
-    st.store.ping().await.map_err(|e| {
-        tracing::warn!(error = %e, "database not reachable");
-        ApiError::Unavailable("the database does not answer".into())
+    st.store.readiness().await.map_err(|why| {
+        tracing::warn!(reason = %why, "not ready");
+        ApiError::Unavailable(format!("not ready: {why}"))
     })?;
     Ok(Json(health(&st)))
 }

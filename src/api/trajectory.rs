@@ -14,7 +14,7 @@ use super::extract::{ApiPath, ApiQuery};
 use super::types::{MAX_POINTS_LIMIT, TrajectoryFormat, TrajectoryQuery};
 use super::{AppState, decimate};
 use crate::result::{self, Trajectory};
-use crate::store::Status;
+use crate::store::trajectories::ResultRead;
 
 pub fn router() -> OpenApiRouter<AppState> {
     OpenApiRouter::new().routes(routes!(get_trajectory))
@@ -57,18 +57,17 @@ async fn get_trajectory(
             format!("max_points must be in [2, {MAX_POINTS_LIMIT}]; got {m}"),
         ));
     }
-    let row = st.store.get_experiment(id).await?.ok_or_else(|| not_found(id))?;
-    if row.status != Status::Succeeded {
-        return Err(ApiError::conflict(
-            "no-trajectory",
-            format!("experiment {id} is {}; a trajectory exists once it has succeeded", row.status),
-        ));
-    }
-    let stored = st
-        .store
-        .get_trajectory(id)
-        .await?
-        .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("experiment {id} succeeded but has no trajectory")))?;
+    // The status and the trajectory come from one snapshot: a DELETE racing this read makes it a 404.
+    let stored = match st.store.get_result(id).await? {
+        ResultRead::NotFound => return Err(not_found(id)),
+        ResultRead::NoResult(status) => {
+            return Err(ApiError::conflict(
+                "no-trajectory",
+                format!("experiment {id} is {status}; a trajectory exists once it has succeeded"),
+            ));
+        }
+        ResultRead::Found(stored) => stored,
+    };
     let format = q.format.unwrap_or_default();
     let max_points = q.max_points.map(|m| m as usize);
     // Decompressing, decimating and formatting megabytes is CPU work: keep it off the async threads.

@@ -38,6 +38,19 @@ pub use queue::{Permit, Queue};
 /// How often live progress (memory) is refreshed while a simulation runs.
 pub const LIVE_INTERVAL: Duration = Duration::from_millis(50);
 
+/// How long a worker keeps trying to store a result (the disk may be full for a moment) before it marks the
+/// experiment `failed` with the reason instead.
+pub const RESULT_RETRY: Duration = Duration::from_secs(30);
+
+/// First wait and longest wait between retries of a failed store call.
+const RETRY_FIRST: Duration = Duration::from_millis(50);
+const RETRY_MAX: Duration = Duration::from_secs(2);
+
+/// What a client reads about a store error in an experiment's `error.message`.
+fn reason(e: &StoreError) -> String {
+    e.unavailable().unwrap_or_else(|| e.to_string())
+}
+
 /// Settings of the job system.
 #[derive(Debug, Clone)]
 pub struct JobsConfig {
@@ -212,15 +225,28 @@ impl Jobs {
         Ok(ExecutionOutcome::Completed(id))
     }
 
-    /// Claims, runs and stores one experiment.
+    /// Claims, runs and stores one experiment. A store error never strands it: the claim is retried until it
+    /// commits (or shutdown: a `queued` row is run after the restart), the result until [`RESULT_RETRY`] has
+    /// passed, after which the experiment is marked `failed` with the reason, retried until that commits (or the
+    /// grace period of a shutdown is over: a `running` row is re-queued at the restart).
     #[tracing::instrument(skip_all, fields(experiment_id = %id))]
     async fn execute(&self, id: Uuid) -> Result<(), StoreError> {
         let inner = &self.inner;
         let entry = inner.registry.entry(id);
-        let Some(spec_text) = inner.store.claim(id, db::now()).await? else {
-            // Cancelled (or deleted) while it waited.
-            inner.registry.forget(id);
-            return Ok(());
+        let store = &inner.store;
+        let claimed = self.retry("claim", None, &inner.stopping, move || store.claim(id, db::now())).await;
+        let spec_text = match claimed {
+            Ok(Some(spec)) => spec,
+            Ok(None) => {
+                // Cancelled (or deleted) while it waited.
+                inner.registry.forget(id);
+                return Ok(());
+            }
+            Err(e) => {
+                // Only at shutdown: the row is still `queued` and runs after the restart.
+                inner.registry.forget(id);
+                return Err(e);
+            }
         };
         // A cancel that won the race between claim and now is still seen: the flag is checked first thing.
         entry.publish(Live { status: Status::Running, progress: 0.0, sim_time: 0.0 });
@@ -245,39 +271,130 @@ impl Jobs {
             .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
 
         let elapsed = started.elapsed();
-        let now = db::now();
-        let final_status = match done {
+        let abort = &inner.abort;
+        let stored = match done {
             Done::Succeeded { metrics_json, trajectory } => {
-                if inner.store.finish_succeeded(id, &metrics_json, &trajectory, now).await? {
-                    tracing::info!(elapsed_ms = elapsed.as_millis() as u64, "experiment succeeded");
-                    Some(Status::Succeeded)
-                } else {
-                    // Cancelled between the last progress callback and the commit: the cancel stands.
-                    Some(Status::Cancelled)
+                let deadline = Some(Instant::now() + RESULT_RETRY);
+                let now = db::now();
+                let res = self
+                    .retry("store the result", deadline, abort, || {
+                        store.finish_succeeded(id, &metrics_json, &trajectory, now)
+                    })
+                    .await;
+                drop(trajectory);
+                match res {
+                    Ok(true) => {
+                        tracing::info!(elapsed_ms = elapsed.as_millis() as u64, "experiment succeeded");
+                        Ok(Some(Status::Succeeded))
+                    }
+                    // No longer running: cancelled between the last progress callback and the commit, or changed
+                    // otherwise. The row says which.
+                    Ok(false) => self.status_after_lost_race(id).await,
+                    Err(e) if abort.is_cancelled() => Err(e),
+                    Err(e) => {
+                        let message = format!("internal error: the result could not be stored: {}", reason(&e));
+                        tracing::error!(error = %e, "storing the result failed; marking the experiment failed");
+                        self.fail(id, &message, None).await
+                    }
                 }
             }
             Done::Failed { message, sim_time } => {
                 tracing::info!(%message, "experiment failed");
-                inner.store.finish_failed(id, &message, sim_time, now).await?;
-                Some(Status::Failed)
+                self.fail(id, &message, sim_time).await
             }
             Done::Cancelled { sim_time } => {
                 tracing::info!(sim_time, "experiment cancelled");
-                inner.store.set_cancel_time(id, sim_time).await?;
-                Some(Status::Cancelled)
+                self.retry("record the cancel time", None, abort, move || store.set_cancel_time(id, sim_time))
+                    .await
+                    .map(|()| Some(Status::Cancelled))
             }
             Done::Interrupted => {
                 tracing::info!("experiment interrupted by shutdown; back in the queue");
-                inner.store.requeue(id).await?;
-                None
+                // Not retried: the grace period is over, and a row left `running` is re-queued at the restart.
+                store.requeue(id).await.map(|_| None)
             }
         };
         self.record_run_time(elapsed);
-        match final_status {
-            Some(status) => inner.registry.finish(id, status),
-            None => inner.registry.forget(id),
+        match stored {
+            Ok(Some(status)) => inner.registry.finish(id, status),
+            Ok(None) => inner.registry.forget(id),
+            Err(e) => {
+                // Only once the grace period of a shutdown is over: the row stays `running`, and start-up recovery
+                // re-queues it.
+                inner.registry.forget(id);
+                return Err(e);
+            }
         }
         Ok(())
+    }
+
+    /// Marks a running experiment `failed`, retrying until it commits or the grace period of a shutdown is over.
+    async fn fail(&self, id: Uuid, message: &str, sim_time: Option<f64>) -> Result<Option<Status>, StoreError> {
+        let store = &self.inner.store;
+        let now = db::now();
+        let done = self
+            .retry("mark failed", None, &self.inner.abort, move || store.finish_failed(id, message, sim_time, now))
+            .await?;
+        if done { Ok(Some(Status::Failed)) } else { self.status_after_lost_race(id).await }
+    }
+
+    /// The status of an experiment whose final update matched no `running` row: a cancel won (the usual case), or
+    /// it was changed or removed otherwise, which is logged rather than taken for a cancel.
+    async fn status_after_lost_race(&self, id: Uuid) -> Result<Option<Status>, StoreError> {
+        let store = &self.inner.store;
+        let status = self.retry("read the status", None, &self.inner.abort, move || store.status(id)).await?;
+        match status {
+            Some(Status::Cancelled) => Ok(Some(Status::Cancelled)),
+            Some(other) => {
+                tracing::warn!(status = %other, "the experiment was no longer running when its run ended");
+                Ok(if other.is_final() { Some(other) } else { None })
+            }
+            None => {
+                tracing::warn!("the experiment's row is gone; its run is dropped");
+                Ok(None)
+            }
+        }
+    }
+
+    /// Runs a store call until it succeeds, with exponential backoff ([`RETRY_FIRST`] doubling to [`RETRY_MAX`]),
+    /// until `deadline` passes or `until` is cancelled; then returns the last error. Every error is retried: a
+    /// full disk, an I/O error or a busy database pass, and giving up would strand the experiment.
+    async fn retry<T, F, Fut>(
+        &self,
+        what: &str,
+        deadline: Option<Instant>,
+        until: &CancellationToken,
+        mut call: F,
+    ) -> Result<T, StoreError>
+    where
+        F: FnMut() -> Fut,
+        Fut: std::future::Future<Output = Result<T, StoreError>>,
+    {
+        let mut wait = RETRY_FIRST;
+        let mut failures = 0u32;
+        loop {
+            let err = match call().await {
+                Ok(v) => {
+                    if failures > 0 {
+                        tracing::info!(failures, "{what}: the database wrote again");
+                    }
+                    return Ok(v);
+                }
+                Err(e) => e,
+            };
+            failures += 1;
+            if failures == 1 || failures.is_power_of_two() {
+                tracing::warn!(error = %err, failures, retry_in_ms = wait.as_millis() as u64, "{what} failed; retrying");
+            }
+            if until.is_cancelled() || deadline.is_some_and(|d| Instant::now() + wait > d) {
+                return Err(err);
+            }
+            tokio::select! {
+                () = until.cancelled() => return Err(err),
+                () = tokio::time::sleep(wait) => {}
+            }
+            wait = (wait * 2).min(RETRY_MAX);
+        }
     }
 
     fn record_run_time(&self, elapsed: Duration) {

@@ -143,12 +143,14 @@ fn is_unique_violation(err: &sqlx::Error) -> bool {
 }
 
 impl Store {
-    /// Inserts a new `queued` experiment. [`StoreError::Duplicate`] if its idempotency key is taken.
+    /// Inserts a new `queued` experiment and commits it: `Ok` means the row is durable. [`StoreError::Duplicate`]
+    /// if its idempotency key is taken; on any error nothing is stored.
     pub async fn insert_experiment(&self, new: &NewExperiment) -> Result<ExperimentRow, StoreError> {
         let sql = format!(
             "INSERT INTO experiments (id, name, controller, status, progress, spec, idempotency_key, request_hash, \
              attempts, created_at) VALUES (?, ?, ?, 'queued', 0, ?, ?, ?, 0, ?) RETURNING {COLUMNS}"
         );
+        let mut tx = self.begin_write().await?;
         let res = sqlx::query_as::<_, ExperimentRow>(sqlx::AssertSqlSafe(sql))
             .bind(new.id.to_string())
             .bind(&new.name)
@@ -157,19 +159,25 @@ impl Store {
             .bind(&new.idempotency_key)
             .bind(&new.request_hash)
             .bind(fmt_time(new.created_at))
-            .fetch_one(&self.pool)
+            .fetch_one(&mut *tx)
             .await;
-        match res {
-            Ok(row) => Ok(row),
-            Err(e) if is_unique_violation(&e) => Err(StoreError::Duplicate),
-            Err(e) => Err(e.into()),
-        }
+        let row = match res {
+            Ok(row) => row,
+            Err(e) if is_unique_violation(&e) => return Err(StoreError::Duplicate),
+            Err(e) => return Err(e.into()),
+        };
+        tx.commit().await?;
+        Ok(row)
     }
 
     /// One experiment by id.
     pub async fn get_experiment(&self, id: Uuid) -> Result<Option<ExperimentRow>, StoreError> {
         let sql = format!("SELECT {COLUMNS} FROM experiments WHERE id = ?");
-        Ok(sqlx::query_as(sqlx::AssertSqlSafe(sql)).bind(id.to_string()).fetch_optional(&self.pool).await?)
+        sqlx::query_as(sqlx::AssertSqlSafe(sql))
+            .bind(id.to_string())
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(|e| self.db_error(e))
     }
 
     /// The experiment submitted with this idempotency key, with the hash of its request.
@@ -178,8 +186,11 @@ impl Store {
         key: &str,
     ) -> Result<Option<(ExperimentRow, Option<String>)>, StoreError> {
         let sql = format!("SELECT {COLUMNS}, request_hash FROM experiments WHERE idempotency_key = ?");
-        let found: Option<RowWithHash> =
-            sqlx::query_as(sqlx::AssertSqlSafe(sql)).bind(key).fetch_optional(&self.pool).await?;
+        let found: Option<RowWithHash> = sqlx::query_as(sqlx::AssertSqlSafe(sql))
+            .bind(key)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(|e| self.db_error(e))?;
         Ok(found.map(|f| (f.row, f.request_hash)))
     }
 
@@ -191,7 +202,7 @@ impl Store {
              ORDER BY id DESC LIMIT ?"
         );
         let before = filter.before.map(|u| u.to_string());
-        Ok(sqlx::query_as(sqlx::AssertSqlSafe(sql))
+        sqlx::query_as(sqlx::AssertSqlSafe(sql))
             .bind(filter.status)
             .bind(filter.status)
             .bind(&filter.controller)
@@ -200,25 +211,38 @@ impl Store {
             .bind(&before)
             .bind(i64::from(filter.limit))
             .fetch_all(&self.pool)
-            .await?)
+            .await
+            .map_err(|e| self.db_error(e))
     }
 
     /// Moves a `queued` experiment to `running` and returns its spec, or `None` if it is no longer queued
-    /// (cancelled or deleted meanwhile).
+    /// (cancelled or deleted meanwhile). Committed before it returns: `Some` means the row is `running` on disk.
     pub async fn claim(&self, id: Uuid, now: chrono::DateTime<chrono::Utc>) -> Result<Option<String>, StoreError> {
+        let mut tx = self.begin_write().await?;
         let spec: Option<String> = sqlx::query_scalar(
             "UPDATE experiments SET status = 'running', progress = 0, started_at = ?, attempts = attempts + 1 \
              WHERE id = ? AND status = 'queued' RETURNING spec",
         )
         .bind(fmt_time(now))
         .bind(id.to_string())
-        .fetch_optional(&self.pool)
+        .fetch_optional(&mut *tx)
         .await?;
+        tx.commit().await?;
         Ok(spec)
+    }
+
+    /// The status of an experiment, `None` if there is no such row.
+    pub async fn status(&self, id: Uuid) -> Result<Option<Status>, StoreError> {
+        sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
+            .bind(id.to_string())
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(|e| self.db_error(e))
     }
 
     /// Records the progress of a running experiment.
     pub async fn set_progress(&self, id: Uuid, progress: f64) -> Result<(), StoreError> {
+        self.check_file()?;
         sqlx::query("UPDATE experiments SET progress = ? WHERE id = ? AND status = 'running'")
             .bind(progress.clamp(0.0, 1.0))
             .bind(id.to_string())
@@ -275,6 +299,7 @@ impl Store {
         sim_time: Option<f64>,
         now: chrono::DateTime<chrono::Utc>,
     ) -> Result<bool, StoreError> {
+        let mut tx = self.begin_write().await?;
         let done = sqlx::query(
             "UPDATE experiments SET status = 'failed', error_message = ?, error_sim_time = ?, finished_at = ? \
              WHERE id = ? AND status = 'running'",
@@ -283,9 +308,10 @@ impl Store {
         .bind(sim_time.filter(|t| t.is_finite()))
         .bind(fmt_time(now))
         .bind(id.to_string())
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?
         .rows_affected();
+        tx.commit().await?;
         Ok(done == 1)
     }
 
@@ -318,25 +344,29 @@ impl Store {
 
     /// Records the simulated time at which a cancelled run actually stopped.
     pub async fn set_cancel_time(&self, id: Uuid, sim_time: f64) -> Result<(), StoreError> {
+        let mut tx = self.begin_write().await?;
         sqlx::query("UPDATE experiments SET error_sim_time = ? WHERE id = ? AND status = 'cancelled'")
             .bind(Some(sim_time).filter(|t| t.is_finite()))
             .bind(id.to_string())
-            .execute(&self.pool)
+            .execute(&mut *tx)
             .await?;
+        tx.commit().await?;
         Ok(())
     }
 
     /// Puts a running experiment back in the queue (shutdown past the grace period). The attempt is not
     /// counted: it was not the experiment's fault.
     pub async fn requeue(&self, id: Uuid) -> Result<bool, StoreError> {
+        let mut tx = self.begin_write().await?;
         let done = sqlx::query(
             "UPDATE experiments SET status = 'queued', progress = 0, started_at = NULL, \
              attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END WHERE id = ? AND status = 'running'",
         )
         .bind(id.to_string())
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?
         .rows_affected();
+        tx.commit().await?;
         Ok(done == 1)
     }
 

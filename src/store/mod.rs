@@ -4,14 +4,23 @@
 //! columns, see [`codec`]). The SQL is kept portable (no SQLite-only functions; `RETURNING`, `ON CONFLICT` and
 //! `IS NULL` work in PostgreSQL too) so that a PostgreSQL pool can be added behind the same functions later.
 //!
-//! Writers that read and then write take the write lock up front (`BEGIN IMMEDIATE`), so two writers never
-//! deadlock on a lock upgrade; WAL keeps readers going while a writer commits.
+//! Every write is an explicit transaction whose `COMMIT` is checked: in autocommit, an `INSERT … RETURNING` hands
+//! back its row before the commit, and a commit that fails (`SQLITE_FULL` on a full disk) would go unnoticed.
+//! Writers take the write lock up front (`BEGIN IMMEDIATE`), so two writers never deadlock on a lock upgrade;
+//! WAL keeps readers going while a writer commits.
+//!
+//! The file is created (and migrated) only at start-up: connections opened later never create it, and every write
+//! first checks that the path still names the file opened at start-up (device and inode), so a deleted or
+//! replaced database is reported ([`StoreError::Vanished`]) instead of being written to unseen or recreated empty.
 
 pub mod codec;
 pub mod experiments;
 pub mod trajectories;
 
+use std::os::unix::fs::MetadataExt;
+use std::path::{Path, PathBuf};
 use std::str::FromStr;
+use std::sync::Arc;
 use std::time::Duration;
 
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
@@ -33,19 +42,77 @@ pub enum StoreError {
     /// A unique key (the idempotency key) is already taken.
     #[error("duplicate key")]
     Duplicate,
+    /// The database file opened at start-up is no longer at its path (deleted, moved or replaced).
+    #[error("{0}")]
+    Vanished(String),
 }
+
+/// SQLite's primary result codes (the low byte of an extended code) that mean the database cannot serve now.
+const SQLITE_BUSY: i64 = 5;
+const SQLITE_LOCKED: i64 = 6;
+const SQLITE_READONLY: i64 = 8;
+const SQLITE_IOERR: i64 = 10;
+const SQLITE_FULL: i64 = 13;
+const SQLITE_CANTOPEN: i64 = 14;
+
+impl StoreError {
+    /// Why the database cannot serve at the moment, when that is what went wrong (a full disk, an I/O error, a
+    /// read-only, missing or replaced file, a lock held too long): the request may succeed later, so it is a `503`
+    /// and not a bug. `None` for every other error.
+    pub fn unavailable(&self) -> Option<String> {
+        match self {
+            Self::Vanished(why) => Some(why.clone()),
+            Self::Db(sqlx::Error::PoolTimedOut) => Some("the database is busy: no connection was free in time".into()),
+            Self::Db(sqlx::Error::Io(e)) => Some(format!("the database is unreachable: {e}")),
+            Self::Db(sqlx::Error::Database(db)) => {
+                let code = db.code().and_then(|c| c.parse::<i64>().ok())? & 0xff;
+                let why = match code {
+                    SQLITE_FULL => "the disk holding the database is full",
+                    SQLITE_IOERR => "the database file could not be read or written (I/O error)",
+                    SQLITE_READONLY => "the database is read-only",
+                    SQLITE_CANTOPEN => "the database file cannot be opened",
+                    SQLITE_BUSY | SQLITE_LOCKED => "the database is locked by another writer",
+                    _ => return None,
+                };
+                Some(format!("{why}: {}", db.message()))
+            }
+            _ => None,
+        }
+    }
+
+    /// Whether this is a full disk (`SQLITE_FULL`).
+    pub fn is_disk_full(&self) -> bool {
+        matches!(self, Self::Db(sqlx::Error::Database(db))
+            if db.code().and_then(|c| c.parse::<i64>().ok()).is_some_and(|c| c & 0xff == SQLITE_FULL))
+    }
+}
+
+/// The database file as opened at start-up.
+#[derive(Debug)]
+struct DbFile {
+    path: PathBuf,
+    dev: u64,
+    ino: u64,
+}
+
+/// Readiness fails when the file system of the database has less free space than this: a result of a default run
+/// is about 1.6 MB, and SQLite needs room for its write-ahead log and checkpoints.
+pub const MIN_FREE_BYTES: u64 = 4 * 1024 * 1024;
 
 /// A handle to the database; cheap to clone.
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    /// `None` for an in-memory database.
+    file: Option<Arc<DbFile>>,
 }
 
 /// The migrations in `migrations/`, embedded in the binary.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
 
 impl Store {
-    /// Opens (creating if missing) and migrates the database at `url`.
+    /// Opens (creating if missing) and migrates the database at `url`. Connections opened later (the pool opens
+    /// them on demand) never create the file.
     pub async fn connect(url: &str) -> Result<Self, StoreError> {
         if !url.starts_with("sqlite:") {
             return Err(StoreError::UnsupportedUrl(url.to_owned()));
@@ -66,10 +133,90 @@ impl Store {
             .min_connections(if memory { 1 } else { 0 })
             .idle_timeout(if memory { None } else { Some(Duration::from_secs(600)) })
             .max_lifetime(if memory { None } else { Some(Duration::from_secs(3600)) })
-            .connect_with(options)
+            .connect_with(options.clone())
             .await?;
         MIGRATOR.run(&pool).await?;
-        Ok(Self { pool })
+        let file = if memory {
+            None
+        } else {
+            let path = options.get_filename().to_path_buf();
+            let meta = std::fs::metadata(&path).map_err(sqlx::Error::Io)?;
+            pool.set_connect_options(options.create_if_missing(false));
+            Some(Arc::new(DbFile { path, dev: meta.dev(), ino: meta.ino() }))
+        };
+        Ok(Self { pool, file })
+    }
+
+    /// The database file, `None` in memory.
+    pub fn path(&self) -> Option<&Path> {
+        self.file.as_deref().map(|f| f.path.as_path())
+    }
+
+    /// Checks that the path still names the file opened at start-up.
+    pub fn check_file(&self) -> Result<(), StoreError> {
+        let Some(f) = self.file.as_deref() else {
+            return Ok(());
+        };
+        match std::fs::metadata(&f.path) {
+            Ok(m) if m.dev() == f.dev && m.ino() == f.ino => Ok(()),
+            Ok(_) => Err(StoreError::Vanished(format!(
+                "the database file {} was replaced by another file since start-up; restart the service",
+                f.path.display()
+            ))),
+            Err(e) => Err(StoreError::Vanished(format!(
+                "the database file {} is gone since start-up ({e}); restart the service",
+                f.path.display()
+            ))),
+        }
+    }
+
+    /// A database error, or [`StoreError::Vanished`] when the file is gone (then a missing table is why).
+    fn db_error(&self, e: sqlx::Error) -> StoreError {
+        match self.check_file() {
+            Err(vanished) => vanished,
+            Ok(()) => e.into(),
+        }
+    }
+
+    /// Readiness: the file opened at start-up is still there, its schema is migrated to this build's version, a
+    /// write transaction can start and write (it is rolled back: nothing is stored), and the file system has at
+    /// least [`MIN_FREE_BYTES`] free. `Err` names the first check that failed.
+    pub async fn readiness(&self) -> Result<(), String> {
+        let unready = |e: StoreError| e.unavailable().unwrap_or_else(|| e.to_string());
+        self.check_file().map_err(unready)?;
+        let want = MIGRATOR.iter().map(|m| m.version).max().unwrap_or(0);
+        let have: Option<i64> = sqlx::query_scalar("SELECT MAX(version) FROM _sqlx_migrations WHERE success")
+            .fetch_one(&self.pool)
+            .await
+            .map_err(|e| unready(self.db_error(e)))?;
+        if have != Some(want) {
+            return Err(format!(
+                "the database schema is at migration {}, this build needs {want}",
+                have.map_or_else(|| "none".to_owned(), |v| v.to_string())
+            ));
+        }
+        let mut tx = self.begin_write().await.map_err(unready)?;
+        sqlx::query(
+            "INSERT INTO readiness_probe (id, checked_at) VALUES (1, ?) \
+                     ON CONFLICT (id) DO UPDATE SET checked_at = excluded.checked_at",
+        )
+        .bind(fmt_time(now()))
+        .execute(&mut *tx)
+        .await
+        .map_err(|e| unready(e.into()))?;
+        tx.rollback().await.map_err(|e| unready(e.into()))?;
+        if let Some(f) = self.file.as_deref() {
+            let dir = f.path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+            let fs =
+                rustix::fs::statvfs(dir).map_err(|e| format!("cannot query free space of {}: {e}", dir.display()))?;
+            let free = fs.f_bavail.saturating_mul(fs.f_frsize);
+            if free < MIN_FREE_BYTES {
+                return Err(format!(
+                    "the disk holding the database has {free} bytes free, less than the {MIN_FREE_BYTES} needed"
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// The underlying pool (tests use it to stage crash states).
@@ -77,20 +224,21 @@ impl Store {
         &self.pool
     }
 
-    /// Checks that the database answers.
-    pub async fn ping(&self) -> Result<(), StoreError> {
-        sqlx::query("SELECT 1").execute(&self.pool).await?;
-        Ok(())
-    }
-
     /// Closes every connection (after a final checkpoint of the WAL).
     pub async fn close(&self) {
         self.pool.close().await;
     }
 
-    /// A write transaction that holds the write lock from its start.
+    /// A write transaction that holds the write lock from its start, on the file opened at start-up.
     async fn begin_write(&self) -> Result<Transaction<'static, Sqlite>, StoreError> {
-        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+        self.check_file()?;
+        self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.db_error(e))
+    }
+
+    /// A read transaction: every query in it sees the same snapshot (WAL), so a row and its trajectory are read
+    /// consistently even while a delete commits.
+    async fn begin_read(&self) -> Result<Transaction<'static, Sqlite>, StoreError> {
+        self.pool.begin().await.map_err(|e| self.db_error(e))
     }
 }
 

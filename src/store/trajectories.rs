@@ -4,7 +4,7 @@
 use uuid::Uuid;
 
 use super::codec;
-use super::{Store, StoreError};
+use super::{Status, Store, StoreError};
 
 /// Named columns of a stored trajectory, decoded.
 pub type Columns = Vec<(String, Vec<f64>)>;
@@ -28,12 +28,54 @@ impl StoredTrajectory {
     }
 }
 
+/// What a read of an experiment's result found.
+#[derive(Debug)]
+pub enum ResultRead {
+    /// No experiment has this id (never had, or deleted).
+    NotFound,
+    /// The experiment exists but has not succeeded.
+    NoResult(Status),
+    /// It succeeded; its trajectory.
+    Found(StoredTrajectory),
+}
+
 impl Store {
     /// The stored trajectory of an experiment, if any.
     pub async fn get_trajectory(&self, id: Uuid) -> Result<Option<StoredTrajectory>, StoreError> {
-        Ok(sqlx::query_as("SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?")
+        sqlx::query_as("SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?")
             .bind(id.to_string())
             .fetch_optional(self.pool())
-            .await?)
+            .await
+            .map_err(|e| self.db_error(e))
+    }
+
+    /// The status of an experiment and, if it succeeded, its trajectory, read in one transaction: a delete that
+    /// commits meanwhile makes it [`ResultRead::NotFound`], never a succeeded row without its trajectory.
+    pub async fn get_result(&self, id: Uuid) -> Result<ResultRead, StoreError> {
+        let mut tx = self.begin_read().await?;
+        let status: Option<Status> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
+            .bind(id.to_string())
+            .fetch_optional(&mut *tx)
+            .await
+            .map_err(|e| self.db_error(e))?;
+        let read = match status {
+            None => ResultRead::NotFound,
+            Some(Status::Succeeded) => {
+                let stored: Option<StoredTrajectory> = sqlx::query_as(
+                    "SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?",
+                )
+                .bind(id.to_string())
+                .fetch_optional(&mut *tx)
+                .await
+                .map_err(|e| self.db_error(e))?;
+                let stored = stored.ok_or_else(|| {
+                    StoreError::Corrupt(format!("experiment {id} succeeded but its trajectory is not stored"))
+                })?;
+                ResultRead::Found(stored)
+            }
+            Some(other) => ResultRead::NoResult(other),
+        };
+        tx.commit().await?;
+        Ok(read)
     }
 }

@@ -12,6 +12,8 @@ mod events;
 mod health;
 mod idempotency;
 mod list;
+mod races;
 mod restart;
+mod storage;
 mod submit;
 mod trajectory;
