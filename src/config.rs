@@ -93,6 +93,12 @@ pub struct ServeArgs {
     /// with reason `interrupted`.
     #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3)]
     pub max_attempts: u32,
+    /// Full-resolution trajectory reads (`GET /experiments/{id}/trajectory` without `max_points`) streamed at
+    /// once (1 to 8: each holds one of the 12 database connections while it streams); one more waits up to 10 s for
+    /// a turn, then gets 503 with `Retry-After`. Each takes a few MB.
+    #[arg(long, env = "FOFTSIM_MAX_FULL_READS", default_value_t = crate::store::DEFAULT_MAX_FULL_READS,
+        value_parser = clap::value_parser!(u16).range(1..=8))]
+    pub max_full_reads: u16,
     /// Folder of the static dashboard served at `/`. Default: the repository's `web/`.
     #[arg(long, env = "FOFTSIM_WEB_DIR", default_value = DEFAULT_WEB_DIR)]
     pub web_dir: std::path::PathBuf,
@@ -131,6 +137,8 @@ pub struct Config {
     pub shutdown_grace: Duration,
     pub progress_interval: Duration,
     pub max_attempts: u32,
+    /// Full-resolution trajectory reads at once.
+    pub max_full_reads: usize,
     /// Folder served at `/` (the dashboard); `None`: no static files.
     pub web_dir: Option<std::path::PathBuf>,
 }
@@ -166,6 +174,7 @@ impl From<ServeArgs> for Config {
             shutdown_grace: Duration::from_secs_f64(a.shutdown_grace.max(0.0)),
             progress_interval: Duration::from_millis(a.progress_interval_ms.max(10)),
             max_attempts: a.max_attempts.max(1),
+            max_full_reads: usize::from(a.max_full_reads.max(1)),
             web_dir: Some(a.web_dir),
         }
     }

@@ -26,7 +26,10 @@ pub struct Application {
 impl Application {
     /// Opens and migrates the database, re-queues interrupted experiments, and binds the listener.
     pub async fn build(cfg: Config) -> anyhow::Result<Self> {
-        let store = Store::connect(&cfg.database).await.with_context(|| format!("opening {}", cfg.database))?;
+        let store = Store::connect(&cfg.database)
+            .await
+            .with_context(|| format!("opening {}", cfg.database))?
+            .with_max_full_reads(cfg.max_full_reads);
         let jobs = Jobs::new(
             store.clone(),
             JobsConfig {

@@ -34,7 +34,7 @@ async fn healthz(State(st): State<AppState>) -> Json<Health> {
 /// Readiness: the database can store work.
 ///
 /// 503 (a problem naming the reason) when the database file opened at start-up was deleted or replaced, its
-/// schema is not this build's, a write transaction cannot start or write, or its disk has less than 4 MiB free.
+/// schema is not this build's, a write transaction cannot start or write, or its disk has less than 1 MiB free.
 #[utoipa::path(
     get,
     path = "/readyz",

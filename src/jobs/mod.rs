@@ -445,7 +445,7 @@ fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver) -> 
                     return Done::Failed { message: format!("internal error: metrics: {e}"), sim_time: None };
                 }
             };
-            match codec::encode(&outcome.columns) {
+            match codec::encode_chunks(&outcome.columns, codec::CHUNK_ROWS) {
                 Ok(trajectory) => Done::Succeeded { metrics_json, trajectory },
                 Err(e) => Done::Failed { message: format!("internal error: encoding: {e}"), sim_time: None },
             }

@@ -276,8 +276,8 @@ impl Store {
             return Ok(false);
         }
         sqlx::query(
-            "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data) \
-             VALUES (?, ?, ?, ?, ?, ?)",
+            "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data, \
+             chunk_rows) VALUES (?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(id.to_string())
         .bind(&trajectory.encoding)
@@ -285,8 +285,21 @@ impl Store {
         .bind(sqlx::types::Json(&trajectory.column_names))
         .bind(i64::try_from(trajectory.raw_bytes).unwrap_or(i64::MAX))
         .bind(&trajectory.data)
+        .bind(trajectory.chunk_rows.map(|n| i64::try_from(n).unwrap_or(i64::MAX)))
         .execute(&mut *tx)
         .await?;
+        if let Some(chunk_rows) = trajectory.chunk_rows {
+            let per_column = super::codec::chunk_count(trajectory.row_count, chunk_rows).max(1);
+            for (k, block) in trajectory.chunks.iter().enumerate() {
+                sqlx::query("INSERT INTO trajectory_chunks (experiment_id, col, chunk, data) VALUES (?, ?, ?, ?)")
+                    .bind(id.to_string())
+                    .bind(i64::try_from(k / per_column).unwrap_or(i64::MAX))
+                    .bind(i64::try_from(k % per_column).unwrap_or(i64::MAX))
+                    .bind(block)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+        }
         tx.commit().await?;
         Ok(true)
     }
@@ -414,6 +427,10 @@ impl Store {
             tx.rollback().await?;
             return Ok(DeleteOutcome::NotFinal(status));
         }
+        sqlx::query("DELETE FROM trajectory_chunks WHERE experiment_id = ?")
+            .bind(id.to_string())
+            .execute(&mut *tx)
+            .await?;
         sqlx::query("DELETE FROM trajectories WHERE experiment_id = ?").bind(id.to_string()).execute(&mut *tx).await?;
         sqlx::query("DELETE FROM experiments WHERE id = ?").bind(id.to_string()).execute(&mut *tx).await?;
         tx.commit().await?;

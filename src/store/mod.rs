@@ -95,9 +95,10 @@ struct DbFile {
     ino: u64,
 }
 
-/// Readiness fails when the file system of the database has less free space than this: a result of a default run
-/// is about 1.6 MB, and SQLite needs room for its write-ahead log and checkpoints.
-pub const MIN_FREE_BYTES: u64 = 4 * 1024 * 1024;
+/// Readiness fails when the file system of the database has less free space than this: SQLite needs room for its
+/// write-ahead log and checkpoints (a result of a default run is about 1.6 MB, so a bigger one may still not fit:
+/// then the worker retries and, at worst, marks it failed with the reason).
+pub const MIN_FREE_BYTES: u64 = 1024 * 1024;
 
 /// A handle to the database; cheap to clone.
 #[derive(Debug, Clone)]
@@ -105,7 +106,13 @@ pub struct Store {
     pool: SqlitePool,
     /// `None` for an in-memory database.
     file: Option<Arc<DbFile>>,
+    /// Turns for full-resolution trajectory reads, which each hold a connection and a blocking thread while they
+    /// stream (see [`Store::with_max_full_reads`]).
+    full_reads: Arc<tokio::sync::Semaphore>,
 }
+
+/// Full-resolution trajectory reads at once, unless configured (`--max-full-reads`).
+pub const DEFAULT_MAX_FULL_READS: u16 = 4;
 
 /// The migrations in `migrations/`, embedded in the binary.
 pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
@@ -127,7 +134,9 @@ impl Store {
             .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
         // An in-memory database lives in one connection; a file serves several readers at once.
-        let max = if memory { 1 } else { 8 };
+        // Full-resolution trajectory reads hold a connection while they stream (at most 8 of them, `--max-full-reads`),
+        // and leave at least 4 for everything else.
+        let max = if memory { 1 } else { 12 };
         let pool = SqlitePoolOptions::new()
             .max_connections(max)
             .min_connections(if memory { 1 } else { 0 })
@@ -144,7 +153,18 @@ impl Store {
             pool.set_connect_options(options.create_if_missing(false));
             Some(Arc::new(DbFile { path, dev: meta.dev(), ino: meta.ino() }))
         };
-        Ok(Self { pool, file })
+        Ok(Self { pool, file, full_reads: Arc::new(tokio::sync::Semaphore::new(usize::from(DEFAULT_MAX_FULL_READS))) })
+    }
+
+    /// Allows `n` (at least 1) full-resolution trajectory reads at once; call before cloning the store.
+    pub fn with_max_full_reads(mut self, n: usize) -> Self {
+        self.full_reads = Arc::new(tokio::sync::Semaphore::new(n.max(1)));
+        self
+    }
+
+    /// The turns of full-resolution trajectory reads.
+    pub fn full_reads(&self) -> &Arc<tokio::sync::Semaphore> {
+        &self.full_reads
     }
 
     /// The database file, `None` in memory.

@@ -1,6 +1,9 @@
-//! The `trajectories` table: the columns of a succeeded experiment as one compressed blob (see [`super::codec`]).
-//! Rows are written by [`Store::finish_succeeded`] in the same transaction as the status.
+//! The `trajectories` table (one row per succeeded experiment: encoding, row count, column names) and
+//! `trajectory_chunks` (its columns in compressed blocks of rows, see [`super::codec`]). Both are written by
+//! [`Store::finish_succeeded`] in the same transaction as the status. Results stored before the chunked encoding
+//! keep their one blob in `trajectories.data`.
 
+use sqlx::{Sqlite, Transaction};
 use uuid::Uuid;
 
 use super::codec;
@@ -9,7 +12,8 @@ use super::{Status, Store, StoreError};
 /// Named columns of a stored trajectory, decoded.
 pub type Columns = Vec<(String, Vec<f64>)>;
 
-/// A stored trajectory, still encoded. `column_names` is stored as a JSON array of text.
+/// A stored trajectory as read with its experiment: for the chunked encoding, only its shape (the blocks are read
+/// one at a time with [`Store::trajectory_block`]); for the one-blob encoding, the blob too.
 #[derive(Debug, Clone, sqlx::FromRow)]
 pub struct StoredTrajectory {
     pub encoding: String,
@@ -18,10 +22,16 @@ pub struct StoredTrajectory {
     #[sqlx(json)]
     pub column_names: Vec<String>,
     pub data: Vec<u8>,
+    pub chunk_rows: Option<i64>,
 }
 
 impl StoredTrajectory {
-    /// Decompresses the columns (CPU work: call it off the async threads for big trajectories).
+    /// Rows per block (the chunked encoding), `None` for one blob.
+    pub fn block_rows(&self) -> Option<usize> {
+        self.chunk_rows.and_then(|n| usize::try_from(n).ok()).filter(|&n| n > 0)
+    }
+
+    /// Decompresses a one-blob trajectory (CPU work: call it off the async threads for big trajectories).
     pub fn decode(self) -> Result<Columns, StoreError> {
         codec::decode(&self.encoding, self.row_count, self.column_names, &self.data)
             .map_err(|e| StoreError::Corrupt(e.to_string()))
@@ -35,22 +45,49 @@ pub enum ResultRead {
     NotFound,
     /// The experiment exists but has not succeeded.
     NoResult(Status),
-    /// It succeeded; its trajectory.
-    Found(StoredTrajectory),
+    /// It succeeded: its trajectory's shape (and blob, if stored as one), and a reader of its blocks.
+    Found(StoredTrajectory, ResultReader),
 }
+
+/// Reads the blocks of one stored trajectory inside the read transaction that found it, so every block comes from
+/// the same snapshot as the status: a `DELETE` that commits meanwhile does not cut a read short. Holding it holds
+/// one database connection (and keeps the WAL from being checkpointed past it); drop it when done.
+#[derive(Debug)]
+pub struct ResultReader {
+    tx: Transaction<'static, Sqlite>,
+    id: Uuid,
+}
+
+impl ResultReader {
+    /// Block `chunk` of column `col` (`rows` values), decoded; `None` if it is not stored.
+    pub async fn block(&mut self, col: usize, chunk: usize, rows: usize) -> Result<Option<Vec<f64>>, StoreError> {
+        let data: Option<Vec<u8>> =
+            sqlx::query_scalar("SELECT data FROM trajectory_chunks WHERE experiment_id = ? AND col = ? AND chunk = ?")
+                .bind(self.id.to_string())
+                .bind(i64::try_from(col).unwrap_or(i64::MAX))
+                .bind(i64::try_from(chunk).unwrap_or(i64::MAX))
+                .fetch_optional(&mut *self.tx)
+                .await?;
+        data.map(|d| codec::decode_chunk(&d, rows).map_err(|e| StoreError::Corrupt(e.to_string()))).transpose()
+    }
+}
+
+const SELECT_TRAJECTORY: &str =
+    "SELECT encoding, row_count, column_names, data, chunk_rows FROM trajectories WHERE experiment_id = ?";
 
 impl Store {
     /// The stored trajectory of an experiment, if any.
     pub async fn get_trajectory(&self, id: Uuid) -> Result<Option<StoredTrajectory>, StoreError> {
-        sqlx::query_as("SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?")
+        sqlx::query_as(SELECT_TRAJECTORY)
             .bind(id.to_string())
             .fetch_optional(self.pool())
             .await
             .map_err(|e| self.db_error(e))
     }
 
-    /// The status of an experiment and, if it succeeded, its trajectory, read in one transaction: a delete that
-    /// commits meanwhile makes it [`ResultRead::NotFound`], never a succeeded row without its trajectory.
+    /// The status of an experiment and, if it succeeded, its trajectory and a reader of its blocks, all in one
+    /// read transaction: a delete that commits meanwhile makes it [`ResultRead::NotFound`] (if first) or is not
+    /// seen at all, never a succeeded row without its trajectory.
     pub async fn get_result(&self, id: Uuid) -> Result<ResultRead, StoreError> {
         let mut tx = self.begin_read().await?;
         let status: Option<Status> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = ?")
@@ -58,24 +95,20 @@ impl Store {
             .fetch_optional(&mut *tx)
             .await
             .map_err(|e| self.db_error(e))?;
-        let read = match status {
+        Ok(match status {
             None => ResultRead::NotFound,
             Some(Status::Succeeded) => {
-                let stored: Option<StoredTrajectory> = sqlx::query_as(
-                    "SELECT encoding, row_count, column_names, data FROM trajectories WHERE experiment_id = ?",
-                )
-                .bind(id.to_string())
-                .fetch_optional(&mut *tx)
-                .await
-                .map_err(|e| self.db_error(e))?;
+                let stored: Option<StoredTrajectory> = sqlx::query_as(SELECT_TRAJECTORY)
+                    .bind(id.to_string())
+                    .fetch_optional(&mut *tx)
+                    .await
+                    .map_err(|e| self.db_error(e))?;
                 let stored = stored.ok_or_else(|| {
                     StoreError::Corrupt(format!("experiment {id} succeeded but its trajectory is not stored"))
                 })?;
-                ResultRead::Found(stored)
+                ResultRead::Found(stored, ResultReader { tx, id })
             }
             Some(other) => ResultRead::NoResult(other),
-        };
-        tx.commit().await?;
-        Ok(read)
+        })
     }
 }

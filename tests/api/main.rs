@@ -15,5 +15,6 @@ mod list;
 mod races;
 mod restart;
 mod storage;
+mod streaming;
 mod submit;
 mod trajectory;

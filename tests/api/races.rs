@@ -1,4 +1,5 @@
-//! Requests that race each other: a trajectory read against the delete of its experiment.
+//! Requests that race each other: a trajectory read against the delete of its experiment (a 404, or the whole
+//! trajectory; never a 500 or a body cut short).
 
 use serde_json::json;
 
@@ -17,7 +18,21 @@ async fn a_trajectory_read_racing_a_delete_is_200_or_404() {
             .map(|k| {
                 let (client, url) =
                     (app.client.clone(), if k % 2 == 0 { traj.clone() } else { format!("{traj}?format=csv") });
-                tokio::spawn(async move { client.get(url).send().await.expect("request").status().as_u16() })
+                tokio::spawn(async move {
+                    let res = client.get(url).send().await.expect("request");
+                    let status = res.status().as_u16();
+                    // A body once begun is whole: it comes from the snapshot that found the experiment.
+                    let body = res.text().await.expect("a complete body");
+                    if status == 200 {
+                        if k % 2 == 0 {
+                            let v: serde_json::Value = serde_json::from_str(&body).expect("whole JSON");
+                            assert_eq!(v["t"].as_array().map(Vec::len), Some(1001));
+                        } else {
+                            assert_eq!(body.lines().count(), 1 + 1001, "whole CSV");
+                        }
+                    }
+                    status
+                })
             })
             .collect();
         let delete = app.client.delete(app.url(&format!("/experiments/{id}"))).send().await.expect("request");

@@ -79,13 +79,16 @@ async fn default_experiment_has_full_resolution_trajectory() {
     assert_eq!(exp["metrics"]["steps"], 20_000);
     let (_, traj) = app.get_json(&format!("/experiments/{id}/trajectory")).await;
     assert_eq!(traj["t"].as_array().map(Vec::len), Some(20_001));
-    // Stored compactly: the blob is well below 15 columns × 20 001 rows × 8 bytes.
-    let (raw, stored): (i64, i64) =
-        sqlx::query_as("SELECT raw_bytes, length(data) FROM trajectories WHERE experiment_id = ?")
-            .bind(&id)
-            .fetch_one(app.state.store.pool())
-            .await
-            .expect("row");
+    // Stored compactly: the blocks are well below 15 columns × 20 001 rows × 8 bytes.
+    let (raw, stored): (i64, i64) = sqlx::query_as(
+        "SELECT raw_bytes, (SELECT SUM(length(data)) FROM trajectory_chunks WHERE experiment_id = ?) \
+         FROM trajectories WHERE experiment_id = ?",
+    )
+    .bind(&id)
+    .bind(&id)
+    .fetch_one(app.state.store.pool())
+    .await
+    .expect("row");
     assert_eq!(raw, 15 * 20_001 * 8);
-    assert!(stored < raw, "compressed {stored} of {raw}");
+    assert!(stored > 0 && stored < raw, "compressed {stored} of {raw}");
 }
