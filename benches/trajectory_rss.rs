@@ -1,7 +1,7 @@
 //! Memory of full-resolution trajectory reads: prints the peak RSS of the service process, asserts nothing.
 //!
 //! Starts `foftsim serve` as its own process (the binary of this build, or `FOFTSIM_BIN`) on a temporary
-//! database, stores a 10⁶-row result (a 1000 s run at dt = 1 ms, every step kept), restarts the service so that
+//! database, stores a 10⁶-row result (a 500 s run at dt = 0.5 ms, every step kept), restarts the service so that
 //! its peak RSS starts fresh, makes four concurrent full-resolution reads (two JSON, two CSV, bodies counted and
 //! dropped as they arrive), and prints the service's `VmHWM` (peak resident set, /proc/<pid>/status) before and
 //! after the reads. Target (issue 13): at most 300 MB.
@@ -70,7 +70,7 @@ async fn main() -> anyhow::Result<()> {
     let client = reqwest::Client::new();
 
     let svc = Service::start(&bin, &db, &client).await?;
-    let spec = json!({"name": "a million rows", "solver": {"duration": 1000.0, "dt": 0.001},
+    let spec = json!({"name": "a million rows", "solver": {"duration": 500.0, "dt": 0.0005},
         "metrics": {"transient_time": 1.0}, "output": {"every": 1}});
     let t = Instant::now();
     let exp: Value = client.post(format!("{}/experiments", svc.base)).json(&spec).send().await?.json().await?;
