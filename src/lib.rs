@@ -10,8 +10,6 @@ pub mod cli;
 pub mod config;
 /// The job system: bounded queue, workers on blocking threads, progress, cancellation, recovery.
 pub mod jobs;
-/// The heap policy of `foftsim serve` (freed memory kept for the next run).
-pub mod malloc;
 /// Wire types of results (metrics, trajectory) and CSV output.
 pub mod result;
 /// One call from a spec to a result, used by the CLI and the service workers.

@@ -15,8 +15,6 @@ fn main() -> anyhow::Result<ExitCode> {
             Ok(ExitCode::from(u8::try_from(code).unwrap_or(1)))
         }
         Command::Serve(args) => {
-            // Before any thread exists: the workers' runs then reuse each other's pages.
-            foftsim::malloc::keep_freed_heap();
             telemetry::init_subscriber(telemetry::DEFAULT_FILTER);
             let cfg = Config::from(args);
             let runtime = tokio::runtime::Builder::new_multi_thread()

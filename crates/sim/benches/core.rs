@@ -4,10 +4,6 @@
 //! name>` for one case). Each time is the median of several runs on one thread; each ratio is the median over
 //! back-to-back (baseline, case) pairs. Targets: FoFtNTSM fast ≤ 2× the plant-only baseline (issue 7); 10× steps →
 //! ≤ 11× time; exact at h = 1e-3 over 20 s ≤ 0.5 s (issue 2).
-//!
-//! The first case runs under glibc's default heap policy, where every run writes its trajectory into fresh pages
-//! (a page fault and the kernel's zeroing per 4 KB); then the benchmark sets the policy of `foftsim serve`
-//! (`src/malloc.rs`: freed memory stays for the next run) and runs every case under it.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -18,10 +14,6 @@ use foftsim_sim::fractional::Method;
 use foftsim_sim::run::{NoObserver, Scenario, rk4_step};
 use foftsim_sim::signals::Sampler;
 use nalgebra::SVector;
-
-/// The heap policy of `foftsim serve`, from the service's own source file (one definition).
-#[path = "../../../src/malloc.rs"]
-mod malloc;
 
 fn median(mut v: Vec<Duration>) -> Duration {
     v.sort();
@@ -81,9 +73,9 @@ fn main() {
     let base_time = time_it(reps, || baseline(&base));
     let base_us = base_time.as_secs_f64() * 1e6 / BASELINE_STEPS as f64;
 
-    println!("{:<52} {:>10} {:>12} {:>12} {:>14}", "case", "steps", "run time", "µs/step", "× plant-only");
+    println!("{:<44} {:>10} {:>12} {:>12} {:>14}", "case", "steps", "run time", "µs/step", "× plant-only");
     println!(
-        "{:<52} {:>10} {:>10.3}ms {:>12.4} {:>14.2}",
+        "{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}",
         "baseline: plant-only RK4 (no controller)",
         BASELINE_STEPS,
         base_time.as_secs_f64() * 1e3,
@@ -92,15 +84,8 @@ fn main() {
     );
     let only: Option<String> = std::env::var("BENCH_ONLY").ok();
     let selected = |name: &str| only.as_ref().is_none_or(|o| name.contains(o.as_str()));
-    let paper_case = "FoFtNTSM fast, h = 1e-3, 20 s";
-    if selected(paper_case) {
-        let name = format!("{paper_case}, glibc's default heap");
-        measure(&name, &scenario(1e-3, Method::Fast, false), reps, &base);
-    }
-    let policy = if malloc::keep_freed_heap() { "set" } else { "not available here" };
-    println!("-- the heap policy of `foftsim serve` (src/malloc.rs): {policy}");
     let cases = [
-        (paper_case, 1e-3, Method::Fast, false, reps),
+        ("FoFtNTSM fast, h = 1e-3, 20 s", 1e-3, Method::Fast, false, reps),
         ("FoFtNTSM fast, h = 1e-4, 20 s", 1e-4, Method::Fast, false, reps.min(5)),
         ("FoFtNTSM exact, h = 1e-3, 20 s", 1e-3, Method::Exact, false, 3),
         ("FTSMC, h = 1e-3, 20 s", 1e-3, Method::Fast, true, reps),
@@ -151,6 +136,6 @@ fn measure(name: &str, sc: &Scenario, r: usize, base: &Scenario) -> Duration {
     let d = median(times);
     let us = d.as_secs_f64() * 1e6 / sc.steps as f64;
     let ratio = ratios[ratios.len() / 2];
-    println!("{:<52} {:>10} {:>10.3}ms {:>12.4} {:>14.2}", name, sc.steps, d.as_secs_f64() * 1e3, us, ratio);
+    println!("{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}", name, sc.steps, d.as_secs_f64() * 1e3, us, ratio);
     d
 }
