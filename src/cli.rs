@@ -1,17 +1,63 @@
 //! `foftsim simulate SPEC.json|- [--format json|csv]`: run one spec and print the result to stdout.
 
-use std::io::{Read, Write};
+use std::io::{IsTerminal, Read, Write};
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
 use crate::config::SimulateCmd;
 use crate::result::{Metrics, SimulationResult, Trajectory, write_csv};
 use crate::runner::{RunError, run_spec};
-use crate::sim::run::NoObserver;
+use crate::sim::run::{Flow, Observer};
 use crate::spec::{self, Limits, SpecError};
 
 /// Runs the command; returns the process exit code (0 success, 2 invalid spec, 1 simulation failure).
+/// Standard output closed early (`foftsim simulate … | head`) is a normal end, as for `cat`: exit code 0 and no
+/// message.
 pub fn simulate(args: &SimulateCmd) -> anyhow::Result<i32> {
+    match run(args) {
+        Err(e) if is_broken_pipe(&e) => Ok(0),
+        other => other,
+    }
+}
+
+/// Whether an error comes from writing to a closed pipe.
+fn is_broken_pipe(e: &anyhow::Error) -> bool {
+    e.chain().any(|cause| {
+        cause.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            || cause
+                .downcast_ref::<serde_json::Error>()
+                .is_some_and(|j| j.io_error_kind() == Some(std::io::ErrorKind::BrokenPipe))
+    })
+}
+
+/// Progress on standard error when it is a terminal: a percentage rewritten in place at most every 200 ms,
+/// erased at the end.
+struct Progress {
+    shown: bool,
+    last: Instant,
+}
+
+impl Observer for Progress {
+    fn progress(&mut self, fraction: f64, sim_time: f64) -> Flow {
+        if self.last.elapsed() >= Duration::from_millis(200) {
+            self.last = Instant::now();
+            self.shown = true;
+            eprint!("\r{:5.1} %  t = {sim_time:.3} s ", fraction * 100.0);
+        }
+        Flow::Continue
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        if self.shown {
+            eprint!("\r\x1b[2K");
+        }
+    }
+}
+
+fn run(args: &SimulateCmd) -> anyhow::Result<i32> {
     let text = if args.spec == "-" {
         let mut s = Vec::new();
         std::io::stdin().read_to_end(&mut s).context("reading the spec from standard input")?;
@@ -40,7 +86,12 @@ pub fn simulate(args: &SimulateCmd) -> anyhow::Result<i32> {
             return Ok(2);
         }
     };
-    let outcome = match run_spec(&parsed, &Limits::default(), &mut NoObserver) {
+    let mut progress = Progress { shown: false, last: Instant::now() };
+    let mut quiet = crate::sim::run::NoObserver;
+    let observer: &mut dyn Observer = if std::io::stderr().is_terminal() { &mut progress } else { &mut quiet };
+    let outcome = run_spec(&parsed, &Limits::default(), observer);
+    drop(progress);
+    let outcome = match outcome {
         Ok(o) => o,
         Err(RunError::Invalid(errors)) => {
             eprintln!("invalid spec ({} problem{}):", errors.len(), if errors.len() == 1 { "" } else { "s" });

@@ -6,6 +6,7 @@
 use std::net::SocketAddr;
 use std::time::Duration;
 
+use clap::builder::RangedU64ValueParser;
 use clap::{Args, FromArgMatches, Parser, Subcommand};
 
 use crate::spec::Limits;
@@ -57,23 +58,29 @@ pub struct ServeArgs {
     /// migrated on start.
     #[arg(long, env = "FOFTSIM_DATABASE", default_value = "sqlite://foftsim.db")]
     pub database: String,
-    /// Number of simulation workers (blocking threads). Default: the number of cores.
-    #[arg(long, env = "FOFTSIM_WORKERS")]
+    /// Number of simulation workers (blocking threads), 1 to 1024. Default: the number of cores.
+    #[arg(long, env = "FOFTSIM_WORKERS", value_parser = RangedU64ValueParser::<usize>::new().range(1..=1024))]
     pub workers: Option<usize>,
-    /// Most experiments waiting in the queue; a submission beyond it gets 503 with Retry-After.
-    #[arg(long, env = "FOFTSIM_QUEUE_CAPACITY", default_value_t = 1024)]
+    /// Most experiments waiting in the queue, 1 to 1 000 000; a submission beyond it gets 503 with Retry-After.
+    #[arg(long, env = "FOFTSIM_QUEUE_CAPACITY", default_value_t = 1024,
+        value_parser = RangedU64ValueParser::<usize>::new().range(1..=1_000_000))]
     pub queue_capacity: usize,
-    /// Most time steps (duration / dt) in one experiment.
-    #[arg(long, env = "FOFTSIM_MAX_STEPS", default_value_t = Limits::default().max_steps)]
+    /// Most time steps (duration / dt) in one experiment, 1 to 10⁹.
+    #[arg(long, env = "FOFTSIM_MAX_STEPS", default_value_t = Limits::default().max_steps,
+        value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
     pub max_steps: u64,
-    /// Most time steps of an experiment with `fractional_method: exact` (its cost grows with the square).
-    #[arg(long, env = "FOFTSIM_MAX_EXACT_STEPS", default_value_t = Limits::default().max_exact_steps)]
+    /// Most time steps of an experiment with `fractional_method: exact` (its cost grows with the square), 1 to
+    /// 10⁷.
+    #[arg(long, env = "FOFTSIM_MAX_EXACT_STEPS", default_value_t = Limits::default().max_exact_steps,
+        value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
     pub max_exact_steps: u64,
-    /// Most trajectory rows kept by one experiment.
-    #[arg(long, env = "FOFTSIM_MAX_OUTPUT_POINTS", default_value_t = Limits::default().max_output_points)]
+    /// Most trajectory rows kept by one experiment, 2 to 10⁸.
+    #[arg(long, env = "FOFTSIM_MAX_OUTPUT_POINTS", default_value_t = Limits::default().max_output_points,
+        value_parser = clap::value_parser!(u64).range(2..=100_000_000))]
     pub max_output_points: u64,
-    /// Largest request body in bytes; larger bodies get 413.
-    #[arg(long, env = "FOFTSIM_BODY_LIMIT", default_value_t = 1024 * 1024)]
+    /// Largest request body in bytes, 1024 to 1 GiB; larger bodies get 413.
+    #[arg(long, env = "FOFTSIM_BODY_LIMIT", default_value_t = 1024 * 1024,
+        value_parser = RangedU64ValueParser::<usize>::new().range(1024..=1 << 30))]
     pub body_limit: usize,
     /// Bearer token required by every mutating route (POST, DELETE). Reads stay open. Unset: no token needed.
     #[arg(long, env = "FOFTSIM_API_TOKEN", hide_env_values = true)]
@@ -82,17 +89,34 @@ pub struct ServeArgs {
     #[arg(long, env = "FOFTSIM_CORS_ORIGIN", value_delimiter = ',')]
     pub cors_origin: Vec<String>,
     /// Seconds that running experiments may take to finish after SIGINT/SIGTERM before they are put back in
-    /// the queue for the next start.
-    #[arg(long, env = "FOFTSIM_SHUTDOWN_GRACE", default_value_t = 10.0)]
+    /// the queue for the next start; 0 to 86400.
+    #[arg(long, env = "FOFTSIM_SHUTDOWN_GRACE", default_value_t = 10.0, value_parser = seconds(0.0, false, 86_400.0))]
     pub shutdown_grace: f64,
-    /// Milliseconds between progress writes to the database for one running experiment (live progress for
-    /// SSE and GET is updated more often, in memory).
-    #[arg(long, env = "FOFTSIM_PROGRESS_INTERVAL_MS", default_value_t = 500)]
+    /// Milliseconds between progress writes to the database for one running experiment, 10 to 3 600 000 (live
+    /// progress for SSE and GET is updated more often, in memory).
+    #[arg(long, env = "FOFTSIM_PROGRESS_INTERVAL_MS", default_value_t = 500,
+        value_parser = clap::value_parser!(u64).range(10..=3_600_000))]
     pub progress_interval_ms: u64,
     /// How often an experiment that was interrupted by a crash is run again before it is marked `failed`
-    /// with reason `interrupted`.
-    #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3)]
+    /// with reason `interrupted`, 1 to 100.
+    #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3,
+        value_parser = RangedU64ValueParser::<u32>::new().range(1..=100))]
     pub max_attempts: u32,
+    /// Seconds a client has to send a request's head (line and headers), counted from the opening of the
+    /// connection or from its first byte after a response; in (0, 3600]. Closes silent and slow-header clients.
+    #[arg(long, env = "FOFTSIM_HEADER_TIMEOUT", default_value_t = 10.0, value_parser = seconds(0.0, true, 3600.0))]
+    pub header_timeout: f64,
+    /// Seconds a client has to send a request body once its head is read; in (0, 3600]. Beyond it: 408.
+    #[arg(long, env = "FOFTSIM_BODY_TIMEOUT", default_value_t = 30.0, value_parser = seconds(0.0, true, 3600.0))]
+    pub body_timeout: f64,
+    /// Seconds a kept-alive connection may wait for its next request before it is closed; in (0, 3600].
+    #[arg(long, env = "FOFTSIM_IDLE_TIMEOUT", default_value_t = 60.0, value_parser = seconds(0.0, true, 3600.0))]
+    pub idle_timeout: f64,
+    /// Most connections served at once, 1 to 100 000; further clients wait in the listen backlog until one
+    /// closes.
+    #[arg(long, env = "FOFTSIM_MAX_CONNECTIONS", default_value_t = 512,
+        value_parser = RangedU64ValueParser::<usize>::new().range(1..=100_000))]
+    pub max_connections: usize,
     /// Folder of the static dashboard served at `/`. Default: the repository's `web/`.
     #[arg(long, env = "FOFTSIM_WEB_DIR", default_value = DEFAULT_WEB_DIR)]
     pub web_dir: std::path::PathBuf,
@@ -114,6 +138,21 @@ fn defaults_command() -> clap::Command {
     ServeArgs::augment_args(clap::Command::new("foftsim")).mut_args(|arg| arg.env(None::<&str>))
 }
 
+/// A parser of a number of seconds in `[lo, hi]` (`(lo, hi]` when `lo_open`): finite, so that `inf`, `nan` or
+/// `1e20` are refused with the flag's name and range instead of panicking when turned into a `Duration`.
+fn seconds(lo: f64, lo_open: bool, hi: f64) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |text| {
+        let range = format!("{}{lo}, {hi}]", if lo_open { "(" } else { "[" });
+        let v: f64 = text.trim().parse().map_err(|_| format!("`{text}` is not a number of seconds in {range}"))?;
+        let above = if lo_open { v > lo } else { v >= lo };
+        if v.is_finite() && above && v <= hi {
+            Ok(v)
+        } else {
+            Err(format!("must be a number of seconds in {range}, got {text}"))
+        }
+    }
+}
+
 /// The dashboard folder of the source tree this binary was built from.
 pub const DEFAULT_WEB_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/web");
 
@@ -131,6 +170,14 @@ pub struct Config {
     pub shutdown_grace: Duration,
     pub progress_interval: Duration,
     pub max_attempts: u32,
+    /// Time allowed for a request head; see [`ServeArgs::header_timeout`].
+    pub header_timeout: Duration,
+    /// Time allowed for a request body once its head is read.
+    pub body_timeout: Duration,
+    /// Time a kept-alive connection may wait for its next request.
+    pub idle_timeout: Duration,
+    /// Most connections served at once.
+    pub max_connections: usize,
     /// Folder served at `/` (the dashboard); `None`: no static files.
     pub web_dir: Option<std::path::PathBuf>,
 }
@@ -166,6 +213,10 @@ impl From<ServeArgs> for Config {
             shutdown_grace: Duration::from_secs_f64(a.shutdown_grace.max(0.0)),
             progress_interval: Duration::from_millis(a.progress_interval_ms.max(10)),
             max_attempts: a.max_attempts.max(1),
+            header_timeout: Duration::from_secs_f64(a.header_timeout),
+            body_timeout: Duration::from_secs_f64(a.body_timeout),
+            idle_timeout: Duration::from_secs_f64(a.idle_timeout),
+            max_connections: a.max_connections.max(1),
             web_dir: Some(a.web_dir),
         }
     }

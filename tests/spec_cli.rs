@@ -52,6 +52,18 @@ const CASES: &[(&str, &str, &str)] = &[
         "must be a number",
     ),
     ("[1, 2]", "", "must be an object, got an array"),
+    (r#"{"reference": {"type": "paper", "x": 1}}"#, "/reference/x", "unknown field `x`; expected one of `type`"),
+    (r#"{"disturbance": {"type": "none", "x": 1}}"#, "/disturbance/x", "unknown field `x`; expected one of `type`"),
+    (r#"{"disturbance": {"type": "paper", "x": 1}}"#, "/disturbance/x", "unknown field `x`"),
+    (r#"{"controller": {"beta": 1.5}}"#, "/controller/type", "is required: one of `foftntsm`, `ftsmc`"),
+    // A type error does not hide the range errors of other fields (three lines, one document).
+    (
+        r#"{"solver": {"dt": "x", "duration": -1}, "output": {"every": 0}}"#,
+        "/solver/dt",
+        "must be a number, got a string",
+    ),
+    (r#"{"solver": {"dt": "x", "duration": -1}, "output": {"every": 0}}"#, "/solver/duration", "must be in (0, 600]"),
+    (r#"{"solver": {"dt": "x", "duration": -1}, "output": {"every": 0}}"#, "/output/every", "an integer ≥ 1, got 0"),
     // Ranges, from the one table in src/spec/ranges.rs.
     (r#"{"controller": {"type": "foftntsm", "beta": 1.5}}"#, "/controller/beta", "must be in (0, 1), got 1.5"),
     (r#"{"controller": {"type": "foftntsm", "k1": -1}}"#, "/controller/k1", "must be in (0, 1000000], got -1"),
@@ -280,4 +292,29 @@ fn an_overflowing_fixed_time_bound_is_null() {
     assert_eq!(b.total, None);
     assert!(b.t2.is_some_and(|t| (t - 20.13).abs() < 0.01), "{:?}", b.t2);
     assert!(b.t3.is_some_and(|t| (t - 17.74).abs() < 0.01), "{:?}", b.t3);
+}
+
+/// `foftsim simulate … --format csv | head -3`: a pipe closed early is a normal end, as for `cat` — exit code 0 and
+/// nothing on standard error (which is not a terminal here, so no progress either).
+#[test]
+fn simulate_exits_quietly_when_its_output_pipe_closes_early() {
+    use std::io::{BufRead, Write};
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_foftsim"))
+        .args(["simulate", "-", "--format", "csv"])
+        .env("RUST_BACKTRACE", "1")
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn foftsim");
+    // 20 001 rows, about 5 MB: far more than a pipe holds.
+    child.stdin.take().expect("stdin").write_all(br#"{"solver": {"duration": 20}}"#).expect("write");
+    let mut lines = std::io::BufReader::new(child.stdout.take().expect("stdout")).lines();
+    for _ in 0..3 {
+        lines.next().expect("a line").expect("read");
+    }
+    drop(lines);
+    let out = child.wait_with_output().expect("wait");
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(String::from_utf8_lossy(&out.stderr), "");
 }

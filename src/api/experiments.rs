@@ -130,7 +130,7 @@ async fn submit_experiment(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     let key = idempotency_key(&headers)?;
-    let spec = super::schema::parse_spec(&body, st.jobs.limits())?;
+    let spec = super::schema::parse_spec_off_thread(body, *st.jobs.limits()).await?;
     let normalised = serde_json::to_string(&spec).map_err(|e| ApiError::Internal(e.into()))?;
     let hash = key.as_ref().map(|_| hex(&Sha256::digest(normalised.as_bytes())));
 

@@ -29,7 +29,15 @@ impl<S: Send + Sync> FromRequest<S> for JsonBody {
             return Err(ApiError::UnsupportedMediaType);
         }
         let limit = req.extensions().get::<BodyLimit>().map(|l| l.0).unwrap_or(usize::MAX);
-        match Bytes::from_request(req, state).await {
+        let timeout = req.extensions().get::<BodyTimeout>().and_then(|t| t.0);
+        let read = Bytes::from_request(req, state);
+        let read = match timeout {
+            Some(t) => {
+                tokio::time::timeout(t, read).await.map_err(|_| ApiError::RequestTimeout { secs: t.as_secs_f64() })?
+            }
+            None => read.await,
+        };
+        match read {
             Ok(bytes) => Ok(Self(bytes)),
             Err(rej) if rej.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(ApiError::PayloadTooLarge { limit }),
             Err(rej) => Err(ApiError::bad_request("unreadable-body", rej.body_text())),
@@ -40,6 +48,10 @@ impl<S: Send + Sync> FromRequest<S> for JsonBody {
 /// The configured body limit, put into request extensions so that the 413 message can name it.
 #[derive(Debug, Clone, Copy)]
 pub struct BodyLimit(pub usize);
+
+/// The configured body timeout (`--body-timeout`), put into request extensions; `None`: no limit.
+#[derive(Debug, Clone, Copy)]
+pub struct BodyTimeout(pub Option<std::time::Duration>);
 
 /// `axum::extract::Path` with a problem-document rejection.
 #[derive(Debug, FromRequestParts)]

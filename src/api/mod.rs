@@ -34,7 +34,7 @@ use utoipa_swagger_ui::SwaggerUi;
 use crate::jobs::Jobs;
 use crate::store::Store;
 use error::ApiError;
-use extract::BodyLimit;
+use extract::{BodyLimit, BodyTimeout};
 
 /// What every handler can reach.
 #[derive(Debug, Clone)]
@@ -51,6 +51,8 @@ pub struct Settings {
     pub api_token: Option<String>,
     /// Largest request body in bytes.
     pub body_limit: usize,
+    /// Time allowed for reading a request body (408 beyond); `None`: no limit.
+    pub body_timeout: Option<Duration>,
     /// Origins allowed by CORS; empty: CORS off. `*`: any.
     pub cors_origins: Vec<String>,
     /// Folder of the static dashboard served at `/`; `None`: none.
@@ -148,6 +150,7 @@ pub fn router(state: AppState) -> Router {
         .layer(axum::middleware::from_fn_with_state(state.clone(), auth::require_token))
         .layer(DefaultBodyLimit::max(settings.body_limit))
         .layer(Extension(BodyLimit(settings.body_limit)))
+        .layer(Extension(BodyTimeout(settings.body_timeout)))
         .with_state(state);
 
     if let Some(cors) = cors_layer(&settings.cors_origins) {

@@ -1,8 +1,18 @@
 //! A submitted spec as the API answers it: the spec's own parse and check ([`crate::spec::parse_checked`], the
 //! same as `foftsim simulate`), with a syntax error as a 400 and every invalid field as a 422.
 
+use axum::body::Bytes;
+
 use super::error::ApiError;
 use crate::spec::{self, ExperimentSpec, SpecError};
+
+/// [`parse_spec`] on tokio's blocking pool: parsing and checking a body near the body limit takes milliseconds of
+/// CPU, which must not hold an async thread (two such bodies on two cores froze every other request).
+pub async fn parse_spec_off_thread(body: Bytes, limits: spec::Limits) -> Result<ExperimentSpec, ApiError> {
+    tokio::task::spawn_blocking(move || parse_spec(&body, &limits))
+        .await
+        .map_err(|e| ApiError::Internal(anyhow::anyhow!("the spec check panicked: {e}")))?
+}
 
 /// Parses and validates a spec body: 400 for malformed JSON, 422 listing every invalid field.
 pub fn parse_spec(body: &[u8], limits: &spec::Limits) -> Result<ExperimentSpec, ApiError> {

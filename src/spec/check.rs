@@ -51,6 +51,11 @@ impl Problems {
         self.errors.is_empty()
     }
 
+    /// Whether the list is at its cap: further problems are only counted.
+    fn is_full(&self) -> bool {
+        self.errors.len() >= MAX_REPORTED
+    }
+
     pub fn has_shape_errors(&self) -> bool {
         self.shape
     }
@@ -451,12 +456,19 @@ impl<'a> Walker<'a, '_> {
         out
     }
 
+    // The pointer is built only for a problem that is listed: past the cap a problem costs a count.
     fn shape(&mut self, extra: Option<&str>, message: impl FnOnce() -> String) {
+        if self.out.is_full() {
+            return self.out.push(true, String::new, String::new);
+        }
         let pointer = self.pointer(extra);
         self.out.push(true, || pointer, message);
     }
 
     fn value(&mut self, message: impl FnOnce() -> String) {
+        if self.out.is_full() {
+            return self.out.push(false, String::new, String::new);
+        }
         let pointer = self.pointer(None);
         self.out.push(false, || pointer, message);
     }

@@ -133,8 +133,24 @@ fn parse_value(text: &[u8]) -> Result<Value, SpecError> {
 
 #[derive(Default)]
 struct State {
-    path: Vec<String>,
+    path: Vec<Seg>,
     duplicate: Option<String>,
+}
+
+/// One step of the path to the value being read. An index is kept as a number: formatting one per array element
+/// cost more than the parse itself for a large array.
+enum Seg {
+    Key(String),
+    Index(usize),
+}
+
+impl fmt::Display for Seg {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Key(k) => write!(f, "/{}", escape(k)),
+            Self::Index(i) => write!(f, "/{i}"),
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -177,7 +193,7 @@ impl<'de> Visitor<'de> for Seed<'_> {
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Value, A::Error> {
         let mut out = Vec::new();
         loop {
-            self.0.borrow_mut().path.push(out.len().to_string());
+            self.0.borrow_mut().path.push(Seg::Index(out.len()));
             let next = seq.next_element_seed(self);
             self.0.borrow_mut().path.pop();
             match next? {
@@ -191,11 +207,12 @@ impl<'de> Visitor<'de> for Seed<'_> {
         while let Some(key) = map.next_key::<String>()? {
             if out.contains_key(&key) {
                 let mut st = self.0.borrow_mut();
-                let pointer: String = st.path.iter().chain([&key]).map(|k| format!("/{}", escape(k))).collect();
+                let pointer: String =
+                    st.path.iter().map(ToString::to_string).chain([format!("/{}", escape(&key))]).collect();
                 st.duplicate = Some(pointer);
                 return Err(de::Error::custom(format!("duplicate key `{key}`")));
             }
-            self.0.borrow_mut().path.push(key.clone());
+            self.0.borrow_mut().path.push(Seg::Key(key.clone()));
             let value = map.next_value_seed(self);
             self.0.borrow_mut().path.pop();
             out.insert(key, value?);

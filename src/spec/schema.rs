@@ -9,7 +9,7 @@
 //!   fields (`additionalProperties: false` on the variant struct), no value satisfies `allOf` with a `type`
 //!   property that the variant does not have. So each item becomes a named component `<Enum><Tag>` (e.g.
 //!   `ControllerSpecFoftntsm`): one object with the variant's properties plus `type`, closed to other properties
-//!   where serde is (struct variants; unit variants such as `{"type": "paper"}` ignore extra fields), and the enum
+//!   (unit variants such as `{"type": "paper"}` too, although serde alone would ignore extra fields), and the enum
 //!   a `oneOf` of references with a `discriminator` on `type`. The JSON accepted and produced is unchanged.
 //! - Every row of [`super::ranges::FIELDS`] becomes `minimum`/`maximum`/`exclusiveMinimum`/`exclusiveMaximum`,
 //!   `minItems`/`maxItems` or `maxLength`, and a sentence of the field's description ("Allowed: (0, 1). Default:
@@ -194,14 +194,10 @@ fn name_tagged_variants(schemas: &mut Map<String, Value>) -> Vec<(String, String
                 required.extend(own.iter().filter(|r| *r != "type").cloned());
             }
             named["required"] = Value::Array(required);
-            // serde's `deny_unknown_fields` rejects unknown fields of struct variants, but a unit variant
-            // (`{"type": "paper"}`) accepts and ignores them: say exactly that.
-            let fields = named.get("properties").and_then(Value::as_object).map_or(0, Map::len);
-            if fields > 1 {
-                named["additionalProperties"] = Value::Bool(false);
-            } else if let Some(obj) = named.as_object_mut() {
-                obj.remove("additionalProperties");
-            }
+            // Every variant is closed: serde's `deny_unknown_fields` rejects unknown fields of struct variants,
+            // and the check against this schema rejects them beside a unit variant (`{"type": "paper", "x": 1}`),
+            // which serde alone would accept and drop.
+            named["additionalProperties"] = Value::Bool(false);
             if let Some(desc) = item.get("description") {
                 named["description"] = desc.clone();
             }
@@ -265,7 +261,7 @@ mod tests {
         assert_eq!(s["EAB"]["properties"]["type"]["enum"][0], "a_b");
         assert_eq!(s["EAB"]["required"][0], "type");
         assert_eq!(s["EAB"]["additionalProperties"], false, "a struct variant is closed");
-        assert!(s["EC"].get("additionalProperties").is_none(), "a unit variant ignores extra fields");
+        assert_eq!(s["EC"]["additionalProperties"], false, "a unit variant is closed too");
     }
 
     #[test]

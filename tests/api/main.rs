@@ -7,8 +7,10 @@ mod helpers;
 
 mod auth;
 mod cancel;
+mod edge;
 mod errors;
 mod events;
+mod flags;
 mod health;
 mod idempotency;
 mod list;
