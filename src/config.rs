@@ -30,6 +30,8 @@ impl Cli {
 }
 
 /// Subcommands.
+// One value per process: the size of `ServeArgs` does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run the HTTP service (the default).
@@ -85,6 +87,11 @@ pub struct ServeArgs {
     /// Bearer token required by every mutating route (POST, DELETE). Reads stay open. Unset: no token needed.
     #[arg(long, env = "FOFTSIM_API_TOKEN", hide_env_values = true)]
     pub api_token: Option<String>,
+    /// Host names (or IP addresses) that requests may name in `Host`, comma-separated; `*` for any. Default: the
+    /// loopback names and the bound address (any IP address when bound to 0.0.0.0 or [::]), so that a web page
+    /// whose DNS name was pointed at this machine cannot reach the service (DNS rebinding).
+    #[arg(long, env = "FOFTSIM_ALLOWED_HOSTS", value_delimiter = ',')]
+    pub allowed_hosts: Vec<String>,
     /// Origin allowed by CORS (repeat or comma-separate for several; `*` for any). Unset: CORS off.
     #[arg(long, env = "FOFTSIM_CORS_ORIGIN", value_delimiter = ',')]
     pub cors_origin: Vec<String>,
@@ -117,9 +124,10 @@ pub struct ServeArgs {
     #[arg(long, env = "FOFTSIM_MAX_CONNECTIONS", default_value_t = 512,
         value_parser = RangedU64ValueParser::<usize>::new().range(1..=100_000))]
     pub max_connections: usize,
-    /// Folder of the static dashboard served at `/`. Default: the repository's `web/`.
-    #[arg(long, env = "FOFTSIM_WEB_DIR", default_value = DEFAULT_WEB_DIR)]
-    pub web_dir: std::path::PathBuf,
+    /// Folder of the static dashboard served at `/`. Default: the dashboard built into the binary (the
+    /// repository's `web/` when it was built).
+    #[arg(long, env = "FOFTSIM_WEB_DIR")]
+    pub web_dir: Option<std::path::PathBuf>,
 }
 
 impl ServeArgs {
@@ -153,9 +161,6 @@ fn seconds(lo: f64, lo_open: bool, hi: f64) -> impl Fn(&str) -> Result<f64, Stri
     }
 }
 
-/// The dashboard folder of the source tree this binary was built from.
-pub const DEFAULT_WEB_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/web");
-
 /// The resolved configuration of the service.
 #[derive(Debug, Clone)]
 pub struct Config {
@@ -167,6 +172,8 @@ pub struct Config {
     pub body_limit: usize,
     pub api_token: Option<String>,
     pub cors_origins: Vec<String>,
+    /// `--allowed-hosts`; empty: the default (see [`ServeArgs::allowed_hosts`]).
+    pub allowed_hosts: Vec<String>,
     pub shutdown_grace: Duration,
     pub progress_interval: Duration,
     pub max_attempts: u32,
@@ -178,7 +185,7 @@ pub struct Config {
     pub idle_timeout: Duration,
     /// Most connections served at once.
     pub max_connections: usize,
-    /// Folder served at `/` (the dashboard); `None`: no static files.
+    /// Folder served at `/` (the dashboard); `None`: the dashboard built into the binary.
     pub web_dir: Option<std::path::PathBuf>,
 }
 
@@ -210,6 +217,7 @@ impl From<ServeArgs> for Config {
             body_limit: a.body_limit,
             api_token: a.api_token.filter(|t| !t.is_empty()),
             cors_origins: a.cors_origin.into_iter().map(|o| o.trim().to_owned()).filter(|o| !o.is_empty()).collect(),
+            allowed_hosts: a.allowed_hosts.into_iter().map(|h| h.trim().to_owned()).filter(|h| !h.is_empty()).collect(),
             shutdown_grace: Duration::from_secs_f64(a.shutdown_grace.max(0.0)),
             progress_interval: Duration::from_millis(a.progress_interval_ms.max(10)),
             max_attempts: a.max_attempts.max(1),
@@ -217,7 +225,7 @@ impl From<ServeArgs> for Config {
             body_timeout: Duration::from_secs_f64(a.body_timeout),
             idle_timeout: Duration::from_secs_f64(a.idle_timeout),
             max_connections: a.max_connections.max(1),
-            web_dir: Some(a.web_dir),
+            web_dir: a.web_dir,
         }
     }
 }
@@ -250,7 +258,7 @@ mod tests {
         assert_eq!(cfg.max_attempts, 3);
         assert_eq!(cfg.limits.max_steps, Limits::default().max_steps);
         assert!(cfg.api_token.is_none() && cfg.cors_origins.is_empty());
-        assert_eq!(cfg.web_dir.as_deref(), Some(std::path::Path::new(DEFAULT_WEB_DIR)));
+        assert_eq!(cfg.web_dir, None, "the built-in dashboard");
     }
 
     #[test]

@@ -65,11 +65,12 @@ impl Application {
             api_token: cfg.api_token.clone(),
             body_limit: cfg.body_limit,
             body_timeout: Some(cfg.body_timeout),
+            allowed_hosts: Arc::new(api::defence::AllowedHosts::new(&cfg.allowed_hosts, addr.ip())),
             cors_origins: cfg.cors_origins.clone(),
             web_dir: cfg.web_dir.clone().filter(|dir| {
                 let ok = dir.join("index.html").is_file();
                 if !ok {
-                    tracing::warn!(dir = %dir.display(), "no index.html in the web folder: the dashboard is not served");
+                    tracing::warn!(dir = %dir.display(), "no index.html in the web folder: serving the built-in dashboard");
                 }
                 ok
             }),

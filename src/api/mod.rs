@@ -6,6 +6,7 @@
 
 pub mod auth;
 pub mod decimate;
+pub mod defence;
 mod doc;
 pub mod error;
 pub mod events;
@@ -15,6 +16,7 @@ pub mod health;
 pub mod schema;
 pub mod trajectory;
 pub mod types;
+mod web;
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -55,8 +57,10 @@ pub struct Settings {
     pub body_timeout: Option<Duration>,
     /// Origins allowed by CORS; empty: CORS off. `*`: any.
     pub cors_origins: Vec<String>,
-    /// Folder of the static dashboard served at `/`; `None`: none.
+    /// Folder of the static dashboard served at `/`; `None`: the copy built into the binary.
     pub web_dir: Option<std::path::PathBuf>,
+    /// The names a request's `Host` may carry.
+    pub allowed_hosts: Arc<defence::AllowedHosts>,
 }
 
 #[derive(OpenApi)]
@@ -136,14 +140,19 @@ pub fn router(state: AppState) -> Router {
     let settings = Arc::clone(&state.settings);
     let x_request_id = HeaderName::from_static("x-request-id");
 
-    let routes = routes.merge(SwaggerUi::new("/docs").url("/openapi.json", doc));
-    // The dashboard's files are the fallback: every path no API route claims, and a problem+json 404 past them.
+    // No `validatorUrl`: by default Swagger UI sends the document's URL to validator.swagger.io.
+    let swagger = SwaggerUi::new("/docs")
+        .url("/openapi.json", doc)
+        .config(utoipa_swagger_ui::Config::default().validator_url("none"));
+    let routes = routes.merge(swagger);
+    // The dashboard's files are the fallback: every path no API route claims, and a problem+json 404 past them;
+    // from `--web-dir` when given, else the copy built into the binary.
     let routes = match &settings.web_dir {
         Some(dir) => routes.fallback_service(
             tower_http::services::ServeDir::new(dir)
                 .not_found_service(axum::handler::HandlerWithoutStateExt::into_service(not_found)),
         ),
-        None => routes.fallback(not_found),
+        None => routes.fallback(web::embedded),
     };
     let mut app = routes
         .method_not_allowed_fallback(method_not_allowed)
@@ -168,6 +177,7 @@ pub fn router(state: AppState) -> Router {
     )
     .layer(PropagateRequestIdLayer::new(x_request_id.clone()))
     .layer(SetRequestIdLayer::new(x_request_id, MakeRequestUuid))
+    .layer(axum::middleware::from_fn_with_state(Arc::clone(&settings.allowed_hosts), defence::defend))
 }
 
 fn cors_layer(origins: &[String]) -> Option<CorsLayer> {

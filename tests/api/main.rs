@@ -7,6 +7,7 @@ mod helpers;
 
 mod auth;
 mod cancel;
+mod defence;
 mod edge;
 mod errors;
 mod events;
