@@ -133,11 +133,20 @@ async fn sigterm_after_a_short_grace_requeues_the_running_experiment() {
     assert!(status.success(), "exit status {status}");
     assert!(took < Duration::from_secs(10), "a 0.2 s grace took {took:?}");
 
-    // Read the row before a new process can claim it: no worker.
-    let mut server = Server::start_with(&db, &["--workers", "0"]).await;
-    let exp = server.get(&client, &id).await;
-    assert_eq!(exp["status"], "queued", "{exp}");
-    assert!(exp["started_at"].is_null() && exp["error"].is_null(), "{exp}");
+    // Read the row from the file before a new process can claim it (a service needs at least one worker).
+    let pool = sqlx::SqlitePool::connect(&db).await.expect("open the database");
+    let (status, started_at, error): (String, Option<String>, Option<String>) =
+        sqlx::query_as("SELECT status, started_at, error_message FROM experiments WHERE id = ?")
+            .bind(&id)
+            .fetch_one(&pool)
+            .await
+            .expect("the row");
+    pool.close().await;
+    assert_eq!(status, "queued");
+    assert!(started_at.is_none() && error.is_none(), "started_at {started_at:?}, error {error:?}");
+    // And a restarted service runs it.
+    let mut server = Server::start(&db).await;
+    server.wait_status(&client, &id, "running").await;
     server.terminate().await;
 }
 
