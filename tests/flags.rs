@@ -79,6 +79,12 @@ const SAMPLES: &[(&str, &str)] = &[
     ("progress-interval-ms", "77"),
     ("max-attempts", "5"),
     ("web-dir", "/tmp/elsewhere"),
+    ("max-full-reads", "3"),
+    ("header-timeout", "2.5"),
+    ("body-timeout", "3.5"),
+    ("idle-timeout", "4.5"),
+    ("max-connections", "99"),
+    ("allowed-hosts", "example.org"),
 ];
 
 fn config(args: &[&str]) -> String {
