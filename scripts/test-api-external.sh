@@ -5,7 +5,7 @@
 # Needs cargo and python3 (3.11+, with venv and pip); installs schemathesis and openapi-python-client into a venv
 # under ${XDG_CACHE_HOME:-~/.cache}/foftsim (reused across runs). Exits non-zero on any failure.
 #
-# Environment: SCHEMATHESIS_MAX_EXAMPLES (default 500 per operation and phase), CARGO_TARGET_DIR (honoured).
+# Environment: SCHEMATHESIS_MAX_EXAMPLES (default 1000 per operation and phase: ≈ 5 400 generated cases), CARGO_TARGET_DIR (honoured).
 # The document carries every range, so most generated specs are valid and run; 500 gave 4 335 cases in 2 min 36 s
 # for the whole script on a 2-core machine with the release binary already built.
 set -euo pipefail
@@ -13,7 +13,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SCHEMATHESIS_VERSION="4.32.5"
 OPENAPI_PYTHON_CLIENT_VERSION="0.29.1"
-MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-500}"
+MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-1000}"
 CACHE="${XDG_CACHE_HOME:-$HOME/.cache}/foftsim"
 VENV="$CACHE/apitest-venv-st${SCHEMATHESIS_VERSION}-opc${OPENAPI_PYTHON_CLIENT_VERSION}"
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/foftsim-api-external.XXXXXX")"
@@ -70,6 +70,7 @@ log "schemathesis: every check, $MAX_EXAMPLES examples per operation and phase"
 (cd "$ROOT/scripts/api-external" && "$VENV/bin/schemathesis" --config-file schemathesis.toml run "$BASE/openapi.json" \
     --checks all \
     --max-examples "$MAX_EXAMPLES" \
+    --workers 2 \
     --header "Authorization: Bearer $TOKEN" \
     --request-timeout 30 \
     --seed 20261214 \
