@@ -13,8 +13,9 @@ use axum::response::{IntoResponse, Response};
 use super::error::{PROBLEM_JSON, Problem};
 
 /// The policy of every response: resources of this origin only (the dashboard and the vendored Swagger UI load
-/// nothing from elsewhere), inline styles allowed because Swagger UI sets style attributes, no framing.
-pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'; \
+/// nothing from elsewhere), inline styles allowed because Swagger UI sets style attributes, `blob:` images because
+/// the dashboard's PNG export draws its own SVG figure through one, no framing.
+pub const CONTENT_SECURITY_POLICY: &str = "default-src 'self'; img-src 'self' data: blob:; style-src 'self' 'unsafe-inline'; \
      object-src 'none'; base-uri 'none'; form-action 'self'; frame-ancestors 'none'";
 
 /// The host names a request may carry in `Host`.

@@ -771,7 +771,9 @@ test('Scenario 2 (noise) comparison runs and draws', { timeout: 90_000 }, async 
 
 /** Runs axe-core (WCAG 2.x A/AA rules) on the page; returns the serious and critical violations, summarised. */
 async function axeViolations() {
-  if (!(await page.evaluate(() => typeof window.axe !== 'undefined'))) await page.addScriptTag({ path: AXE });
+  // Evaluated through the DevTools protocol, which the page's Content-Security-Policy (no inline scripts) does not
+  // govern; a script tag would be refused, as it should be.
+  if (!(await page.evaluate(() => typeof window.axe !== 'undefined'))) await page.evaluate(await readFile(AXE, 'utf8'));
   const result = await page.evaluate(async () => window.axe.run(document, {
     runOnly: { type: 'tag', values: ['wcag2a', 'wcag2aa', 'wcag21a', 'wcag21aa'] },
   }));
