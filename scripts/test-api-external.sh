@@ -70,7 +70,6 @@ log "schemathesis: every check, $MAX_EXAMPLES examples per operation and phase"
 (cd "$ROOT/scripts/api-external" && "$VENV/bin/schemathesis" --config-file schemathesis.toml run "$BASE/openapi.json" \
     --checks all \
     --max-examples "$MAX_EXAMPLES" \
-    --workers 2 \
     --header "Authorization: Bearer $TOKEN" \
     --request-timeout 30 \
     --seed 20261214 \
