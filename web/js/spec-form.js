@@ -5,20 +5,13 @@
 
 import { fmt, h } from './format.js';
 
-/** Code names in the service's messages and the paper's symbols for them. */
-const SYMBOLS = {
-  k1: 'k₁', k2: 'k₂', kbar1: 'k̄₁', kbar2: 'k̄₂', psi1: 'ψ₁', psi2: 'ψ₂', psi11: 'ψ₁₁', psi22: 'ψ₂₂', beta: 'β',
-  big_k1: 'K₁', big_k2: 'K₂', omega1: 'ω₁', omega2: 'ω₂', zeta: 'ζ', eta: 'η', gamma1: 'γ₁', gamma2: 'γ₂',
-  dt: 'h', duration: 'T', transient_time: 't_tr', settling_tolerance: 'ε', hf_window: 'w_hf',
-};
-
 /**
  * A message as a reader of the paper writes it: code names become symbols ("omega2·beta" → "ω₂·β") and numbers with
  * many digits are rounded to 4 significant ones ("1.0050251256281406" → "1.005").
  */
 export function humanize(message) {
   return String(message)
-    .replace(/\b(big_k[12]|kbar[12]|psi(?:11|22|1|2)|omega[12]|gamma[12]|k[12]|beta|zeta|eta|transient_time|settling_tolerance|hf_window)\b/g, (m) => SYMBOLS[m] ?? m)
+    .replace(CODE_NAME, (m) => SYMBOLS[m])
     .replace(/-?\d+\.\d{5,}(?:e[-+]?\d+)?/g, (m) => fmt(Number(m)));
 }
 
@@ -61,6 +54,19 @@ const FTSMC = [
   num('eta', 'η', 'margin above ζ', 'rad/s²'),
   num('zeta', 'ζ', 'disturbance bound', 'rad/s²'),
 ];
+
+/** The metrics' settings that have a symbol. */
+const METRICS_FIELDS = [
+  num('transient_time', 't_tr', 'start of the steady-state window', 's', { note: 'metrics after it are null if ≥ T' }),
+  num('settling_tolerance', 'ε', 'settling-time tolerance', 'rad'),
+  num('hf_window', 'w_hf', 'moving-average width for HF rms of τ', 's'),
+];
+
+/** Code names in the service's messages → the paper's symbols, from the field tables above (a name that is its own
+ * symbol, as FTSMC's a and b, stays as it is). */
+const SYMBOLS = Object.fromEntries([...FOFTNTSM, ...FTSMC, ...METRICS_FIELDS]
+  .filter((d) => d.kind === 'num' && d.sym !== d.key).map((d) => [d.key, d.sym]));
+const CODE_NAME = new RegExp(`\\b(${Object.keys(SYMBOLS).sort((a, b) => b.length - a.length).join('|')})\\b`, 'g');
 
 /** Plant parameters, paper Table 1. */
 const PLANT = [
@@ -171,10 +177,7 @@ export class SpecForm {
 
     r.append(this.group('output', 'Output and metrics', null, false, [
       this.descField(this.from('OutputSpec', int('every', 'every', 'keep every n-th step', '')), '/output/every'),
-      this.descField(this.from('MetricsSpec', num('transient_time', 't_tr', 'start of the steady-state window', 's',
-        { note: 'metrics after it are null if ≥ T' })), '/metrics/transient_time'),
-      this.descField(this.from('MetricsSpec', num('settling_tolerance', 'ε', 'settling-time tolerance', 'rad')), '/metrics/settling_tolerance'),
-      this.descField(this.from('MetricsSpec', num('hf_window', 'w_hf', 'moving-average width for HF rms of τ', 's')), '/metrics/hf_window'),
+      ...METRICS_FIELDS.map((d) => this.descField(this.from('MetricsSpec', d), `/metrics/${d.key}`)),
     ]));
 
     const ctl = this.input('/controller/type');
