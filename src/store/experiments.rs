@@ -11,8 +11,8 @@ use uuid::fmt::Hyphenated;
 use super::codec::EncodedTrajectory;
 use super::{Store, StoreError, fmt_time};
 
-// One spelling, snake_case, derived for every form: the JSON (serde), the database column (sqlx, checked by the
-// table's `CHECK` constraint) and the text of messages (strum). The doc comment is the schema's description.
+// One spelling, snake_case, derived for every form: the JSON (serde), the text of messages and the database column
+// (strum; the column is checked by the table's `CHECK` constraint). The doc comment is the schema's description.
 /// Where an experiment is in its life.
 #[derive(
     Debug,
@@ -24,12 +24,11 @@ use super::{Store, StoreError, fmt_time};
     Serialize,
     Deserialize,
     ToSchema,
-    sqlx::Type,
     strum::Display,
     strum::IntoStaticStr,
+    strum::EnumString,
 )]
 #[serde(rename_all = "snake_case")]
-#[sqlx(rename_all = "snake_case")]
 #[strum(serialize_all = "snake_case")]
 pub enum Status {
     /// Accepted and waiting for a worker.
@@ -42,6 +41,43 @@ pub enum Status {
     Failed,
     /// Stopped by a cancel request.
     Cancelled,
+}
+
+// The column is the strum text, for any database whose `str` is a column type. Written out instead of
+// `#[derive(sqlx::Type)]`: that derive emits its SQLite impl only when the proc-macro crate is built with a SQLite
+// driver, which compiled a second bundled SQLite into every cold build (see Cargo.toml).
+impl<DB: sqlx::Database> sqlx::Type<DB> for Status
+where
+    str: sqlx::Type<DB>,
+{
+    fn type_info() -> DB::TypeInfo {
+        <str as sqlx::Type<DB>>::type_info()
+    }
+
+    fn compatible(ty: &DB::TypeInfo) -> bool {
+        <str as sqlx::Type<DB>>::compatible(ty)
+    }
+}
+
+impl<'q, DB: sqlx::Database> sqlx::Encode<'q, DB> for Status
+where
+    &'static str: sqlx::Encode<'q, DB>,
+{
+    fn encode_by_ref(
+        &self,
+        buf: &mut <DB as sqlx::Database>::ArgumentBuffer,
+    ) -> Result<sqlx::encode::IsNull, sqlx::error::BoxDynError> {
+        <&'static str as sqlx::Encode<'q, DB>>::encode(self.into(), buf)
+    }
+}
+
+impl<'r, DB: sqlx::Database> sqlx::Decode<'r, DB> for Status
+where
+    &'r str: sqlx::Decode<'r, DB>,
+{
+    fn decode(value: <DB as sqlx::Database>::ValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
+        Ok(<&'r str as sqlx::Decode<'r, DB>>::decode(value)?.parse()?)
+    }
 }
 
 impl Status {

@@ -20,11 +20,12 @@ pub mod trajectories;
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
-use std::sync::Arc;
+use std::sync::{Arc, LazyLock};
 use std::time::Duration;
 
+use sqlx::migrate::{Migration, MigrationType, Migrator};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{Sqlite, SqlitePool, Transaction};
+use sqlx::{SqlSafeStr as _, Sqlite, SqlitePool, Transaction};
 
 pub use experiments::{ExperimentRow, ListFilter, NewExperiment, Status};
 
@@ -114,8 +115,30 @@ pub struct Store {
 /// Full-resolution trajectory reads at once, unless configured (`--max-full-reads`).
 pub const DEFAULT_MAX_FULL_READS: u16 = 4;
 
-/// The migrations in `migrations/`, embedded in the binary.
-pub static MIGRATOR: sqlx::migrate::Migrator = sqlx::migrate!("./migrations");
+/// The migrations in `migrations/`, embedded in the binary: each file's version (its number), description (the rest
+/// of its name) and SQL, exactly as `sqlx::migrate!` would embed them — the checksum sqlx records for an applied
+/// migration is that of the SQL text, so databases migrated by an earlier build open unchanged. Written out rather
+/// than by the `migrate!` macro, which needs sqlx's `macros` feature and, with it, a second build of SQLite;
+/// a test compares this list with the directory, so a new file cannot be forgotten.
+pub static MIGRATOR: LazyLock<Migrator> = LazyLock::new(|| {
+    Migrator::with_migrations(
+        MIGRATIONS
+            .iter()
+            .map(|&(version, description, sql)| {
+                // `-- no-transaction` opts a file out of its transaction, as with `migrate!`.
+                let no_tx = sql.starts_with("-- no-transaction");
+                Migration::new(version, description.into(), MigrationType::Simple, sql.into_sql_str(), no_tx)
+            })
+            .collect(),
+    )
+});
+
+/// (version, description, SQL) of every file in `migrations/`, in order.
+const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (1, "experiments", include_str!("../../migrations/0001_experiments.sql")),
+    (2, "readiness probe", include_str!("../../migrations/0002_readiness_probe.sql")),
+    (3, "trajectory chunks", include_str!("../../migrations/0003_trajectory_chunks.sql")),
+];
 
 impl Store {
     /// Opens (creating if missing) and migrates the database at `url`. Connections opened later (the pool opens
@@ -271,4 +294,37 @@ pub fn now() -> chrono::DateTime<chrono::Utc> {
 
 fn fmt_time(t: chrono::DateTime<chrono::Utc>) -> String {
     t.to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `MIGRATIONS` is the directory, file for file: version and description from the name, as `migrate!` derives
+    /// them (`0003_trajectory_chunks.sql` → 3, "trajectory chunks"), and the same bytes.
+    #[test]
+    fn embedded_migrations_are_the_migrations_directory() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("migrations");
+        let mut files: Vec<(i64, String, String)> = std::fs::read_dir(&dir)
+            .expect("read migrations/")
+            .map(|entry| {
+                let name = entry.expect("directory entry").file_name().into_string().expect("UTF-8 file name");
+                let stem = name.strip_suffix(".sql").unwrap_or_else(|| panic!("{name}: not a .sql file"));
+                let (version, description) = stem.split_once('_').unwrap_or_else(|| panic!("{name}: no `_`"));
+                let sql = std::fs::read_to_string(dir.join(&name)).expect("read a migration");
+                (version.parse().expect("numeric version"), description.replace('_', " "), sql)
+            })
+            .collect();
+        files.sort();
+        let embedded: Vec<(i64, String, String)> =
+            MIGRATIONS.iter().map(|&(v, d, sql)| (v, d.to_owned(), sql.to_owned())).collect();
+        assert_eq!(embedded, files, "store::MIGRATIONS must list every file of migrations/, in order");
+        // What sqlx records per applied migration, and compares on every start: SHA-384 of the SQL text, as
+        // `migrate!` computed it, so a database migrated by an earlier build still opens.
+        use sha2::Digest as _;
+        for (m, (version, _, sql)) in MIGRATOR.iter().zip(&files) {
+            assert_eq!(m.version, *version);
+            assert_eq!(&*m.checksum, &sha2::Sha384::digest(sql.as_bytes())[..], "checksum of migration {version}");
+        }
+    }
 }
