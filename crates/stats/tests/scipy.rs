@@ -8,6 +8,8 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod scipy_grid;
+
 use foftsim_stats::{
     Summary, WilcoxonMethod, beta_quantile, normal_sf, paired, percentiles, proportion, student_t_quantile, wilcoxon,
 };
@@ -82,6 +84,20 @@ fn clopper_pearson_matches_scipy_beta_quantiles() {
     assert_rel(hi, 0.4343178728442839, 1e-10, "binomtest(3, 17) high");
     // Direct quantile: stats.beta.ppf(0.025, 973, 28) = 0.9609582531940298 (the (973, 1000) lower bound).
     assert_rel(beta_quantile(0.025, 973.0, 28.0), 0.9609582531940298, 1e-12, "beta.ppf(0.025, 973, 28)");
+}
+
+/// The grid of `scipy_grid/mod.rs` (n up to 20 000, df up to 1e5): where statrs' own I_x would lose ~3e−11 at
+/// n = 20 000 and 1.4e−10 at df = 1e5, ours stays within 1e−12 (worst seen 2.2e−13).
+#[test]
+fn quantile_grid_matches_scipy() {
+    for &(k, n, lo, hi) in scipy_grid::CP {
+        let (got_lo, got_hi) = proportion(k, n).unwrap().ci95.unwrap();
+        assert_rel(got_lo, lo, 1e-12, &format!("Clopper-Pearson lower ({k}, {n})"));
+        assert_rel(got_hi, hi, 1e-12, &format!("Clopper-Pearson upper ({k}, {n})"));
+    }
+    for &(p, df, want) in scipy_grid::T {
+        assert_rel(student_t_quantile(p, df), want, 1e-12, &format!("stats.t.ppf({p}, {df})"));
+    }
 }
 
 #[test]
