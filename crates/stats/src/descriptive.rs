@@ -36,7 +36,7 @@ impl Summary {
     /// Statistics of `values`, ignoring (but counting) NaN and ±∞. Copies the valid values once and sorts them.
     pub fn of(values: &[f64]) -> Summary {
         let mut sorted: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
-        sorted.sort_unstable_by(f64::total_cmp);
+        sorted.sort_unstable_by(cmp);
         let n_valid = sorted.len();
         let (mean, std) = mean_std(&sorted);
         let ci95_mean = match (mean, std) {
@@ -100,10 +100,8 @@ fn virtual_index(n: usize, p: f64) -> (usize, f64) {
 
 fn percentile_of_sorted(sorted: &[f64], p: f64) -> f64 {
     let (lo, g) = virtual_index(sorted.len(), p);
-    if lo + 1 >= sorted.len() {
-        return sorted[lo];
-    }
-    lerp(sorted[lo], sorted[lo + 1], g)
+    // virtual_index gives g = 0 at the last index; at g = 0 NumPy's lerp returns x_lo.
+    if g > 0.0 { lerp(sorted[lo], sorted[lo + 1], g) } else { sorted[lo] }
 }
 
 fn check_percents(ps: &[f64]) -> Result<(), StatsError> {
@@ -124,9 +122,33 @@ pub fn percentiles(values: &mut [f64], ps: &[f64]) -> Result<Vec<f64>, StatsErro
     Ok(out)
 }
 
+/// Order of finite values (all values compared here are finite, so `partial_cmp` never fails; it is cheaper than
+/// `total_cmp`, and −0 = +0 as in NumPy's sort).
+fn cmp(a: &f64, b: &f64) -> std::cmp::Ordering {
+    a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal)
+}
+
+/// At most this many percentiles are found by selection; more by a sort.
+const MAX_SELECTED: usize = 8;
+
+/// Puts the order statistics `targets` (sorted, distinct, all within `values`) in place: each target index then
+/// holds the value a full sort would put there. Selects the middle target, then recurses on either side, so k
+/// targets cost O(n log k) instead of the O(n k) of k independent selections.
+fn multi_select(values: &mut [f64], offset: usize, targets: &[usize]) {
+    if targets.is_empty() {
+        return;
+    }
+    let mid = targets.len() / 2;
+    let t = targets[mid] - offset;
+    let (left, _, right) = values.select_nth_unstable_by(t, cmp);
+    multi_select(left, offset, &targets[..mid]);
+    multi_select(right, offset + t + 1, &targets[mid + 1..]);
+}
+
 /// [`percentiles`] writing into `out`, which must have the length of `ps` ([`StatsError::LengthMismatch`]).
 ///
-/// Up to 8 percentiles are found by selection (`select_nth_unstable`, O(n) each); more by one in-place sort.
+/// Up to 8 percentiles are found by selection (`select_nth_unstable` of the middle one needed, then of either
+/// side's: O(n log k)); more by one in-place sort.
 pub fn percentiles_into(values: &mut [f64], ps: &[f64], out: &mut [f64]) -> Result<(), StatsError> {
     if out.len() != ps.len() {
         return Err(StatsError::LengthMismatch { what: "out", got: out.len(), expected: ps.len() });
@@ -144,21 +166,39 @@ pub fn percentiles_into(values: &mut [f64], ps: &[f64], out: &mut [f64]) -> Resu
     if n == 0 {
         return Err(StatsError::NoValidValues);
     }
-    if ps.len() > 8 {
-        valid.sort_unstable_by(f64::total_cmp);
+    if ps.len() > MAX_SELECTED {
+        valid.sort_unstable_by(cmp);
         for (o, &p) in out.iter_mut().zip(ps) {
             *o = percentile_of_sorted(valid, p);
         }
         return Ok(());
     }
+    // The order statistics needed: i, and i + 1 when its weight is not 0 (at weight 0 NumPy's a + (b − a)·0
+    // is a exactly, so b is not needed).
+    let mut targets = [0usize; 2 * MAX_SELECTED];
+    let mut k = 0;
+    for &p in ps {
+        let (lo, g) = virtual_index(n, p);
+        targets[k] = lo;
+        k += 1;
+        if g > 0.0 {
+            targets[k] = lo + 1;
+            k += 1;
+        }
+    }
+    let targets = &mut targets[..k];
+    targets.sort_unstable();
+    let mut distinct = 0;
+    for i in 0..targets.len() {
+        if i == 0 || targets[i] != targets[distinct - 1] {
+            targets[distinct] = targets[i];
+            distinct += 1;
+        }
+    }
+    multi_select(valid, 0, &targets[..distinct]);
     for (o, &p) in out.iter_mut().zip(ps) {
         let (lo, g) = virtual_index(n, p);
-        let (_, &mut x_lo, above) = valid.select_nth_unstable_by(lo, f64::total_cmp);
-        *o = match above.iter().copied().min_by(f64::total_cmp) {
-            // NumPy interpolates even when the weight is 0 (then it returns x_lo exactly).
-            Some(x_hi) => lerp(x_lo, x_hi, g),
-            None => x_lo,
-        };
+        *o = if g > 0.0 { lerp(valid[lo], valid[lo + 1], g) } else { valid[lo] };
     }
     Ok(())
 }

@@ -92,7 +92,8 @@ fn ibeta_residual(a: f64, b: f64, x: f64, p: f64) -> (f64, f64) {
 /// statrs' `inv_beta_reg` (AS 109) and takes up to three Newton steps on our own I_x(a, b) (see `ln_prefactor`),
 /// which keep ~1e−15 relative where statrs' I_x loses ~1e−12 to ln Γ at a + b of a few thousand.
 pub fn beta_quantile(p: f64, a: f64, b: f64) -> f64 {
-    if !(0.0..=1.0).contains(&p) || !(a > 0.0 && a.is_finite() && b > 0.0 && b.is_finite()) {
+    let shape_ok = |v: f64| v > 0.0 && v.is_finite();
+    if !((0.0..=1.0).contains(&p) && shape_ok(a) && shape_ok(b)) {
         return f64::NAN;
     }
     if p == 0.0 {
@@ -128,7 +129,8 @@ pub fn beta_quantile(p: f64, a: f64, b: f64) -> f64 {
 /// the symmetric inverse I⁻¹_{1 − 2 min(p, 1 − p)}(1/2, df/2) when y > 1/2, so that large df lose no digits to
 /// the cancellation.
 pub fn student_t_quantile(p: f64, df: f64) -> f64 {
-    if !(0.0..=1.0).contains(&p) || !(df > 0.0) {
+    // `df > 0.0` is false for NaN too.
+    if !((0.0..=1.0).contains(&p) && df > 0.0) {
         return f64::NAN;
     }
     if p == 0.0 {

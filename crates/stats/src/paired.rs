@@ -114,7 +114,8 @@ pub fn wilcoxon(diffs: &[f64]) -> Option<Wilcoxon> {
     if n == 0 {
         return None;
     }
-    abs.sort_unstable_by(|x, y| x.0.total_cmp(&y.0));
+    // Finite values: partial_cmp never fails (and is cheaper than total_cmp).
+    abs.sort_unstable_by(|x, y| x.0.partial_cmp(&y.0).unwrap_or(std::cmp::Ordering::Equal));
 
     // Average ranks, doubled so that they are integers: a group of tied |d| at ranks i+1..=j gets (i+1+j)/2.
     let mut ranks2: Vec<u64> = Vec::with_capacity(n);
@@ -146,10 +147,15 @@ pub fn wilcoxon(diffs: &[f64]) -> Option<Wilcoxon> {
     let r_minus = (total2 - r_plus2) as f64 / 2.0;
     let n_zero = m - n;
 
+    // Both null distributions are symmetric (flipping every sign maps R₊ to its total minus R₊), so
+    // P(R₊ ≥ r) = P(R₊ ≤ total − r) and p = min(1, 2 P(R₊ ≤ min(r, total − r))): only the lower half of the
+    // distribution is counted, and only up to that point.
+    let lower2 = r_plus2.min(total2 - r_plus2);
     let (method, p_value, z) = if m <= 50 && !has_ties && n_zero == 0 {
-        (WilcoxonMethod::Exact, two_sided_from_counts(&exact_counts(n), r_plus2 / 2, n), None)
+        // No ties: the ranks are 1..=n and R₊ is a whole number.
+        (WilcoxonMethod::Exact, lower_tail_p(1..=n as u64, lower2 / 2, n), None)
     } else if m <= 13 {
-        (WilcoxonMethod::Permutation, two_sided_from_counts(&flip_counts(&ranks2), r_plus2, n), None)
+        (WilcoxonMethod::Permutation, lower_tail_p(ranks2.iter().copied(), lower2, n), None)
     } else {
         let nf = n as f64;
         let mean = nf * (nf + 1.0) * 0.25;
@@ -160,41 +166,30 @@ pub fn wilcoxon(diffs: &[f64]) -> Option<Wilcoxon> {
     Some(Wilcoxon { n: m, n_zero, r_plus, r_minus, statistic: r_plus.min(r_minus), p_value, z, method })
 }
 
-/// Counts of each value of R₊ = Σ of a subset of the ranks 1..=n (n ≤ 50: at most 2⁵⁰ subsets, so u64 is exact).
-fn exact_counts(n: usize) -> Vec<u64> {
-    let max = n * (n + 1) / 2;
-    let mut c = vec![0u64; max + 1];
-    c[0] = 1;
-    for k in 1..=n {
-        for s in (k..=k * (k + 1) / 2).rev() {
-            c[s] += c[s - k];
-        }
-    }
-    c
-}
-
-/// Counts of each value of Σ over a subset of the (doubled) ranks, i.e. of 2R₊ over all 2ⁿ sign flips (n ≤ 13).
-fn flip_counts(ranks2: &[u64]) -> Vec<u64> {
-    let max: u64 = ranks2.iter().sum();
-    let mut c = vec![0u64; max as usize + 1];
-    c[0] = 1;
-    let mut reach = 0usize;
-    for &r in ranks2 {
-        let r = r as usize;
-        for s in (0..=reach).rev() {
-            c[s + r] += c[s];
-        }
-        reach += r;
-    }
-    c
-}
-
-/// min(1, 2·min(P(S ≤ obs), P(S ≥ obs))) for counts of S over 2ⁿ equally likely outcomes. Both sums are exact
-/// integers and the division by 2ⁿ is exact, as in SciPy's float sums of the same dyadic fractions.
-fn two_sided_from_counts(counts: &[u64], obs: u64, n: usize) -> f64 {
+/// min(1, 2 P(S ≤ obs)) where S is the sum of a random subset of the n ranks (each in or out with probability ½;
+/// doubled ranks and a doubled obs when ranks are tied): subset sums counted up to obs only, exactly in u64 (at most 2⁵⁰ subsets), then divided
+/// by 2ⁿ (exact, as SciPy's float sums of the same dyadic fractions are).
+fn lower_tail_p(ranks: impl Iterator<Item = u64>, obs: u64, n: usize) -> f64 {
     let obs = obs as usize;
-    let le: u64 = counts[..=obs].iter().sum();
-    let ge: u64 = counts[obs..].iter().sum();
-    let total = (n as f64).exp2();
-    (2.0 * le.min(ge) as f64 / total).min(1.0)
+    // counts of the subset sums 0..=reach so far; adding rank r: next[s] = cur[s] + cur[s − r]. Two buffers
+    // (rather than one updated from the top down) make that a plain vectorisable sum of two slices.
+    let mut cur = vec![0u64; obs + 1];
+    let mut next = vec![0u64; obs + 1];
+    cur[0] = 1;
+    let mut reach = 0usize;
+    for r in ranks {
+        let r = r as usize;
+        if r > obs {
+            continue;
+        }
+        let top = (reach + r).min(obs);
+        next[..r].copy_from_slice(&cur[..r]);
+        for (out, (a, b)) in next[r..=top].iter_mut().zip(cur[r..=top].iter().zip(&cur[..=top - r])) {
+            *out = a + b;
+        }
+        std::mem::swap(&mut cur, &mut next);
+        reach = top;
+    }
+    let le: u64 = cur[..=reach].iter().sum();
+    (2.0 * le as f64 / (n as f64).exp2()).min(1.0)
 }

@@ -7,6 +7,8 @@
 //! for the exact and permutation p-values (dyadic fractions, computed exactly on both sides).
 
 #![allow(clippy::unwrap_used)]
+// 3.14 below is a measurement (Hollander & Wolfe's depression scores, R's `wilcox.test` example), not π.
+#![allow(clippy::approx_constant)]
 
 mod scipy_grid;
 
@@ -238,7 +240,7 @@ fn wilcoxon_cases() -> Vec<WCase> {
     let mixed = |m: usize| (0..m).map(|i| if i % 5 == 0 { ta[i] } else { tb[i] }).collect::<Vec<_>>();
     let shifted = |v: Vec<f64>, c: f64| v.iter().map(|x| x + c).collect::<Vec<_>>();
     vec![
-        // stats.wilcoxon(a8, b8): no ties, no zeros, m = 8 → exact
+        // stats.wilcoxon(a8, b8) (Hollander & Wolfe's depression data): no ties, no zeros, m = 8 → exact
         WCase {
             name: "n8",
             a: vec![1.83, 0.50, 1.62, 2.48, 1.68, 1.88, 1.55, 3.06],
