@@ -9,6 +9,22 @@
 //!   better, and [`wilcoxon`], the Wilcoxon signed-rank test.
 //! * [`student_t_quantile`], [`beta_quantile`], [`normal_sf`]: the distribution functions used above.
 //!
+//! ```
+//! use foftsim_stats::{Summary, paired, proportion};
+//!
+//! // Settling times of two controllers over the same five seeds; NaN = did not settle.
+//! let a = [0.41, 0.39, f64::NAN, 0.44, 0.40];
+//! let b = [0.52, 0.55, 0.61, 0.49, 0.58];
+//! let s = Summary::of(&a);
+//! assert_eq!((s.n, s.n_valid, s.median), (5, 4, Some(0.405)));
+//! let settled = proportion(s.n_valid as u64, s.n as u64).unwrap();
+//! assert_eq!(settled.fraction, Some(0.8));
+//! let cmp = paired(&a, &b, true).unwrap(); // lower is better
+//! assert_eq!((cmp.n_pairs, cmp.n_dropped, cmp.a_better), (4, 1, 4));
+//! let w = cmp.wilcoxon.unwrap(); // exact: 2 · P(R₊ ≤ 0) = 2/2⁴
+//! assert_eq!(w.p_value, 0.125);
+//! ```
+//!
 //! # Definitions
 //!
 //! **Percentiles** (everywhere in this crate, including [`Summary`]) are NumPy's default,
