@@ -1,10 +1,13 @@
 //! Speed of the study statistics: µs per call of each function at study sizes, and the whole summary of a
-//! 2000-run study (1000 paired replicates × 2 variants × 10 metrics × 2 joints, plus the bands of 400 buckets ×
-//! 2 signals × 2 joints × 2 variants over 1000 runs each). Target (issue 9): that summary ≤ 200 ms.
+//! 2000-run study (1000 paired replicates × 2 variants × 10 metrics × 2 joints), and its bands (400 buckets ×
+//! 2 signals × 2 joints × 2 variants over 1000 runs each). Targets (issue 9): the summary ≤ 200 ms, a band request
+//! ≤ 50 ms.
 //!
 //! `cargo bench -p foftsim-stats --bench stats` (`-- --quick` for fewer repetitions). Each figure is the median of
 //! several timed repetitions on one thread; on a loaded machine, compare figures from the same run, or count
-//! instructions: `valgrind --tool=callgrind target/release/deps/stats-* --quick`.
+//! instructions: with `B=target/release/deps/stats-<hash>`, `BENCH_ONLY=<part of a case name> valgrind
+//! --tool=callgrind $B --once` runs that case once, and the same with `BENCH_ONLY=none` gives the set-up to
+//! subtract. (`--toggle-collect` undercounts here: nested functions of the crate toggle collection off again.)
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};

@@ -33,30 +33,33 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// Statistics of `values`, ignoring (but counting) NaN and ±∞. Copies the valid values once and sorts them.
+    /// Statistics of `values`, ignoring (but counting) NaN and ±∞. Copies the valid values once; the seven order
+    /// statistics come from one multi-select of that copy (O(n), no sort).
     pub fn of(values: &[f64]) -> Summary {
-        let mut sorted: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
-        sorted.sort_unstable_by(cmp);
-        let n_valid = sorted.len();
-        let (mean, std) = mean_std(&sorted);
+        let mut valid: Vec<f64> = values.iter().copied().filter(|v| v.is_finite()).collect();
+        let n_valid = valid.len();
+        let (mean, std) = mean_std(&valid);
         let ci95_mean = match (mean, std) {
             (Some(m), Some(s)) => Some(t_interval(m, s, n_valid)),
             _ => None,
         };
-        let at = |p: f64| (n_valid > 0).then(|| percentile_of_sorted(&sorted, p));
+        // p0 and p100 are the smallest and largest values exactly (weight 0 at the ends).
+        let mut q = [0.0; 7];
+        let order = percentiles_into(&mut valid, &[0.0, 5.0, 25.0, 50.0, 75.0, 95.0, 100.0], &mut q).ok();
+        let at = |i: usize| order.map(|()| q[i]);
         Summary {
             n: values.len(),
             n_valid,
             mean,
             std,
             ci95_mean,
-            min: sorted.first().copied(),
-            p5: at(5.0),
-            p25: at(25.0),
-            median: at(50.0),
-            p75: at(75.0),
-            p95: at(95.0),
-            max: sorted.last().copied(),
+            min: at(0),
+            p5: at(1),
+            p25: at(2),
+            median: at(3),
+            p75: at(4),
+            p95: at(5),
+            max: at(6),
         }
     }
 }

@@ -125,9 +125,9 @@ pub fn beta_quantile(p: f64, a: f64, b: f64) -> f64 {
 /// Quantile of Student's t distribution with `df` degrees of freedom (`scipy.stats.t.ppf(p, df)`).
 ///
 /// NaN when p is not in [0, 1] or df is not positive; ∓∞ at p = 0 and 1. df = 1 (Cauchy) and df = 2 use their
-/// closed forms; otherwise t² = df·(1 − y)/y with y = I⁻¹_{2 min(p, 1 − p)}(df/2, 1/2), where 1 − y is taken from
-/// the symmetric inverse I⁻¹_{1 − 2 min(p, 1 − p)}(1/2, df/2) when y > 1/2, so that large df lose no digits to
-/// the cancellation.
+/// closed forms; otherwise t² = df·(1 − y)/y with y = I⁻¹_{2 min(p, 1 − p)}(df/2, 1/2), where whichever of y and
+/// 1 − y is below 1/2 is computed directly (1 − y from the symmetric I⁻¹_{1 − 2 min(p, 1 − p)}(1/2, df/2)), so that
+/// large df lose no digits to the cancellation.
 pub fn student_t_quantile(p: f64, df: f64) -> f64 {
     // `df > 0.0` is false for NaN too.
     if !((0.0..=1.0).contains(&p) && df > 0.0) {
@@ -151,9 +151,15 @@ pub fn student_t_quantile(p: f64, df: f64) -> f64 {
         // F⁻¹(q) = (2q − 1)/√(2q(1 − q)).
         (1.0 - 2.0 * tail) / (2.0 * tail * (1.0 - tail)).sqrt()
     } else {
-        // P(|T| > t) = I_{df/(df + t²)}(df/2, 1/2) = 2 tail.
-        let y = beta_quantile(2.0 * tail, 0.5 * df, 0.5);
-        let one_minus_y = if y > 0.5 { beta_quantile(1.0 - 2.0 * tail, 0.5, 0.5 * df) } else { 1.0 - y };
+        // P(|T| > t) = I_y(df/2, 1/2) = 2 tail with y = df/(df + t²), so 1 − y = t²/(df + t²) solves
+        // I_{1−y}(1/2, df/2) = 1 − 2 tail. Take that one first (one quantile when t² < df, as for a 95 % interval
+        // with df ≥ 7), y itself only when 1 − y > 1/2, where y is the small one and must not come from 1 − (1 − y).
+        let mut one_minus_y = beta_quantile(1.0 - 2.0 * tail, 0.5, 0.5 * df);
+        let mut y = 1.0 - one_minus_y;
+        if one_minus_y > 0.5 {
+            y = beta_quantile(2.0 * tail, 0.5 * df, 0.5);
+            one_minus_y = 1.0 - y;
+        }
         (df * one_minus_y / y).sqrt()
     };
     if p < 0.5 { -magnitude } else { magnitude }

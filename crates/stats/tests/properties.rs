@@ -25,6 +25,9 @@ proptest! {
         let got = percentiles(&mut values.clone(), &ps).unwrap();
         let s = Summary::of(&values);
         let (min, max) = (s.min.unwrap(), s.max.unwrap());
+        let finite = values.iter().copied().filter(|v| v.is_finite());
+        prop_assert_eq!(min, finite.clone().fold(f64::INFINITY, f64::min));
+        prop_assert_eq!(max, finite.fold(f64::NEG_INFINITY, f64::max));
         for w in got.windows(2) {
             prop_assert!(w[0] <= w[1], "not monotone: {got:?} at {ps:?}");
         }
