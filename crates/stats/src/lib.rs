@@ -67,10 +67,13 @@
 //!
 //! # Cost
 //!
-//! [`Summary::of`] copies and sorts the valid values once (O(n log n)); [`percentiles`] is O(n) per percentile
-//! (`select_nth_unstable`) for up to 8 percentiles and one in-place sort beyond; [`paired`] sorts the differences
-//! once; the exact Wilcoxon distribution is O(n³) with n ≤ 50 (about 64 000 additions at most), the permutation
-//! one O(n³) with n ≤ 13. Nothing is quadratic in the sample size.
+//! [`Summary::of`] copies the valid values once and takes its seven order statistics by one multi-select;
+//! [`percentiles`] is such a multi-select for up to 8 percentiles (`select_nth_unstable` of the middle order
+//! statistic needed, then recursively either side's: O(n log k)) and one in-place sort beyond; [`paired`] sorts
+//! the differences once (O(n log n)); the exact and permutation Wilcoxon distributions are counted only up to
+//! min(R₊, R₋), at most n · n(n + 1)/4 additions with n ≤ 50 (≈ 32 000). Nothing is quadratic in the sample
+//! size. `benches/stats.rs` prints the figures; in callgrind instructions: a Summary of 1000 values ≈ 134k,
+//! p5…p95 of 1000 ≈ 81k, a paired comparison of 1000 pairs ≈ 281k, an exact Wilcoxon at n = 50 ≈ 72k.
 
 mod descriptive;
 mod dist;

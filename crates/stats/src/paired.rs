@@ -167,8 +167,9 @@ pub fn wilcoxon(diffs: &[f64]) -> Option<Wilcoxon> {
 }
 
 /// min(1, 2 P(S ≤ obs)) where S is the sum of a random subset of the n ranks (each in or out with probability ½;
-/// doubled ranks and a doubled obs when ranks are tied): subset sums counted up to obs only, exactly in u64 (at most 2⁵⁰ subsets), then divided
-/// by 2ⁿ (exact, as SciPy's float sums of the same dyadic fractions are).
+/// doubled ranks and a doubled obs when ranks are tied): subset sums counted up to obs only, exactly in u64 (at
+/// most 2⁵⁰ subsets), then divided by 2ⁿ (exact, as SciPy's float sums of the same dyadic fractions are).
+/// Each buffer is only ever written up to the current reach, which never decreases, so entries past it are 0.
 fn lower_tail_p(ranks: impl Iterator<Item = u64>, obs: u64, n: usize) -> f64 {
     let obs = obs as usize;
     // counts of the subset sums 0..=reach so far; adding rank r: next[s] = cur[s] + cur[s − r]. Two buffers
