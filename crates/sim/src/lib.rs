@@ -5,6 +5,7 @@ pub mod control;
 pub mod fractional;
 pub mod metrics;
 pub mod plant;
+pub mod rigid;
 pub mod run;
 pub mod signals;
 pub mod sigpow;

@@ -1,0 +1,90 @@
+//! The bridge from a rigid-body [`Model`] with a runtime joint count to the integrator's and controllers'
+//! [`Plant<N>`] with a compile-time N: [`RigidPlant::<N>::new`] checks that the model has N joints, and the plant
+//! keeps its [`Workspace`] in a `RefCell` (one plant per run, as the integrator uses it: `Send`, not `Sync`).
+
+use std::cell::RefCell;
+
+use nalgebra::{DMatrix, SMatrix, SVector};
+
+use super::algorithms::Workspace;
+use super::model::Model;
+use crate::plant::{Plant, Terms};
+
+#[derive(Debug, Clone)]
+struct Scratch {
+    ws: Workspace,
+    m: DMatrix<f64>,
+    out: Vec<f64>,
+}
+
+/// A [`Model`] of N joints as a [`Plant<N>`].
+#[derive(Debug, Clone)]
+pub struct RigidPlant<const N: usize> {
+    model: Model,
+    scratch: RefCell<Scratch>,
+}
+
+/// The model's joint count is not the plant's N.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("the model has {model} joints, the plant expects {expected}")]
+pub struct JointCountMismatch {
+    pub model: usize,
+    pub expected: usize,
+}
+
+impl<const N: usize> RigidPlant<N> {
+    pub fn new(model: Model) -> Result<Self, JointCountMismatch> {
+        if model.dof() != N {
+            return Err(JointCountMismatch { model: model.dof(), expected: N });
+        }
+        let scratch = Scratch { ws: Workspace::new(&model), m: DMatrix::zeros(N, N), out: vec![0.0; N] };
+        Ok(Self { model, scratch: RefCell::new(scratch) })
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+}
+
+impl<const N: usize> PartialEq for RigidPlant<N> {
+    /// Two plants are equal when their models are (the scratch buffers carry no state between calls).
+    fn eq(&self, other: &Self) -> bool {
+        self.model == other.model
+    }
+}
+
+impl<const N: usize> Plant<N> for RigidPlant<N> {
+    /// M by CRBA, C q̇ + G by RNEA with q̈ = 0 and G by RNEA with q̇ = q̈ = 0; C q̇ is their difference.
+    fn terms(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> Terms<N> {
+        let s = &mut *self.scratch.borrow_mut();
+        self.model.crba(&mut s.ws, q.as_slice(), &mut s.m);
+        let m = SMatrix::<f64, N, N>::from_fn(|i, j| s.m[(i, j)]);
+        self.model.gravity(&mut s.ws, q.as_slice(), &mut s.out);
+        let g = SVector::<f64, N>::from_column_slice(&s.out);
+        self.model.nonlinear_effects(&mut s.ws, q.as_slice(), dq.as_slice(), &mut s.out);
+        let cq = SVector::<f64, N>::from_column_slice(&s.out) - g;
+        (m, cq, g)
+    }
+
+    /// Cholesky of M (on the stack); non-finite when M is not positive definite.
+    fn acceleration_from(&self, (m, cq, g): &Terms<N>, f: &SVector<f64, N>) -> SVector<f64, N> {
+        let r = f - cq - g;
+        match m.cholesky() {
+            Some(c) => c.solve(&r),
+            None => SVector::repeat(f64::NAN),
+        }
+    }
+
+    /// Forward dynamics by ABA, without forming M.
+    fn acceleration(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>, f: &SVector<f64, N>) -> SVector<f64, N> {
+        let s = &mut *self.scratch.borrow_mut();
+        let mut ddq = SVector::<f64, N>::zeros();
+        self.model.aba(&mut s.ws, q.as_slice(), dq.as_slice(), f.as_slice(), ddq.as_mut_slice());
+        ddq
+    }
+
+    fn potential_energy(&self, q: &SVector<f64, N>) -> f64 {
+        let s = &mut *self.scratch.borrow_mut();
+        self.model.potential_energy(&mut s.ws, q.as_slice())
+    }
+}
