@@ -38,6 +38,32 @@ pub enum Command {
     Serve(ServeArgs),
     /// Run one experiment spec and print its result.
     Simulate(SimulateCmd),
+    /// Print a URDF model's rigid-body dynamics at one state (τ, M, C q̇ + G, G, and q̈ for a given τ) as JSON.
+    Dynamics(DynamicsCmd),
+}
+
+/// `foftsim dynamics MODEL --q Q [--dq DQ] [--ddq DDQ] [--tau TAU] [--gravity G]`: the arguments
+/// [`crate::dynamics::dynamics`] takes. Vectors are comma-separated, one value per actuated joint in the model's
+/// order (URDF order for a serial chain); a leading minus sign is fine (`--q -0.5,1`).
+#[derive(Debug, Clone, Args)]
+pub struct DynamicsCmd {
+    /// A URDF file, or a built-in model: ur5, panda, double_pendulum, paper_arm (a file of that name wins).
+    pub model: String,
+    /// Joint positions q (rad or m).
+    #[arg(long, allow_hyphen_values = true)]
+    pub q: String,
+    /// Joint velocities q̇ (default zeros).
+    #[arg(long, allow_hyphen_values = true)]
+    pub dq: Option<String>,
+    /// Joint accelerations q̈ for τ = RNEA(q, q̇, q̈) (default zeros).
+    #[arg(long, allow_hyphen_values = true)]
+    pub ddq: Option<String>,
+    /// Joint torques/forces τ: adds `ddq`, the forward dynamics q̈ = M⁻¹(τ − C q̇ − G).
+    #[arg(long, allow_hyphen_values = true)]
+    pub tau: Option<String>,
+    /// Gravity in the world frame, x,y,z in m/s² (URDF convention: z up).
+    #[arg(long, allow_hyphen_values = true, default_value = "0,0,-9.81")]
+    pub gravity: String,
 }
 
 /// `foftsim simulate SPEC.json|- [--format json|csv]`: the arguments [`crate::cli::simulate`] takes.

@@ -8,6 +8,8 @@ pub mod api;
 pub mod cli;
 /// Command line and environment configuration of the binary.
 pub mod config;
+/// `foftsim dynamics`: a URDF model's rigid-body dynamics at one state.
+pub mod dynamics;
 /// The job system: bounded queue, workers on blocking threads, progress, cancellation, recovery.
 pub mod jobs;
 /// Wire types of results (metrics, trajectory) and CSV output.

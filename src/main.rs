@@ -1,4 +1,5 @@
-//! The `foftsim` binary: `foftsim [serve]` runs the HTTP service, `foftsim simulate` runs one spec.
+//! The `foftsim` binary: `foftsim [serve]` runs the HTTP service, `foftsim simulate` runs one spec,
+//! `foftsim dynamics` prints a URDF model's dynamics at one state.
 
 use std::process::ExitCode;
 
@@ -12,6 +13,10 @@ fn main() -> anyhow::Result<ExitCode> {
     match Cli::parse().into_command() {
         Command::Simulate(cmd) => {
             let code = foftsim::cli::simulate(&cmd)?;
+            Ok(ExitCode::from(u8::try_from(code).unwrap_or(1)))
+        }
+        Command::Dynamics(cmd) => {
+            let code = foftsim::dynamics::dynamics(&cmd)?;
             Ok(ExitCode::from(u8::try_from(code).unwrap_or(1)))
         }
         Command::Serve(args) => {
