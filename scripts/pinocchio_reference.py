@@ -7,9 +7,11 @@ document: per model the joint names in Pinocchio's order and, per state, q (angl
 continuous joints converted), dq, ddq, tau and Pinocchio's rnea(q, dq, ddq), crba(q) (full, symmetric), nle(q, dq),
 computeGeneralizedGravity(q) and aba(q, dq, tau).
 
-Usage: pinocchio_reference.py [--states K] [--seed S] [--timeit] MODEL.urdf...
-With --timeit, per model the µs per call of rnea, crba, nle, aba and crba + Cholesky solve (timeit, best of 5
-repeats), and of a trivial binding call (the Python overhead included in each figure).
+Usage: pinocchio_reference.py [--states K] [--seed S] [--timeit] MODEL.urdf[@JOINT,JOINT...]...
+`@JOINT,...` locks those joints at 0 (pin.buildReducedModel). With --timeit, per model the µs per call of rnea,
+crba, nle, aba and crba + Cholesky solve (timeit, best of 40 windows of 1000 calls), and in "overhead_us" the same calls on a
+one-joint model built here: the cost of a call from Python (argument conversion, binding), which the benchmark
+subtracts to estimate Pinocchio's C++ time per call.
 """
 import argparse
 import json
@@ -46,6 +48,34 @@ def lim(model, k, lo_default, hi_default):
     return lo, hi
 
 
+def time_calls(calls):
+    # Short windows, many of them, the best kept: on a loaded machine some window runs undisturbed.
+    n = 1000
+    return {key: min(timeit.repeat(fn, number=n, repeat=40)) / n * 1e6 for key, fn in calls.items()}
+
+
+def one_joint_calls():
+    """The same calls on a one-joint pendulum: what a call from Python costs besides the algorithm."""
+    model = pin.Model()
+    j = model.addJoint(0, pin.JointModelRY(), pin.SE3.Identity(), "j")
+    model.appendBodyToJoint(j, pin.Inertia.FromSphere(1.0, 0.1), pin.SE3(np.eye(3), np.array([0.0, 0.0, -0.5])))
+    data = model.createData()
+    q, v, a, t = np.array([0.3]), np.array([0.1]), np.array([0.2]), np.array([0.5])
+
+    def chol():
+        pin.crba(model, data, q)
+        pin.cholesky.decompose(model, data)
+        return pin.cholesky.solve(model, data, t - pin.nonLinearEffects(model, data, q, v))
+
+    return {
+        "rnea": lambda: pin.rnea(model, data, q, v, a),
+        "crba": lambda: pin.crba(model, data, q),
+        "nle": lambda: pin.nonLinearEffects(model, data, q, v),
+        "aba": lambda: pin.aba(model, data, q, v, t),
+        "cholesky_fd": chol,
+    }
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--states", type=int, default=20)
@@ -55,8 +85,12 @@ def main():
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     out = {"pinocchio": pin.__version__, "seed": args.seed, "models": []}
-    for path in args.models:
+    for arg in args.models:
+        path, _, lock = arg.partition("@")
         model = pin.buildModelFromUrdf(path)
+        if lock:
+            ids = [model.getJointId(name) for name in lock.split(",")]
+            model = pin.buildReducedModel(model, ids, pin.neutral(model))
         data = model.createData()
         nv = model.nv
         names = [model.names[j] for j in range(1, model.njoints)]
@@ -87,14 +121,14 @@ def main():
                 "gravity": pin.computeGeneralizedGravity(model, data, q).tolist(),
                 "aba": pin.aba(model, data, q, dq, tau).tolist(),
             })
-        entry = {"path": path, "name": model.name, "joints": names, "nv": nv, "states": states}
+        entry = {"path": path, "locked": lock.split(",") if lock else [], "name": model.name, "joints": names, "nv": nv, "states": states}
         if args.timeit:
             s = states[0]
             q = angles_to_q(model, np.array(s["q"]))
             dq, ddq, tau = (np.array(s[k]) for k in ("dq", "ddq", "tau"))
 
             def chol():
-                m = pin.crba(model, data, q)
+                pin.crba(model, data, q)
                 pin.cholesky.decompose(model, data)
                 return pin.cholesky.solve(model, data, tau - pin.nonLinearEffects(model, data, q, dq))
 
@@ -104,14 +138,9 @@ def main():
                 "nle": lambda: pin.nonLinearEffects(model, data, q, dq),
                 "aba": lambda: pin.aba(model, data, q, dq, tau),
                 "cholesky_fd": chol,
-                "python_overhead": lambda: model.nv,
             }
-            timing = {}
-            for key, fn in calls.items():
-                n = 20000
-                best = min(timeit.repeat(fn, number=n, repeat=5)) / n
-                timing[key] = best * 1e6
-            entry["timing_us"] = timing
+            entry["timing_us"] = time_calls(calls)
+            entry["overhead_us"] = time_calls(one_joint_calls())
         out["models"].append(entry)
     json.dump(out, sys.stdout)
     sys.stdout.write("\n")

@@ -2,10 +2,10 @@
 //! dynamics), and forward dynamics through a Cholesky factorisation of the CRBA matrix. Every call works in a
 //! [`Workspace`] sized once for the model, so no call allocates.
 
-use nalgebra::{DMatrix, Matrix6, Vector3, Vector6};
+use nalgebra::{DMatrix, Vector3};
 
 use super::model::{JointKind, Model, joint_transform};
-use super::spatial::{Force, Inertia, Motion, Transform};
+use super::spatial::{Force, Inertia, Motion, SymInertia6, Transform};
 
 /// Buffers for one model's calls (one per thread; build it with [`Workspace::new`]).
 #[derive(Debug, Clone, PartialEq)]
@@ -16,9 +16,9 @@ pub struct Workspace {
     a: Vec<Motion>,
     f: Vec<Force>,
     ic: Vec<Inertia>,
-    ia: Vec<Matrix6<f64>>,
-    pa: Vec<Vector6<f64>>,
-    u: Vec<Vector6<f64>>,
+    ia: Vec<SymInertia6>,
+    pa: Vec<Force>,
+    u: Vec<Force>,
     d: Vec<f64>,
     uu: Vec<f64>,
     c: Vec<Motion>,
@@ -36,9 +36,9 @@ impl Workspace {
             a: vec![Motion::ZERO; n],
             f: vec![Force::ZERO; n],
             ic: vec![Inertia::ZERO; n],
-            ia: vec![Matrix6::zeros(); n],
-            pa: vec![Vector6::zeros(); n],
-            u: vec![Vector6::zeros(); n],
+            ia: vec![SymInertia6::ZERO; n],
+            pa: vec![Force::ZERO; n],
+            u: vec![Force::ZERO; n],
             d: vec![0.0; n],
             uu: vec![0.0; n],
             c: vec![Motion::ZERO; n],
@@ -167,26 +167,26 @@ impl Model {
             };
             ws.v[i] = v;
             ws.c[i] = v.cross_motion(&vj);
-            ws.ia[i] = b.inertia.to_matrix();
-            ws.pa[i] = v.cross_force(&b.inertia.apply(&v)).to_vector();
+            ws.ia[i] = SymInertia6::from_inertia(&b.inertia);
+            ws.pa[i] = v.cross_force(&b.inertia.apply(&v));
         }
         for i in (0..self.dof()).rev() {
             let b = &self.bodies[i];
-            let s = subspace(b.kind, &b.axis).to_vector();
-            let u = ws.ia[i] * s;
+            let s = subspace(b.kind, &b.axis);
+            let u = ws.ia[i].apply(&s);
             let d = s.dot(&u);
             let uu = tau[i] - s.dot(&ws.pa[i]);
             ws.u[i] = u;
             ws.d[i] = d;
             ws.uu[i] = uu;
             if let Some(p) = b.parent {
-                let ia = ws.ia[i] - u * u.transpose() / d;
-                let pa = ws.pa[i] + ia * ws.c[i].to_vector() + u * (uu / d);
-                let x = ws.x[i].to_matrix();
-                let add = x.transpose() * ia * x;
-                ws.ia[p] += add;
-                let fp = ws.x[i].inv_apply_force(&Force::from_vector(&pa)).to_vector();
-                ws.pa[p] += fp;
+                let ia = ws.ia[i].minus_outer(&u, d);
+                let c = ia.apply(&ws.c[i]);
+                let pa = Force { n: ws.pa[i].n + c.n + u.n * (uu / d), f: ws.pa[i].f + c.f + u.f * (uu / d) };
+                let back = ia.transformed_back(&ws.x[i]);
+                ws.ia[p].add_assign(&back);
+                let fp = ws.x[i].inv_apply_force(&pa);
+                ws.pa[p] = ws.pa[p].add(&fp);
             }
         }
         let a0 = self.base_acceleration();
@@ -196,7 +196,7 @@ impl Model {
                 None => ws.x[i].apply_motion(&a0),
             };
             let a1 = ap.add(&ws.c[i]);
-            let qdd = (ws.uu[i] - ws.u[i].dot(&a1.to_vector())) / ws.d[i];
+            let qdd = (ws.uu[i] - a1.dot(&ws.u[i])) / ws.d[i];
             ddq[i] = qdd;
             ws.a[i] = a1.add(&subspace(b.kind, &b.axis).scale(qdd));
         }

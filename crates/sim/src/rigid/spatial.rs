@@ -103,13 +103,24 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
 
-/// The rotation R(a, θ) = I + sin θ [a]× + (1 − cos θ)[a]×² about the unit axis a (Rodrigues), taking the rotated
-/// frame's coordinates to the fixed frame's.
+/// The rotation R(a, θ) = cos θ 1 + sin θ [a]× + (1 − cos θ) a aᵀ about the unit axis a (Rodrigues), taking the
+/// rotated frame's coordinates to the fixed frame's.
 #[inline]
 pub fn axis_angle(a: &Vector3<f64>, theta: f64) -> Matrix3<f64> {
     let (s, c) = libm::sincos(theta);
-    let k = skew(a);
-    Matrix3::identity() + k * s + k * k * (1.0 - c)
+    let t = 1.0 - c;
+    let (x, y, z) = (a.x, a.y, a.z);
+    Matrix3::new(
+        c + t * x * x,
+        t * x * y - s * z,
+        t * x * z + s * y,
+        t * x * y + s * z,
+        c + t * y * y,
+        t * y * z - s * x,
+        t * x * z - s * y,
+        t * y * z + s * x,
+        c + t * z * z,
+    )
 }
 
 /// URDF's roll-pitch-yaw: R = R_z(yaw) R_y(pitch) R_x(roll), taking child coordinates to parent coordinates.
@@ -238,6 +249,72 @@ impl Inertia {
     }
 }
 
+/// A symmetric 6×6 spatial inertia [a b; bᵀ c] (a, c symmetric), the articulated-body inertia of ABA: kept as its
+/// 3×3 blocks, so that its transform costs 3×3 products.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SymInertia6 {
+    pub a: Matrix3<f64>,
+    pub b: Matrix3<f64>,
+    pub c: Matrix3<f64>,
+}
+
+impl SymInertia6 {
+    pub const ZERO: SymInertia6 = SymInertia6 {
+        a: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        b: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        c: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    /// A rigid body's inertia: a = i, b = [h]×, c = m 1.
+    pub fn from_inertia(i: &Inertia) -> Self {
+        Self { a: i.i, b: skew(&i.h), c: Matrix3::identity() * i.m }
+    }
+
+    /// I v.
+    #[inline]
+    pub fn apply(&self, v: &Motion) -> Force {
+        Force { n: self.a * v.w + self.b * v.v, f: self.b.tr_mul(&v.w) + self.c * v.v }
+    }
+
+    /// I − u uᵀ / d for u = (un; uf) a force vector.
+    #[inline]
+    pub fn minus_outer(&self, u: &Force, d: f64) -> Self {
+        let (n, f) = (u.n / d, u.f / d);
+        Self { a: self.a - n * u.n.transpose(), b: self.b - n * u.f.transpose(), c: self.c - f * u.f.transpose() }
+    }
+
+    #[inline]
+    pub fn add_assign(&mut self, o: &SymInertia6) {
+        self.a += o.a;
+        self.b += o.b;
+        self.c += o.c;
+    }
+
+    /// Xᵀ I X: this inertia, given in B coordinates, expressed in A coordinates, for X: A → B. With X = rot(E)·xlt(r)
+    /// and I' = rot(E)ᵀ I rot(E) = [a' b'; b'ᵀ c']: [a' − b'[r]× + [r]×b'ᵀ − [r]×c'[r]×, b' + [r]×c'; ·, c'].
+    #[inline]
+    pub fn transformed_back(&self, x: &Transform) -> Self {
+        let et = x.e.transpose();
+        let a = et * self.a * x.e;
+        let b = et * self.b * x.e;
+        let c = et * self.c * x.e;
+        let rx = skew(&x.r);
+        let rc = rx * c;
+        let br = b * rx;
+        // [r]× b'ᵀ = −(b' [r]×)ᵀ.
+        Self { a: a - br - br.transpose() - rc * rx, b: b + rc, c }
+    }
+
+    pub fn to_matrix(&self) -> Matrix6<f64> {
+        let mut m = Matrix6::zeros();
+        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&self.a);
+        m.fixed_view_mut::<3, 3>(0, 3).copy_from(&self.b);
+        m.fixed_view_mut::<3, 3>(3, 0).copy_from(&self.b.transpose());
+        m.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.c);
+        m
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -281,10 +358,32 @@ mod tests {
         let expected = x.to_matrix().transpose() * i.to_matrix() * x.to_matrix();
         assert!((back - expected).amax() < 1e-13);
         assert!(close(&i.apply(&m).to_vector(), &(i.to_matrix() * m.to_vector())));
+        // The articulated form: the same transform, and I − u uᵀ/d.
+        let s6 = SymInertia6::from_inertia(&i);
+        assert!((s6.to_matrix() - i.to_matrix()).amax() == 0.0);
+        let u = s6.apply(&m);
+        let reduced = s6.minus_outer(&u, 2.0);
+        let expected6 = i.to_matrix() - u.to_vector() * u.to_vector().transpose() / 2.0;
+        assert!((reduced.to_matrix() - expected6).amax() < 1e-13);
+        let back6 = reduced.transformed_back(&x).to_matrix();
+        assert!((back6 - x.to_matrix().transpose() * expected6 * x.to_matrix()).amax() < 1e-12);
+        assert!(close(&reduced.apply(&m).to_vector(), &(expected6 * m.to_vector())));
         // crf(v) = −crm(v)ᵀ: (v ×ₘ u)·f = −u·(v ×_f f).
         let u = Motion::new(Vector3::new(0.3, 0.2, -0.1), Vector3::new(0.0, 1.0, 2.0));
         let f = i.apply(&u);
         assert!((m.cross_motion(&u).dot(&f) + u.dot(&m.cross_force(&f))).abs() < 1e-13);
+    }
+
+    #[test]
+    fn axis_angle_is_rodrigues() {
+        let a = Vector3::new(0.3, -0.5, 0.8).normalize();
+        let k = skew(&a);
+        let expected = Matrix3::identity() + k * libm::sin(0.9) + k * k * (1.0 - libm::cos(0.9));
+        assert!((axis_angle(&a, 0.9) - expected).amax() < 1e-15);
+        // It rotates: a is fixed, and a vector normal to a turns by θ.
+        assert!((axis_angle(&a, 0.9) * a - a).amax() < 1e-15);
+        let z = axis_angle(&Vector3::z(), 0.5) * Vector3::x();
+        assert!((z - Vector3::new(libm::cos(0.5), libm::sin(0.5), 0.0)).amax() < 1e-16);
     }
 
     #[test]

@@ -1,0 +1,126 @@
+//! Per-call cost of our rigid-body algorithms (RNEA, CRBA, nonlinear effects, ABA, Cholesky forward dynamics) on the
+//! built-in models, and in the same run Pinocchio's own timing from Python (scripts/pinocchio_reference.py
+//! --timeit, when FOFTSIM_PINOCCHIO_PYTHON names the venv's python; scripts/pinocchio-venv.sh installs it), with the
+//! ratio ours / Pinocchio. Pinocchio's figure from Python includes the cost of a call from Python; the script also
+//! times the same calls on a one-joint model, and "pin C++ ≈" is the difference (an estimate of its C++ time).
+//!
+//! `cargo bench -p foftsim-urdf --bench dynamics`. Best of 40 windows of ~2 ms each; panics if a result is not finite.
+
+use std::hint::black_box;
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use foftsim_sim::rigid::{Model, Workspace};
+use foftsim_urdf::parse;
+use nalgebra::DMatrix;
+
+/// ns per call: the best of 40 windows of ~2 ms (on a loaded machine some window runs undisturbed).
+fn time(mut f: impl FnMut()) -> f64 {
+    let mut calls = 1usize;
+    loop {
+        let t = Instant::now();
+        for _ in 0..calls {
+            f();
+        }
+        if t.elapsed().as_secs_f64() > 0.002 {
+            break;
+        }
+        calls *= 2;
+    }
+    (0..40)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..calls {
+                f();
+            }
+            t.elapsed().as_secs_f64() * 1e9 / calls as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+const CALLS: [&str; 5] = ["rnea", "crba", "nle", "aba", "cholesky_fd"];
+
+fn ours(model: &Model) -> [f64; 5] {
+    let n = model.dof();
+    let mut ws = Workspace::new(model);
+    let q: Vec<f64> = (0..n).map(|i| 0.3 + 0.1 * i as f64).collect();
+    let dq: Vec<f64> = (0..n).map(|i| 0.5 - 0.2 * i as f64).collect();
+    let ddq: Vec<f64> = (0..n).map(|i| 1.0 - 0.3 * i as f64).collect();
+    let tau: Vec<f64> = (0..n).map(|i| 2.0 + i as f64).collect();
+    let mut out = vec![0.0; n];
+    let mut m = DMatrix::zeros(n, n);
+    let rnea = time(|| model.rnea(&mut ws, black_box(&q), black_box(&dq), black_box(&ddq), black_box(&mut out)));
+    let crba = time(|| model.crba(&mut ws, black_box(&q), black_box(&mut m)));
+    let nle = time(|| model.nonlinear_effects(&mut ws, black_box(&q), black_box(&dq), black_box(&mut out)));
+    let aba = time(|| model.aba(&mut ws, black_box(&q), black_box(&dq), black_box(&tau), black_box(&mut out)));
+    assert!(out.iter().all(|x| x.is_finite()), "ABA gave {out:?}");
+    let chol = time(|| {
+        model.forward_dynamics_cholesky(&mut ws, black_box(&q), black_box(&dq), black_box(&tau), black_box(&mut out))
+    });
+    assert!(out.iter().all(|x| x.is_finite()), "Cholesky FD gave {out:?}");
+    [rnea, crba, nle, aba, chol]
+}
+
+fn main() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let fingers = ["panda_finger_joint1", "panda_finger_joint2"];
+    // (label, file, locked joints)
+    let cases: [(&str, &str, &[&str]); 4] = [
+        ("double_pendulum", "double_pendulum", &[]),
+        ("ur5", "ur5", &[]),
+        ("panda (fingers locked)", "panda", &fingers),
+        ("panda", "panda", &[]),
+    ];
+    let mut rows = Vec::new();
+    for (label, file, locked) in cases {
+        let path = root.join(format!("models/{file}.urdf"));
+        let urdf = parse(&std::fs::read_to_string(&path).expect("model file")).expect("valid URDF");
+        let locks: Vec<(&str, f64)> = locked.iter().map(|n| (*n, 0.0)).collect();
+        let model = urdf.model_locked(&locks).expect("lockable");
+        let arg = if locked.is_empty() {
+            path.display().to_string()
+        } else {
+            format!("{}@{}", path.display(), locked.join(","))
+        };
+        rows.push((label, model.dof(), ours(&model), arg));
+    }
+    let pin: Option<serde_json::Value> = std::env::var_os("FOFTSIM_PINOCCHIO_PYTHON").and_then(|python| {
+        let out = Command::new(python)
+            .arg(root.join("scripts/pinocchio_reference.py"))
+            .args(["--states", "1", "--timeit"])
+            .args(rows.iter().map(|r| r.3.clone()))
+            .output()
+            .ok()?;
+        if !out.status.success() {
+            eprintln!("pinocchio_reference.py failed: {}", String::from_utf8_lossy(&out.stderr));
+            return None;
+        }
+        serde_json::from_slice(&out.stdout).ok()
+    });
+    match &pin {
+        Some(p) => {
+            println!("rigid-body dynamics, ns per call; Pinocchio {} from Python in the same run", p["pinocchio"])
+        }
+        None => println!("rigid-body dynamics, ns per call (set FOFTSIM_PINOCCHIO_PYTHON for Pinocchio's timing)"),
+    }
+    for (k, (label, n, t, _)) in rows.iter().enumerate() {
+        println!("{label} ({n} joints)");
+        for (c, call) in CALLS.iter().enumerate() {
+            let mut line = format!("  {call:12} ours {:8.0} ns", t[c]);
+            if let Some(p) = &pin {
+                let m = &p["models"][k];
+                let py = m["timing_us"][call].as_f64().unwrap_or(f64::NAN) * 1e3;
+                let overhead = m["overhead_us"][call].as_f64().unwrap_or(f64::NAN) * 1e3;
+                let cpp = py - overhead;
+                line += &format!(
+                    "   pin from Python {py:8.0} ns (ours/pin {:5.2})   pin C++ ≈ {cpp:7.0} ns (ours/pin {:5.2})",
+                    t[c] / py,
+                    t[c] / cpp
+                );
+            }
+            println!("{line}");
+        }
+        println!("  ABA / Cholesky forward dynamics: {:.2}", t[3] / t[4]);
+    }
+}
