@@ -233,8 +233,9 @@ impl Inertia {
         let h = x.e.tr_mul(&self.h);
         let ha = h + x.r * self.m;
         let rot = x.e.transpose() * self.i * x.e;
-        let rx = skew(&x.r);
-        Inertia { m: self.m, h: ha, i: rot - rx * skew(&h) - skew(&ha) * rx }
+        // −[r]×[h]× − [hₐ]×[r]×, with [a]×[b]× = b aᵀ − (a·b) 1.
+        let shift = Matrix3::identity() * (x.r.dot(&h) + ha.dot(&x.r)) - h * x.r.transpose() - x.r * ha.transpose();
+        Inertia { m: self.m, h: ha, i: rot + shift }
     }
 
     /// The 6×6 matrix [i [h]×; [h]×ᵀ m1].
