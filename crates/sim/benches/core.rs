@@ -2,7 +2,8 @@
 //!
 //! `cargo bench -p foftsim-sim --bench core` (add `-- --quick` for fewer repetitions; `BENCH_ONLY=<part of a case
 //! name>` for one case). Each time is the median of several runs on one thread; each ratio is the median over
-//! back-to-back (baseline, case) pairs. Targets: FoFtNTSM fast ≤ 2× the plant-only baseline (issue 7); 10× steps →
+//! back-to-back (baseline, case) pairs, and `best/best` the fastest case run over the fastest baseline run (the
+//! least disturbed of each, when other processes load the machine). Targets: FoFtNTSM fast ≤ 2× the plant-only baseline (issue 7); 10× steps →
 //! ≤ 11× time; exact at h = 1e-3 over 20 s ≤ 0.5 s (issue 2).
 
 use std::hint::black_box;
@@ -73,7 +74,10 @@ fn main() {
     let base_time = time_it(reps, || baseline(&base));
     let base_us = base_time.as_secs_f64() * 1e6 / BASELINE_STEPS as f64;
 
-    println!("{:<44} {:>10} {:>12} {:>12} {:>14}", "case", "steps", "run time", "µs/step", "× plant-only");
+    println!(
+        "{:<44} {:>10} {:>12} {:>12} {:>14} {:>10}",
+        "case", "steps", "run time", "µs/step", "× plant-only", "best/best"
+    );
     println!(
         "{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}",
         "baseline: plant-only RK4 (no controller)",
@@ -122,10 +126,12 @@ fn measure(name: &str, sc: &Scenario, r: usize, base: &Scenario) -> Duration {
     run_once();
     let mut times = Vec::new();
     let mut ratios = Vec::new();
+    let mut best_base = f64::INFINITY;
     for _ in 0..r {
         let t = Instant::now();
         baseline(base);
         let b = t.elapsed().as_secs_f64() / BASELINE_STEPS as f64;
+        best_base = best_base.min(b);
         let t = Instant::now();
         run_once();
         let d = t.elapsed();
@@ -133,9 +139,18 @@ fn measure(name: &str, sc: &Scenario, r: usize, base: &Scenario) -> Duration {
         ratios.push(d.as_secs_f64() / sc.steps as f64 / b);
     }
     ratios.sort_by(f64::total_cmp);
+    let best = times.iter().min().map_or(f64::NAN, |t| t.as_secs_f64() / sc.steps as f64);
     let d = median(times);
     let us = d.as_secs_f64() * 1e6 / sc.steps as f64;
     let ratio = ratios[ratios.len() / 2];
-    println!("{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}", name, sc.steps, d.as_secs_f64() * 1e3, us, ratio);
+    println!(
+        "{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2} {:>10.2}",
+        name,
+        sc.steps,
+        d.as_secs_f64() * 1e3,
+        us,
+        ratio,
+        best / best_base
+    );
     d
 }

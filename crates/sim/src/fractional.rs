@@ -424,15 +424,16 @@ impl FastKernel {
 
 const _: () = assert!(FAST_WINDOW == 8, "window_dot is written for one chunk of eight lags");
 
-/// Σ_{k<J} w_k f_{n−k} over the ring buffer's newest-first slice at `head`: fixed sizes, so it inlines into a few
-/// SIMD instructions of the baseline target, with the same association order everywhere.
+/// Σ_{0<k<J} w_k f_{n−k} over the ring buffer's newest-first slice at `head`, whose slot 0 (the sample not yet
+/// known) enters as an exact zero: fixed sizes, so it inlines into a few SIMD instructions of the baseline target,
+/// with the same association order everywhere.
 #[inline(always)]
-fn window_dot(recent: &[f64; FAST_WINDOW], buf: &[f64; 2 * FAST_WINDOW], head: usize) -> f64 {
+fn window_rest(recent: &[f64; FAST_WINDOW], buf: &[f64; 2 * FAST_WINDOW], head: usize) -> f64 {
     // head < J always; the mask lets the compiler drop the bounds checks.
     let h = head % FAST_WINDOW;
     let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
     for k in 0..4 {
-        lo[k] = recent[k] * buf[h + k];
+        lo[k] = recent[k] * if k == 0 { 0.0 } else { buf[h + k] };
     }
     for k in 0..4 {
         hi[k] = recent[k + 4] * buf[h + k + 4];
@@ -457,15 +458,14 @@ impl FastGl {
         Self { kernel, buf: [0.0; 2 * FAST_WINDOW], head: 0, count: 0, modes: vec![0.0; m] }
     }
 
-    /// Pushes fₙ and returns the approximation of D^α f(tₙ).
+    /// Pushes fₙ and returns the approximation of D^α f(tₙ): h^(−α)fₙ (w₀ = 1) plus the part of the sum that the
+    /// samples before fₙ give, as [`FastGlPair`] computes them.
     #[inline]
     pub fn push(&mut self, x: f64) -> f64 {
         let j = FAST_WINDOW;
         self.head = if self.head == 0 { j - 1 } else { self.head - 1 };
         // The slot being reused holds f_{n−J}, the sample that leaves the exact window.
         let leaving = self.buf[self.head];
-        self.buf[self.head] = x;
-        self.buf[self.head + j] = x;
         self.count += 1;
         let k = &*self.kernel;
         let tail = if self.count > j {
@@ -473,7 +473,10 @@ impl FastGl {
         } else {
             0.0
         };
-        k.scale * (window_dot(&k.recent, &self.buf, self.head) + tail)
+        let rest = k.scale * (window_rest(&k.recent, &self.buf, self.head) + tail);
+        self.buf[self.head] = x;
+        self.buf[self.head + j] = x;
+        k.scale * x + rest
     }
 }
 
@@ -484,6 +487,11 @@ impl FastGl {
 /// coefficients are stored twice in a row), so one 4-lane register holds two modes or lags of both signals: the
 /// update, the exact window and both reductions are a few AVX instructions per eight modes, with the lanes and the
 /// association order of [`FastGl`] per signal.
+///
+/// A push is two halves. [`FastGlPair::advance`] does everything that does not depend on the new samples fₙ: the
+/// modes take the sample leaving the window (f_{n−J}), and the window's lags 1 … J − 1 and the modes are summed into
+/// `rest`. [`FastGlPair::finish`] then returns h^(−α)fₙ + rest (w₀ = 1): one product and one sum after fₙ is known,
+/// so a controller that calls `advance` before it computes fₙ has the operator's whole sum off its chain.
 #[derive(Debug, Clone)]
 pub struct FastGlPair {
     kernel: Arc<FastKernel>,
@@ -500,6 +508,8 @@ pub struct FastGlPair {
     count: usize,
     /// The modes of both signals, interleaved.
     modes: Vec<f64>,
+    /// h^(−α) times what the samples before fₙ contribute to the step's sum, per signal (set by `advance`).
+    rest: [f64; 2],
     avx: bool,
 }
 
@@ -519,6 +529,7 @@ impl FastGlPair {
             head: 0,
             count: 0,
             modes: vec![0.0; 2 * kernel.modes()],
+            rest: [0.0; 2],
             avx: kernel.avx,
             kernel,
         }
@@ -527,16 +538,39 @@ impl FastGlPair {
     /// Pushes the newest sample of each signal and returns the approximations of D^α at its time.
     #[inline(always)]
     pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
+        self.advance();
+        self.finish(x)
+    }
+
+    /// The first half of a push, before the new samples are known (see the type's doc). Call it once per step,
+    /// then [`FastGlPair::finish`] once.
+    #[inline(always)]
+    pub fn advance(&mut self) {
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: `avx` is true only when the CPU supports AVX (checked by `has_avx`).
-            let (a, b) = unsafe { self.push_avx(x[0], x[1]) };
-            return [a, b];
+            unsafe { self.advance_avx() };
+            return;
         }
-        self.push_plain(x)
+        self.advance_plain();
     }
 
-    /// Moves the ring buffer on by one sample: returns the index of the newest sample and the leaving ones.
+    /// The second half of a push: stores fₙ of both signals and returns h^(−α)fₙ + rest.
+    #[inline(always)]
+    pub fn finish(&mut self, x: [f64; 2]) -> [f64; 2] {
+        let j = FAST_WINDOW;
+        // head < J always; the mask lets the compiler drop the bounds checks.
+        let h = self.head % j;
+        for i in 0..2 {
+            self.buf[2 * h + i] = x[i];
+            self.buf[2 * (h + j) + i] = x[i];
+        }
+        let scale = self.kernel.scale;
+        std::array::from_fn(|i| scale * x[i] + self.rest[i])
+    }
+
+    /// Moves the ring buffer on by one sample: returns the index of the newest sample's slot, which still holds the
+    /// leaving ones.
     #[inline(always)]
     fn rotate(&mut self) -> usize {
         let j = FAST_WINDOW;
@@ -546,18 +580,19 @@ impl FastGlPair {
         self.head % j
     }
 
-    /// The portable code: per signal, the operations of [`FastGl::push`].
-    #[inline(always)]
+    /// The portable push: per signal, the operations of [`FastGl::push`].
+    #[cfg(test)]
     fn push_plain(&mut self, x: [f64; 2]) -> [f64; 2] {
+        self.advance_plain();
+        self.finish(x)
+    }
+
+    /// The portable [`FastGlPair::advance`]: per signal, the operations of [`FastGl::push`] before fₙ.
+    #[inline(always)]
+    fn advance_plain(&mut self) {
         let j = FAST_WINDOW;
         let h = self.rotate();
-        let mut leaving = [0.0; 2];
-        for i in 0..2 {
-            leaving[i] = self.buf[2 * h + i];
-            self.buf[2 * h + i] = x[i];
-            self.buf[2 * (h + j) + i] = x[i];
-        }
-        let mut out = [0.0; 2];
+        let leaving = [self.buf[2 * h], self.buf[2 * h + 1]];
         for i in 0..2 {
             let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
             if self.count > j {
@@ -576,31 +611,27 @@ impl FastGlPair {
                 }
             }
             let tail = reduce(lo, hi);
-            let p: [f64; 8] = std::array::from_fn(|k| self.recent[2 * k + i] * self.buf[2 * (h + k) + i]);
+            // Lag 0, the sample not yet known, as an exact zero (as in `window_rest`).
+            let p: [f64; 8] =
+                std::array::from_fn(|k| self.recent[2 * k + i] * if k == 0 { 0.0 } else { self.buf[2 * (h + k) + i] });
             let window = reduce([p[0], p[1], p[2], p[3]], [p[4], p[5], p[6], p[7]]);
-            out[i] = self.kernel.scale * (window + tail);
+            self.rest[i] = self.kernel.scale * (window + tail);
         }
-        out
     }
 
-    /// AVX version of [`FastGlPair::push_plain`]: the same IEEE operations on the same lanes, in the same order.
-    /// The samples come and go as scalars (in registers, not through memory), and the newest one enters the window
-    /// from its register: a load of the slot just stored would wait for the store (no store-to-load forwarding
-    /// into a wider load), on the controller's critical path.
+    /// AVX version of [`FastGlPair::advance_plain`]: the same IEEE operations on the same lanes, in the same order.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    fn push_avx(&mut self, x0: f64, x1: f64) -> (f64, f64) {
+    fn advance_avx(&mut self) {
         use std::arch::x86_64::*;
         let j = FAST_WINDOW;
         let h = self.rotate();
-        // SAFETY: 2(h + J) + 2 ≤ 4J = the ring buffer's length; the mode loop reads and writes i..i + 16 with
-        // i + 16 ≤ n ≤ the length of `modes`, `decay` and `inflow`; the window reads 2h..2h + 16 ≤ 4J.
+        // SAFETY: 2h + 2 ≤ 2J ≤ the ring buffer's length; the mode loop reads and writes i..i + 16 with
+        // i + 16 ≤ n ≤ the length of `modes`, `decay` and `inflow`; the window reads 2h..2h + 16 ≤ 4J; `rest` has
+        // room for two f64.
         unsafe {
-            let bp = self.buf.as_mut_ptr();
-            let xv = _mm_unpacklo_pd(_mm_set_sd(x0), _mm_set_sd(x1));
+            let bp = self.buf.as_ptr();
             let leaving = _mm_loadu_pd(bp.add(2 * h));
-            _mm_storeu_pd(bp.add(2 * h), xv);
-            _mm_storeu_pd(bp.add(2 * (h + j)), xv);
             // [a, b] + [c, d] of the two 2-lane halves: the last step of `reduce` for both signals at once.
             let halves = |v: __m256d| _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1));
             let tail = if self.count > j {
@@ -626,15 +657,15 @@ impl FastGlPair {
                 _mm_setzero_pd()
             };
             let (rp, wp) = (self.recent.as_ptr(), bp.add(2 * h));
-            // Lags 0 and 1: the newest samples from the register, the previous ones from the buffer.
-            let newest = _mm256_insertf128_pd(_mm256_castpd128_pd256(xv), _mm_loadu_pd(wp.add(2)), 1);
+            // Lag 0 as an exact zero, lag 1 from the buffer.
+            let first = _mm256_insertf128_pd(_mm256_setzero_pd(), _mm_loadu_pd(wp.add(2)), 1);
             let p: [__m256d; 4] = std::array::from_fn(|r| {
-                let w = if r == 0 { newest } else { _mm256_loadu_pd(wp.add(4 * r)) };
+                let w = if r == 0 { first } else { _mm256_loadu_pd(wp.add(4 * r)) };
                 _mm256_mul_pd(_mm256_loadu_pd(rp.add(4 * r)), w)
             });
             let window = halves(_mm256_add_pd(_mm256_add_pd(p[0], p[2]), _mm256_add_pd(p[1], p[3])));
             let v = _mm_mul_pd(_mm_set1_pd(self.kernel.scale), _mm_add_pd(window, tail));
-            (_mm_cvtsd_f64(v), _mm_cvtsd_f64(_mm_unpackhi_pd(v, v)))
+            _mm_storeu_pd(self.rest.as_mut_ptr(), v);
         }
     }
 }
@@ -689,9 +720,25 @@ impl FracPair {
     /// Pushes the newest sample of each signal and returns the operators' values at its time.
     #[inline(always)]
     pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
+        self.advance();
+        self.finish(x)
+    }
+
+    /// The part of a push that does not need the new samples ([`FastGlPair::advance`]; nothing for `exact`). Call
+    /// it once per step before [`FracPair::finish`].
+    #[inline(always)]
+    pub fn advance(&mut self) {
+        if let Self::Fast(op) = self {
+            op.advance();
+        }
+    }
+
+    /// The rest of the push begun by [`FracPair::advance`]: the operators' values at the new samples' time.
+    #[inline(always)]
+    pub fn finish(&mut self, x: [f64; 2]) -> [f64; 2] {
         match self {
             Self::Exact([a, b]) => [a.push(x[0]), b.push(x[1])],
-            Self::Fast(op) => op.push(x),
+            Self::Fast(op) => op.finish(x),
         }
     }
 }

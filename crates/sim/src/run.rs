@@ -150,14 +150,11 @@ impl Trajectory {
         names.into_iter().zip(cols).collect()
     }
 
-    fn reserve(&mut self, n: usize) {
-        self.t.reserve_exact(n);
-        for col in [&mut self.q, &mut self.dq, &mut self.q_d, &mut self.q_err, &mut self.tau, &mut self.s, &mut self.d]
-        {
-            for c in col.iter_mut() {
-                c.reserve_exact(n);
-            }
-        }
+    /// Every column at its final length `rows`, zero-filled, to be written row by row.
+    fn with_rows(rows: usize) -> Self {
+        let col = || vec![0.0; rows];
+        let pair = || [col(), col()];
+        Self { t: col(), q: pair(), dq: pair(), q_d: pair(), q_err: pair(), tau: pair(), s: pair(), d: pair() }
     }
 }
 
@@ -205,14 +202,16 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
     let mut dq = SVector::<f64, 2>::from(sc.dq0);
 
     let every = sc.output_every.max(1);
-    let mut traj = Trajectory::default();
-    traj.reserve(n_steps / every + 1);
+    // Every column has its final length from the start and is written by index: no capacity check per value (15
+    // of them per kept row), and a countdown instead of a division by `every` per step.
+    let mut traj = Trajectory::with_rows(n_steps / every + 1);
+    let (mut row, mut until_row) = (0usize, 0usize);
     // The metrics need q̄ and τ at every grid point: the trajectory has them when it keeps every point, otherwise
     // they are kept here.
     let separate = every > 1;
-    let cap = if separate { n_steps + 1 } else { 0 };
-    let mut err: [Vec<f64>; 2] = [Vec::with_capacity(cap), Vec::with_capacity(cap)];
-    let mut taus: [Vec<f64>; 2] = [Vec::with_capacity(cap), Vec::with_capacity(cap)];
+    let len = if separate { n_steps + 1 } else { 0 };
+    let mut err: [Vec<f64>; 2] = [vec![0.0; len], vec![0.0; len]];
+    let mut taus: [Vec<f64>; 2] = [vec![0.0; len], vec![0.0; len]];
 
     let mut last_report = Instant::now();
     // q_d on the step grid and d on the half-step grid (RK4 stage times), without a sine call per sample.
@@ -250,23 +249,26 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
         let e = q - qd;
         if separate {
             for i in 0..2 {
-                err[i].push(e[i]);
-                taus[i].push(tau[i]);
+                err[i][n] = e[i];
+                taus[i][n] = tau[i];
             }
         }
-        if n % every == 0 {
+        if until_row == 0 {
+            until_row = every;
             let d = d_now;
-            traj.t.push(t);
+            traj.t[row] = t;
             for i in 0..2 {
-                traj.q[i].push(q[i]);
-                traj.dq[i].push(dq[i]);
-                traj.q_d[i].push(qd[i]);
-                traj.q_err[i].push(e[i]);
-                traj.tau[i].push(tau[i]);
-                traj.s[i].push(out.s[i]);
-                traj.d[i].push(d[i]);
+                traj.q[i][row] = q[i];
+                traj.dq[i][row] = dq[i];
+                traj.q_d[i][row] = qd[i];
+                traj.q_err[i][row] = e[i];
+                traj.tau[i][row] = tau[i];
+                traj.s[i][row] = out.s[i];
+                traj.d[i][row] = d[i];
             }
+            row += 1;
         }
+        until_row -= 1;
         if n == n_steps {
             break;
         }

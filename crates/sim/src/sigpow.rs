@@ -151,19 +151,16 @@ const ONE: u64 = 0x3ff0_0000_0000_0000;
 const BELOW_INDEX: u64 = (1 << (52 - IDX_BITS)) - 1;
 const MIDPOINT: u64 = 1 << (51 - IDX_BITS);
 
-/// Tables for ⌈x⌋^a and ⌈x⌋^b of a fixed pair of exponents (see the module doc): 5 KB, built with 512 `libm::pow`.
+/// Tables for ⌈x⌋^a and ⌈x⌋^b of a fixed pair of exponents (see the module doc): 16 KB, built with 512 `libm::pow`.
 #[derive(Debug, Clone)]
 pub struct PowerPair {
     a: f64,
     b: f64,
-    /// 1/cᵢ.
-    inv_c: [f64; SUBINTERVALS],
-    /// [cᵢ^a, cᵢ^b].
-    c_pow: [[f64; 2]; SUBINTERVALS],
+    /// [pⱼ(a), pⱼ(b)] for j = 0 ..= DEGREE per subinterval i: the Taylor coefficients of m^e at cᵢ,
+    /// pⱼ(e) = binom(e, j)·cᵢ^(e − j), so that m^e = Σ pⱼ(e)(m − cᵢ)ʲ to 2⁻⁵⁶ relative.
+    poly: [[[f64; 2]; DEGREE + 1]; SUBINTERVALS],
     /// [2^(ka), 2^(kb)] for k = K_MIN + index.
     two_pow: [[f64; 2]; K_LEN],
-    /// [binom(a, j), binom(b, j)] for j = 2 ..= DEGREE.
-    coef: [[f64; 2]; DEGREE - 1],
     /// False when an exponent is outside (0, MAX_EXPONENT]: every lane then takes [`powers2`].
     table: bool,
 }
@@ -171,31 +168,29 @@ pub struct PowerPair {
 impl PowerPair {
     pub fn new(a: f64, b: f64) -> Self {
         let table = [a, b].iter().all(|&e| e > 0.0 && e <= MAX_EXPONENT);
-        let mut inv_c = [0.0; SUBINTERVALS];
-        let mut c_pow = [[0.0; 2]; SUBINTERVALS];
+        let mut poly = [[[0.0; 2]; DEGREE + 1]; SUBINTERVALS];
         let mut two_pow = [[0.0; 2]; K_LEN];
-        let mut coef = [[0.0; 2]; DEGREE - 1];
         if table {
-            for i in 0..SUBINTERVALS {
+            for (i, row) in poly.iter_mut().enumerate() {
                 let c = f64::from_bits(ONE | ((i as u64) << (52 - IDX_BITS)) | MIDPOINT);
-                inv_c[i] = 1.0 / c;
-                c_pow[i] = [libm::pow(c, a), libm::pow(c, b)];
+                for (l, e) in [a, b].into_iter().enumerate() {
+                    // pⱼ = pⱼ₋₁·(e − j + 1)/(j·c): c^e from `libm::pow`, then the binomial recursion. The rounding
+                    // of pⱼ (j ≥ 1, a few ulp) is scaled by |m − c|ʲ ≤ 2⁻⁸ʲ in the sum.
+                    let mut p = libm::pow(c, e);
+                    row[0][l] = p;
+                    for (j, slot) in row.iter_mut().enumerate().skip(1) {
+                        p *= (e - (j - 1) as f64) / (j as f64 * c);
+                        slot[l] = p;
+                    }
+                }
             }
             for (j, t) in two_pow.iter_mut().enumerate() {
                 // 2^k exactly, then its power: no rounding of k·a.
                 let two_k = f64::from_bits(((K_MIN + j as i64 + 1023) as u64) << 52);
                 *t = [libm::pow(two_k, a), libm::pow(two_k, b)];
             }
-            for (l, e) in [a, b].into_iter().enumerate() {
-                // binom(e, j) = binom(e, j − 1)·(e − j + 1)/j.
-                let mut c = e;
-                for j in 2..=DEGREE {
-                    c *= (e - (j - 1) as f64) / j as f64;
-                    coef[j - 2][l] = c;
-                }
-            }
         }
-        Self { a, b, inv_c, c_pow, two_pow, coef, table }
+        Self { a, b, poly, two_pow, table }
     }
 
     /// (|x|^a, |x|^b) from the tables, or None outside their range.
@@ -210,18 +205,18 @@ impl PowerPair {
         let i = ((bits >> (52 - IDX_BITS)) as usize) & (SUBINTERVALS - 1);
         let m = f64::from_bits(ONE | (bits & MANTISSA));
         let c = f64::from_bits(ONE | (bits & MANTISSA & !BELOW_INDEX) | MIDPOINT);
-        // m − c is exact (Sterbenz); the rounding of the product moves (1 + r)^a by less than 2⁻⁶¹ relative.
-        let r = (m - c) * self.inv_c[i];
-        let r2 = r * r;
-        let [c2, c3, c4, c5, c6] = self.coef;
-        let (cp, tp) = (self.c_pow[i], self.two_pow[row as usize]);
+        // d = m − c is exact (Sterbenz) and needs no table load, so the polynomial starts while the coefficients
+        // are being loaded; no product by 1/c on the chain.
+        let d = m - c;
+        let d2 = d * d;
+        let d4 = d2 * d2;
+        let (p, tp) = (&self.poly[i], self.two_pow[row as usize]);
         let mut out = [0.0; 2];
         for l in 0..2 {
-            let e = if l == 0 { self.a } else { self.b };
-            // (1 + r)^e − 1 = e r + r²[(c₂ + c₃ r) + r²((c₄ + c₅ r) + r² c₆)], evaluated in Estrin's order.
-            let tail = (c2[l] + c3[l] * r) + r2 * ((c4[l] + c5[l] * r) + r2 * c6[l]);
-            let series = 1.0 + (e * r + r2 * tail);
-            out[l] = tp[l] * (cp[l] * series);
+            // m^e = p₀ + d·[(p₁ + p₂d) + d²(p₃ + p₄d) + d⁴(p₅ + p₆d)]: Estrin's order for the correction, whose
+            // roundings are scaled by |d| ≤ 2⁻⁸, and one rounding of the leading sum.
+            let q = ((p[1][l] + p[2][l] * d) + d2 * (p[3][l] + p[4][l] * d)) + d4 * (p[5][l] + p[6][l] * d);
+            out[l] = tp[l] * (p[0][l] + d * q);
         }
         Some(out)
     }

@@ -154,4 +154,4 @@ fn a_noisy_run_is_pinned_to_golden_bits() {
 }
 
 const GOLDEN_RUN: [u64; 5] =
-    [0xc037810633e21a95, 0xc02f5bb07ccc6bdc, 0x3fde40e8abe1fd65, 0x3fd01b300f982109, 0x3ffca8ad8a1b2ff1];
+    [0xc037810633e21a93, 0xc02f5bb07ccc6bdc, 0x3fde40e8abe1fd65, 0x3fd01b300f982109, 0x3ffca8ad8a1b2ff2];

@@ -151,6 +151,10 @@ impl<P: Plant<2>> Foftntsm<P> {
 
 impl<P: Plant<2>> Controller<2> for Foftntsm<P> {
     fn step(&mut self, q: &SVector<f64, 2>, dq: &SVector<f64, 2>, r: &RefSample<2>) -> ControlOutput<2> {
+        // Both operators' sums over the earlier samples first: they do not depend on this step's samples, so this
+        // work runs while the chain q̄ → e → s → τ below waits on its powers.
+        self.i_surface.advance();
+        self.i_reach.advance();
         let p = &self.p;
         let (m, cq, g) = self.plant.terms(q, dq);
         let qb = [q[0] - r.q[0], q[1] - r.q[1]];
@@ -165,10 +169,10 @@ impl<P: Plant<2>> Controller<2> for Foftntsm<P> {
         };
         let surface: [f64; 2] = std::array::from_fn(|i| p.k1 * se1[i] + p.k2 * se2[i]);
         let x: [f64; 2] = std::array::from_fn(|i| e[i] - e0[i]);
-        let s = self.i_surface.push(std::array::from_fn(|i| (x[i] - self.prev_e[i]) / self.h + surface[i]));
+        let s = self.i_surface.finish(std::array::from_fn(|i| (x[i] - self.prev_e[i]) / self.h + surface[i]));
         self.prev_e = x;
         let [ss1, ss2, _, _] = self.powers[2].powers2(s);
-        let reach = self.i_reach.push(std::array::from_fn(|i| p.big_k1 * ss1[i] + p.big_k2 * ss2[i]));
+        let reach = self.i_reach.finish(std::array::from_fn(|i| p.big_k1 * ss1[i] + p.big_k2 * ss2[i]));
         let mut v = SVector::<f64, 2>::zeros();
         for i in 0..2 {
             // |q̄|^(ψ−1) q̄̇ = (|q̄|^ψ / |q̄|) q̄̇, 0 where q̄ = 0.
