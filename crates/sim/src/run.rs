@@ -150,11 +150,60 @@ impl Trajectory {
         names.into_iter().zip(cols).collect()
     }
 
-    /// Every column at its final length `rows`, zero-filled, to be written row by row.
-    fn with_rows(rows: usize) -> Self {
-        let col = || vec![0.0; rows];
-        let pair = || [col(), col()];
-        Self { t: col(), q: pair(), dq: pair(), q_d: pair(), q_err: pair(), tau: pair(), s: pair(), d: pair() }
+    /// The trajectory of the 15 columns in the order of [`Trajectory::into_columns`].
+    fn from_columns(cols: [Vec<f64>; 15]) -> Self {
+        let [t, q1, q2, dq1, dq2, qd1, qd2, e1, e2, u1, u2, s1, s2, d1, d2] = cols;
+        Self {
+            t,
+            q: [q1, q2],
+            dq: [dq1, dq2],
+            q_d: [qd1, qd2],
+            q_err: [e1, e2],
+            tau: [u1, u2],
+            s: [s1, s2],
+            d: [d1, d2],
+        }
+    }
+}
+
+/// Rows per block of [`Rows`].
+const BLOCK: usize = 64;
+
+/// Columns filled row by row through a column-major block of [`BLOCK`] rows, each appended to its column with one
+/// copy when full: in the loop one store per value, without a capacity check per value or a zero-fill first.
+struct Rows<const C: usize> {
+    block: [[f64; BLOCK]; C],
+    len: usize,
+    cols: [Vec<f64>; C],
+}
+
+impl<const C: usize> Rows<C> {
+    fn with_capacity(rows: usize) -> Self {
+        Self { block: [[0.0; BLOCK]; C], len: 0, cols: std::array::from_fn(|_| Vec::with_capacity(rows)) }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, row: [f64; C]) {
+        let r = self.len % BLOCK;
+        for c in 0..C {
+            self.block[c][r] = row[c];
+        }
+        self.len += 1;
+        if r == BLOCK - 1 {
+            self.flush(BLOCK);
+        }
+    }
+
+    #[inline(never)]
+    fn flush(&mut self, n: usize) {
+        for (col, block) in self.cols.iter_mut().zip(&self.block) {
+            col.extend_from_slice(&block[..n]);
+        }
+    }
+
+    fn finish(mut self) -> [Vec<f64>; C] {
+        self.flush(self.len % BLOCK);
+        self.cols
     }
 }
 
@@ -202,16 +251,13 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
     let mut dq = SVector::<f64, 2>::from(sc.dq0);
 
     let every = sc.output_every.max(1);
-    // Every column has its final length from the start and is written by index: no capacity check per value (15
-    // of them per kept row), and a countdown instead of a division by `every` per step.
-    let mut traj = Trajectory::with_rows(n_steps / every + 1);
-    let (mut row, mut until_row) = (0usize, 0usize);
+    // A countdown instead of a division by `every` per step.
+    let mut rows = Rows::<15>::with_capacity(n_steps / every + 1);
+    let mut until_row = 0usize;
     // The metrics need q̄ and τ at every grid point: the trajectory has them when it keeps every point, otherwise
-    // they are kept here.
+    // they are kept here (q̄₁, q̄₂, τ₁, τ₂).
     let separate = every > 1;
-    let len = if separate { n_steps + 1 } else { 0 };
-    let mut err: [Vec<f64>; 2] = [vec![0.0; len], vec![0.0; len]];
-    let mut taus: [Vec<f64>; 2] = [vec![0.0; len], vec![0.0; len]];
+    let mut kept = Rows::<4>::with_capacity(if separate { n_steps + 1 } else { 0 });
 
     let mut last_report = Instant::now();
     // q_d on the step grid and d on the half-step grid (RK4 stage times), without a sine call per sample.
@@ -248,25 +294,12 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
         }
         let e = q - qd;
         if separate {
-            for i in 0..2 {
-                err[i][n] = e[i];
-                taus[i][n] = tau[i];
-            }
+            kept.push([e[0], e[1], tau[0], tau[1]]);
         }
         if until_row == 0 {
             until_row = every;
-            let d = d_now;
-            traj.t[row] = t;
-            for i in 0..2 {
-                traj.q[i][row] = q[i];
-                traj.dq[i][row] = dq[i];
-                traj.q_d[i][row] = qd[i];
-                traj.q_err[i][row] = e[i];
-                traj.tau[i][row] = tau[i];
-                traj.s[i][row] = out.s[i];
-                traj.d[i][row] = d[i];
-            }
-            row += 1;
+            let (d, s) = (d_now, out.s);
+            rows.push([t, q[0], q[1], dq[0], dq[1], qd[0], qd[1], e[0], e[1], tau[0], tau[1], s[0], s[1], d[0], d[1]]);
         }
         until_row -= 1;
         if n == n_steps {
@@ -289,8 +322,10 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
         }
     }
     observer.progress(1.0, n_steps as f64 * h);
+    let traj = Trajectory::from_columns(rows.finish());
     let mut metrics = if separate {
-        metrics::compute(&err, &taus, h, &sc.metrics)
+        let [e1, e2, u1, u2] = kept.finish();
+        metrics::compute(&[e1, e2], &[u1, u2], h, &sc.metrics)
     } else {
         metrics::compute(&traj.q_err, &traj.tau, h, &sc.metrics)
     };

@@ -2,14 +2,16 @@
 //! evaluates six of them per joint and control step (Eqs. 10 and 13), in a chain (q̄ → e → s → τ), so their latency
 //! is most of the controller's cost.
 //!
-//! [`PowerPair`] writes |x| = 2^k · m with m in [1, 2) and m = cᵢ(1 + r), where cᵢ is the midpoint of the i-th of
-//! 128 equal subintervals of [1, 2) (so |r| ≤ 2⁻⁸), and takes |x|^a = 2^(ka) · cᵢ^a · (1 + r)^a with 2^(ka) and cᵢ^a
-//! from tables built once per exponent (by `libm::pow`, pure Rust) and (1 + r)^a from its binomial series to r⁶
-//! (truncation below 2⁻⁵⁶). That is a few table loads, one subtraction, one product, a degree-6 polynomial and two
-//! products: no logarithm, no exponential and no division on the controller's critical path. The result is within
-//! 4 ulp of `libm::pow` over the table's range (tested), closer than e^(a ln|x|) in double precision,
-//! whose error grows with |a ln|x|| (120 ulp at worst over the same inputs, measured in the same test). Lanes outside the table's range of k
-//! (|x| < 2⁻⁸⁰ or ≥ 2⁴⁸, zero, subnormal, infinite or NaN) take e^(a ln|x|) through the [`ln`] and [`exp`] below.
+//! [`PowerPair`] writes |x| = 2^k · m with m in [1, 2) and d = m − cᵢ, where cᵢ is the midpoint of the i-th of 128
+//! equal subintervals of [1, 2) (so |d| ≤ 2⁻⁸, and d is exact), and takes |x|^a = 2^(ka) · Σⱼ pⱼ dʲ with 2^(ka) and
+//! the Taylor coefficients pⱼ = binom(a, j)·cᵢ^(a−j) of m^a at cᵢ from tables built once per exponent (cᵢ^a and
+//! 2^(ka) by `libm::pow`, pure Rust), to degree 6 (truncation below 2⁻⁵⁶). That is a few bit operations and table
+//! loads, one subtraction, a degree-6 polynomial in Estrin's order and one product, for both exponents at once in
+//! one SSE2 register on x86-64: no logarithm, no exponential and no division on the controller's critical path, and
+//! d needs no table load, so the polynomial starts while the coefficients load. The result is within 3 ulp of
+//! `libm::pow` over the table's range (tested), closer than e^(a ln|x|) in double precision, whose error grows with
+//! |a ln|x|| (120 ulp at worst over the same inputs, measured in the same test). Lanes outside the table's range of
+//! k (|x| < 2⁻⁸⁰ or ≥ 2⁴⁸, zero, subnormal, infinite or NaN) take e^(a ln|x|) through the [`ln`] and [`exp`] below.
 //!
 //! [`ln`] and [`exp`] follow the fdlibm algorithms (argument reduction by powers of two with a split ln 2, then the
 //! same rational approximations), written without branches on the lane values. Rust never contracts a·b + c into an
@@ -137,8 +139,8 @@ const SUBINTERVALS: usize = 1 << IDX_BITS;
 /// The binary exponents k of |x| = 2^k m that the table covers: K_MIN ≤ k < K_MIN + K_LEN.
 const K_MIN: i64 = -80;
 const K_LEN: usize = 128;
-/// Degree of the binomial series of (1 + r)^a, |r| ≤ 2⁻⁸: the first omitted term, binom(a, 7) r⁷, is below
-/// 0.15 · 2⁻⁵⁶ relative for 0 < a ≤ MAX_EXPONENT.
+/// Degree of the Taylor polynomial of m^a at cᵢ, |d/cᵢ| ≤ 2⁻⁸: the first omitted term, binom(a, 7)(d/cᵢ)⁷, is
+/// below 0.15 · 2⁻⁵⁶ relative for 0 < a ≤ MAX_EXPONENT.
 const DEGREE: usize = 6;
 /// Exponents the table serves: 0 < a ≤ 2 (the paper's are 0.7 … 1.01). Larger exponents would need more terms of
 /// the series (binom(10, 7) = 120), so their lanes take [`powers2`].
@@ -150,6 +152,42 @@ const ONE: u64 = 0x3ff0_0000_0000_0000;
 /// The mantissa bits below the table index, and the highest of them (the subinterval's midpoint).
 const BELOW_INDEX: u64 = (1 << (52 - IDX_BITS)) - 1;
 const MIDPOINT: u64 = 1 << (51 - IDX_BITS);
+
+/// 2^(ke)·m^e for both exponents e at once from a subinterval's coefficients and d, d², d⁴ (d = m − cᵢ):
+/// m^e = p₀ + d·[(p₁ + p₂d) + d²(p₃ + p₄d) + d⁴(p₅ + p₆d)], Estrin's order for the correction, whose roundings are
+/// scaled by |d| ≤ 2⁻⁸, and one rounding of the leading sum. The portable code; on x86-64 the same operations run
+/// on both exponents in one SSE2 register (baseline of the target, bit-identical: tested).
+#[cfg(any(test, not(target_arch = "x86_64")))]
+#[inline(always)]
+fn poly2_plain(p: &[[f64; 2]; DEGREE + 1], tp: &[f64; 2], [d, d2, d4]: [f64; 3]) -> [f64; 2] {
+    std::array::from_fn(|l| {
+        let q = ((p[1][l] + p[2][l] * d) + d2 * (p[3][l] + p[4][l] * d)) + d4 * (p[5][l] + p[6][l] * d);
+        tp[l] * (p[0][l] + d * q)
+    })
+}
+
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn poly2(p: &[[f64; 2]; DEGREE + 1], tp: &[f64; 2], [d, d2, d4]: [f64; 3]) -> [f64; 2] {
+    use std::arch::x86_64::*;
+    // SAFETY: every pointer is to an [f64; 2], the two lanes of an unaligned 128-bit load or store.
+    unsafe {
+        let ld = |v: &[f64; 2]| _mm_loadu_pd(v.as_ptr());
+        let (dv, d2v, d4v) = (_mm_set1_pd(d), _mm_set1_pd(d2), _mm_set1_pd(d4));
+        let lin = |a: usize| _mm_add_pd(ld(&p[a]), _mm_mul_pd(ld(&p[a + 1]), dv));
+        let q = _mm_add_pd(_mm_add_pd(lin(1), _mm_mul_pd(d2v, lin(3))), _mm_mul_pd(d4v, lin(5)));
+        let v = _mm_mul_pd(ld(tp), _mm_add_pd(ld(&p[0]), _mm_mul_pd(dv, q)));
+        let mut out = [0.0; 2];
+        _mm_storeu_pd(out.as_mut_ptr(), v);
+        out
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn poly2(p: &[[f64; 2]; DEGREE + 1], tp: &[f64; 2], d: [f64; 3]) -> [f64; 2] {
+    poly2_plain(p, tp, d)
+}
 
 /// Tables for ⌈x⌋^a and ⌈x⌋^b of a fixed pair of exponents (see the module doc): 16 KB, built with 512 `libm::pow`.
 #[derive(Debug, Clone)]
@@ -210,15 +248,7 @@ impl PowerPair {
         let d = m - c;
         let d2 = d * d;
         let d4 = d2 * d2;
-        let (p, tp) = (&self.poly[i], self.two_pow[row as usize]);
-        let mut out = [0.0; 2];
-        for l in 0..2 {
-            // m^e = p₀ + d·[(p₁ + p₂d) + d²(p₃ + p₄d) + d⁴(p₅ + p₆d)]: Estrin's order for the correction, whose
-            // roundings are scaled by |d| ≤ 2⁻⁸, and one rounding of the leading sum.
-            let q = ((p[1][l] + p[2][l] * d) + d2 * (p[3][l] + p[4][l] * d)) + d4 * (p[5][l] + p[6][l] * d);
-            out[l] = tp[l] * (p[0][l] + d * q);
-        }
-        Some(out)
+        Some(poly2(&self.poly[i], &self.two_pow[row as usize], [d, d2, d4]))
     }
 
     /// (⌈x⌋^a, ⌈x⌋^b, |x|^a, |x|^b) for two lanes, each with ⌈0⌋^a = |0|^a = 0.
@@ -315,7 +345,7 @@ mod tests {
     /// The table's powers against `libm::pow` (≤ 1 ulp from the correctly rounded value), over the whole range of
     /// the table, for the paper's exponents and random ones up to the largest the table serves.
     #[test]
-    fn table_powers_are_within_4_ulp_of_libm_pow() {
+    fn table_powers_are_within_3_ulp_of_libm_pow() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
         let mut pairs = vec![(0.8, 1.01), (0.7, 1.01), (0.9, 1.01), (1e-3, 2.0)];
         pairs.extend((0..20).map(|_| (rng.random_range(1e-6..1.0), rng.random_range(1.0..=MAX_EXPONENT))));
@@ -338,7 +368,7 @@ mod tests {
             }
         }
         println!("worst ulp from libm::pow: table {worst}, e^(a ln|x|) {worst_ln_exp}");
-        assert!(worst <= 4 && worst < worst_ln_exp, "worst {worst} ulp (e^(a ln|x|): {worst_ln_exp})");
+        assert!(worst <= 3 && worst < worst_ln_exp, "worst {worst} ulp (e^(a ln|x|): {worst_ln_exp})");
     }
 
     /// Lanes outside the table (zero, tiny, huge, subnormal, infinite, NaN) take e^(a ln|x|) bit for bit, whatever
@@ -365,6 +395,20 @@ mod tests {
         for x in [0.37, -12.5, 1e-9] {
             let (got, want) = (big.powers2([x, -x]), powers2([x, -x], 0.5, 3.0));
             assert_eq!(got.map(|l| l.map(f64::to_bits)), want.map(|l| l.map(f64::to_bits)));
+        }
+    }
+
+    /// The SSE2 polynomial gives the bits of the portable one.
+    #[test]
+    fn simd_and_plain_polynomials_agree_bit_for_bit() {
+        let pp = PowerPair::new(0.8, 1.01);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..10_000 {
+            let (i, row) = (rng.random_range(0..SUBINTERVALS), rng.random_range(0..K_LEN));
+            let d: f64 = rng.random_range(-1.0 / 256.0..1.0 / 256.0);
+            let ds = [d, d * d, d * d * (d * d)];
+            let (p, tp) = (&pp.poly[i], &pp.two_pow[row]);
+            assert_eq!(poly2(p, tp, ds).map(f64::to_bits), poly2_plain(p, tp, ds).map(f64::to_bits));
         }
     }
 
