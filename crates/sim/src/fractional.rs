@@ -294,7 +294,11 @@ impl Default for Tuning {
     /// x = ln σ grows with the order (the weights' integrand e^((1+α)x) is steeper): a spacing per order, 0.375 for
     /// α ≤ −0.8, would save one SIMD chunk of eight modes in I^0.9 but doubles the fast–exact difference of the
     /// closed loop, so one spacing serves every order. The compressed nodes have σ·j ≤ 1 for every lag j of the run,
-    /// where eight Gauss nodes (exact to degree 15 in σ) leave an error far below the trapezoid's.
+    /// where eight Gauss nodes (exact to degree 15 in σ) leave an error far below the trapezoid's. Compressing more
+    /// (σ·max_len < 32 into 11 Gauss nodes: 40 modes at 2e4 steps, 48 at 2e5, 56 at 2e6) keeps every tail weight
+    /// within 2.2e-12 (2e4), 5e-12 (2e5) and 4.1e-11 (2e6) and even narrows the fast–exact difference of the paper's
+    /// 20 000-step closed loop, but over 200 000 steps (h = 0.1 ms) it moves q 20× and τ 500× further from exact
+    /// (5e-13 and 3.7e-10 relative, against 2.5e-14 and 7e-13), so it is not the default.
     fn default() -> Self {
         Self { spacing: 0.3, lump: 1.0, upper: 40.0, gauss: 8 }
     }
@@ -883,13 +887,18 @@ mod tests {
     }
 
     /// The exponential modes reproduce the exact tail weights, every lag up to 8J and then geometrically sampled:
-    /// to 5e-12 relative over the paper's 20 000-step run and 5e-11 over the longest allowed run (2e6 steps), where
-    /// part of the budget is the round-off of the 2e6-term recursion of the reference weights themselves.
+    /// to 2.5e-12 relative over the paper's 20 000-step run, 5e-12 over 2e5 steps and 5e-11 over the longest allowed
+    /// run (2e6 steps), where part of the budget is the round-off of the 2e6-term recursion of the reference weights
+    /// themselves. Every mode decays (0 ≤ e^(−λ) ≤ 1) and every coefficient has the sign of the weights, so the
+    /// modes' sum has no cancellation.
     #[test]
     fn fast_kernel_tail_weights_match_exact() {
-        for (len, tol) in [(20_001, 5e-12), (2_000_000, 5e-11)] {
+        for (len, tol) in [(20_001, 2.5e-12), (200_001, 5e-12), (2_000_000, 5e-11)] {
             for &alpha in &[0.9, 0.5, 0.1, -0.1, -0.5, -0.9] {
                 let kernel = FastKernel::new(alpha, 1e-3, len);
+                assert!(kernel.decay.iter().all(|a| (0.0..=1.0).contains(a)), "alpha={alpha} len={len}");
+                let sign = gl_weights(alpha, FAST_WINDOW + 1)[FAST_WINDOW].signum();
+                assert!(kernel.inflow.iter().all(|b| b * sign >= 0.0), "alpha={alpha} len={len}");
                 let w = gl_weights(alpha, len);
                 let mut j = FAST_WINDOW;
                 while j < len {

@@ -79,8 +79,24 @@ fn unforced_plant_conserves_energy_with_fourth_order_drift() {
 fn fast_and_exact_closed_loops_agree() {
     // (column, every sample, samples more than 20 steps after a near-zero crossing of q̄).
     const TOLERANCES: [(&str, f64, f64); 3] = [("q", 1e-13, 1e-13), ("tau", 1e-9, 1e-11), ("s", 3e-8, 3e-9)];
-    let fast = run(&Scenario::paper(), &mut NoObserver).expect("fast run");
-    let mut sc = Scenario::paper();
+    check_fast_against_exact(Scenario::paper(), &TOLERANCES);
+}
+
+/// The same over 200 000 steps (h = 0.1 ms, 20 s), with the same floors. q and τ hold 1e-9 (issue 7's bound) with
+/// room to spare; s does not at the floor 1e-4: it starts 8× larger than at h = 1 ms (e(0)/h^β ≈ 4 300) and carries
+/// that start-up in its memory. Measured: q 2.5e-14; τ 1.7e-11 (1.0e-12 away from q̄ = 0); s 2.5e-8 of
+/// max(|s|, 1e-4). Ignored by default: the exact run is O(n²),
+/// 2–7 minutes on the loaded 2-core machine (`cargo test --release -p foftsim-sim --test closed_loop -- --ignored`).
+#[test]
+#[ignore = "slow: a 200 000-step exact run"]
+fn fast_and_exact_closed_loops_agree_over_200_000_steps() {
+    const TOLERANCES: [(&str, f64, f64); 3] = [("q", 1e-13, 1e-13), ("tau", 1e-10, 1e-11), ("s", 1e-7, 1e-7)];
+    check_fast_against_exact(Scenario { dt: 1e-4, steps: 200_000, ..Scenario::paper() }, &TOLERANCES);
+}
+
+fn check_fast_against_exact(fast_scenario: Scenario, tolerances: &[(&str, f64, f64)]) {
+    let mut sc = fast_scenario.clone();
+    let fast = run(&fast_scenario, &mut NoObserver).expect("fast run");
     sc.method = Method::Exact;
     let exact = run(&sc, &mut NoObserver).expect("exact run");
     let (tf, te) = (&fast.trajectory, &exact.trajectory);
@@ -92,7 +108,7 @@ fn fast_and_exact_closed_loops_agree() {
         }
     }
     assert!(quiet.iter().filter(|&&x| x).count() > 9 * n / 10, "the near-zero windows are a small part of the run");
-    for (name, all_tol, quiet_tol) in TOLERANCES {
+    for &(name, all_tol, quiet_tol) in tolerances {
         let (cf, ce, floor) = match name {
             "q" => (&tf.q, &te.q, 1e-3),
             "tau" => (&tf.tau, &te.tau, 1e-3),
