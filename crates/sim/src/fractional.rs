@@ -25,7 +25,10 @@
 //!   an 8-point Gauss rule of their discrete measure replaces them (exact to degree 15 in σ). Each mode updates
 //!   recursively, V_k ← e^(−λ_k) V_k + c_k e^(−λ_k J) f_{n−J}. With J = 8 and node spacing 0.3 the tail weights match
 //!   the exact ones to a few 1e-12 relative with 48 modes for the paper's 20 000-step run (56 for 2e5 steps, 64 for
-//!   2e6; tested). A pair of signals with one kernel ([`FracPair`]) is advanced in one pass over the kernel.
+//!   2e6; tested). A pair of signals with one kernel ([`FracPair`]) is advanced in one pass over the kernel (AVX,
+//!   or AVX-512 for the modes where the CPU has it: the same operations in the same order, so the same bits), in
+//!   two halves: `advance` sums everything the earlier samples give before the new ones exist, `finish` adds
+//!   h^(−α)fₙ, so only one product and one sum of the operator are on the controller's chain.
 
 use std::sync::Arc;
 
@@ -291,7 +294,11 @@ impl Default for Tuning {
     /// x = ln σ grows with the order (the weights' integrand e^((1+α)x) is steeper): a spacing per order, 0.375 for
     /// α ≤ −0.8, would save one SIMD chunk of eight modes in I^0.9 but doubles the fast–exact difference of the
     /// closed loop, so one spacing serves every order. The compressed nodes have σ·j ≤ 1 for every lag j of the run,
-    /// where eight Gauss nodes (exact to degree 15 in σ) leave an error far below the trapezoid's.
+    /// where eight Gauss nodes (exact to degree 15 in σ) leave an error far below the trapezoid's. Compressing more
+    /// (σ·max_len < 32 into 11 Gauss nodes: 40 modes at 2e4 steps, 48 at 2e5, 56 at 2e6) keeps every tail weight
+    /// within 2.2e-12 (2e4), 5e-12 (2e5) and 4.1e-11 (2e6) and even narrows the fast–exact difference of the paper's
+    /// 20 000-step closed loop, but over 200 000 steps (h = 0.1 ms) it moves q 20× and τ 500× further from exact
+    /// (5e-13 and 3.7e-10 relative, against 2.5e-14 and 7e-13), so it is not the default.
     fn default() -> Self {
         Self { spacing: 0.3, lump: 1.0, upper: 40.0, gauss: 8 }
     }
@@ -424,15 +431,16 @@ impl FastKernel {
 
 const _: () = assert!(FAST_WINDOW == 8, "window_dot is written for one chunk of eight lags");
 
-/// Σ_{k<J} w_k f_{n−k} over the ring buffer's newest-first slice at `head`: fixed sizes, so it inlines into a few
-/// SIMD instructions of the baseline target, with the same association order everywhere.
+/// Σ_{0<k<J} w_k f_{n−k} over the ring buffer's newest-first slice at `head`, whose slot 0 (the sample not yet
+/// known) enters as an exact zero: fixed sizes, so it inlines into a few SIMD instructions of the baseline target,
+/// with the same association order everywhere.
 #[inline(always)]
-fn window_dot(recent: &[f64; FAST_WINDOW], buf: &[f64; 2 * FAST_WINDOW], head: usize) -> f64 {
+fn window_rest(recent: &[f64; FAST_WINDOW], buf: &[f64; 2 * FAST_WINDOW], head: usize) -> f64 {
     // head < J always; the mask lets the compiler drop the bounds checks.
     let h = head % FAST_WINDOW;
     let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
     for k in 0..4 {
-        lo[k] = recent[k] * buf[h + k];
+        lo[k] = recent[k] * if k == 0 { 0.0 } else { buf[h + k] };
     }
     for k in 0..4 {
         hi[k] = recent[k + 4] * buf[h + k + 4];
@@ -457,15 +465,14 @@ impl FastGl {
         Self { kernel, buf: [0.0; 2 * FAST_WINDOW], head: 0, count: 0, modes: vec![0.0; m] }
     }
 
-    /// Pushes fₙ and returns the approximation of D^α f(tₙ).
+    /// Pushes fₙ and returns the approximation of D^α f(tₙ): h^(−α)fₙ (w₀ = 1) plus the part of the sum that the
+    /// samples before fₙ give, as [`FastGlPair`] computes them.
     #[inline]
     pub fn push(&mut self, x: f64) -> f64 {
         let j = FAST_WINDOW;
         self.head = if self.head == 0 { j - 1 } else { self.head - 1 };
         // The slot being reused holds f_{n−J}, the sample that leaves the exact window.
         let leaving = self.buf[self.head];
-        self.buf[self.head] = x;
-        self.buf[self.head + j] = x;
         self.count += 1;
         let k = &*self.kernel;
         let tail = if self.count > j {
@@ -473,7 +480,10 @@ impl FastGl {
         } else {
             0.0
         };
-        k.scale * (window_dot(&k.recent, &self.buf, self.head) + tail)
+        let rest = k.scale * (window_rest(&k.recent, &self.buf, self.head) + tail);
+        self.buf[self.head] = x;
+        self.buf[self.head + j] = x;
+        k.scale * x + rest
     }
 }
 
@@ -484,6 +494,11 @@ impl FastGl {
 /// coefficients are stored twice in a row), so one 4-lane register holds two modes or lags of both signals: the
 /// update, the exact window and both reductions are a few AVX instructions per eight modes, with the lanes and the
 /// association order of [`FastGl`] per signal.
+///
+/// A push is two halves. [`FastGlPair::advance`] does everything that does not depend on the new samples fₙ: the
+/// modes take the sample leaving the window (f_{n−J}), and the window's lags 1 … J − 1 and the modes are summed into
+/// `rest`. [`FastGlPair::finish`] then returns h^(−α)fₙ + rest (w₀ = 1): one product and one sum after fₙ is known,
+/// so a controller that calls `advance` before it computes fₙ has the operator's whole sum off its chain.
 #[derive(Debug, Clone)]
 pub struct FastGlPair {
     kernel: Arc<FastKernel>,
@@ -500,7 +515,11 @@ pub struct FastGlPair {
     count: usize,
     /// The modes of both signals, interleaved.
     modes: Vec<f64>,
+    /// h^(−α) times what the samples before fₙ contribute to the step's sum, per signal (set by `advance`).
+    rest: [f64; 2],
     avx: bool,
+    /// The AVX path's mode update in 8-lane registers (`update_modes_avx512`).
+    avx512: bool,
 }
 
 impl FastGlPair {
@@ -519,7 +538,9 @@ impl FastGlPair {
             head: 0,
             count: 0,
             modes: vec![0.0; 2 * kernel.modes()],
+            rest: [0.0; 2],
             avx: kernel.avx,
+            avx512: kernel.avx && has_avx512(),
             kernel,
         }
     }
@@ -527,16 +548,39 @@ impl FastGlPair {
     /// Pushes the newest sample of each signal and returns the approximations of D^α at its time.
     #[inline(always)]
     pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
+        self.advance();
+        self.finish(x)
+    }
+
+    /// The first half of a push, before the new samples are known (see the type's doc). Call it once per step,
+    /// then [`FastGlPair::finish`] once.
+    #[inline(always)]
+    pub fn advance(&mut self) {
         #[cfg(target_arch = "x86_64")]
         if self.avx {
             // SAFETY: `avx` is true only when the CPU supports AVX (checked by `has_avx`).
-            let (a, b) = unsafe { self.push_avx(x[0], x[1]) };
-            return [a, b];
+            unsafe { self.advance_avx() };
+            return;
         }
-        self.push_plain(x)
+        self.advance_plain();
     }
 
-    /// Moves the ring buffer on by one sample: returns the index of the newest sample and the leaving ones.
+    /// The second half of a push: stores fₙ of both signals and returns h^(−α)fₙ + rest.
+    #[inline(always)]
+    pub fn finish(&mut self, x: [f64; 2]) -> [f64; 2] {
+        let j = FAST_WINDOW;
+        // head < J always; the mask lets the compiler drop the bounds checks.
+        let h = self.head % j;
+        for i in 0..2 {
+            self.buf[2 * h + i] = x[i];
+            self.buf[2 * (h + j) + i] = x[i];
+        }
+        let scale = self.kernel.scale;
+        std::array::from_fn(|i| scale * x[i] + self.rest[i])
+    }
+
+    /// Moves the ring buffer on by one sample: returns the index of the newest sample's slot, which still holds the
+    /// leaving ones.
     #[inline(always)]
     fn rotate(&mut self) -> usize {
         let j = FAST_WINDOW;
@@ -546,18 +590,19 @@ impl FastGlPair {
         self.head % j
     }
 
-    /// The portable code: per signal, the operations of [`FastGl::push`].
-    #[inline(always)]
+    /// The portable push: per signal, the operations of [`FastGl::push`].
+    #[cfg(test)]
     fn push_plain(&mut self, x: [f64; 2]) -> [f64; 2] {
+        self.advance_plain();
+        self.finish(x)
+    }
+
+    /// The portable [`FastGlPair::advance`]: per signal, the operations of [`FastGl::push`] before fₙ.
+    #[inline(always)]
+    fn advance_plain(&mut self) {
         let j = FAST_WINDOW;
         let h = self.rotate();
-        let mut leaving = [0.0; 2];
-        for i in 0..2 {
-            leaving[i] = self.buf[2 * h + i];
-            self.buf[2 * h + i] = x[i];
-            self.buf[2 * (h + j) + i] = x[i];
-        }
-        let mut out = [0.0; 2];
+        let leaving = [self.buf[2 * h], self.buf[2 * h + 1]];
         for i in 0..2 {
             let (mut lo, mut hi) = ([0.0f64; 4], [0.0f64; 4]);
             if self.count > j {
@@ -576,34 +621,32 @@ impl FastGlPair {
                 }
             }
             let tail = reduce(lo, hi);
-            let p: [f64; 8] = std::array::from_fn(|k| self.recent[2 * k + i] * self.buf[2 * (h + k) + i]);
+            // Lag 0, the sample not yet known, as an exact zero (as in `window_rest`).
+            let p: [f64; 8] =
+                std::array::from_fn(|k| self.recent[2 * k + i] * if k == 0 { 0.0 } else { self.buf[2 * (h + k) + i] });
             let window = reduce([p[0], p[1], p[2], p[3]], [p[4], p[5], p[6], p[7]]);
-            out[i] = self.kernel.scale * (window + tail);
+            self.rest[i] = self.kernel.scale * (window + tail);
         }
-        out
     }
 
-    /// AVX version of [`FastGlPair::push_plain`]: the same IEEE operations on the same lanes, in the same order.
-    /// The samples come and go as scalars (in registers, not through memory), and the newest one enters the window
-    /// from its register: a load of the slot just stored would wait for the store (no store-to-load forwarding
-    /// into a wider load), on the controller's critical path.
+    /// AVX version of [`FastGlPair::advance_plain`]: the same IEEE operations on the same lanes, in the same order.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx")]
-    fn push_avx(&mut self, x0: f64, x1: f64) -> (f64, f64) {
+    fn advance_avx(&mut self) {
         use std::arch::x86_64::*;
         let j = FAST_WINDOW;
         let h = self.rotate();
-        // SAFETY: 2(h + J) + 2 ≤ 4J = the ring buffer's length; the mode loop reads and writes i..i + 16 with
-        // i + 16 ≤ n ≤ the length of `modes`, `decay` and `inflow`; the window reads 2h..2h + 16 ≤ 4J.
+        // SAFETY: 2h + 2 ≤ 2J ≤ the ring buffer's length; the mode loop reads and writes i..i + 16 with
+        // i + 16 ≤ n ≤ the length of `modes`, `decay` and `inflow`; the window reads 2h..2h + 16 ≤ 4J; `rest` has
+        // room for two f64.
         unsafe {
-            let bp = self.buf.as_mut_ptr();
-            let xv = _mm_unpacklo_pd(_mm_set_sd(x0), _mm_set_sd(x1));
+            let bp = self.buf.as_ptr();
             let leaving = _mm_loadu_pd(bp.add(2 * h));
-            _mm_storeu_pd(bp.add(2 * h), xv);
-            _mm_storeu_pd(bp.add(2 * (h + j)), xv);
             // [a, b] + [c, d] of the two 2-lane halves: the last step of `reduce` for both signals at once.
             let halves = |v: __m256d| _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1));
-            let tail = if self.count > j {
+            let tail = if self.count > j && self.avx512 {
+                update_modes_avx512(&mut self.modes, &self.decay, &self.inflow, leaving)
+            } else if self.count > j {
                 let lv = _mm256_insertf128_pd(_mm256_castpd128_pd256(leaving), leaving, 1);
                 let n = self.modes.len().min(self.decay.len()).min(self.inflow.len()) / 16 * 16;
                 let (mp, dp, ip) = (self.modes.as_mut_ptr(), self.decay.as_ptr(), self.inflow.as_ptr());
@@ -626,16 +669,72 @@ impl FastGlPair {
                 _mm_setzero_pd()
             };
             let (rp, wp) = (self.recent.as_ptr(), bp.add(2 * h));
-            // Lags 0 and 1: the newest samples from the register, the previous ones from the buffer.
-            let newest = _mm256_insertf128_pd(_mm256_castpd128_pd256(xv), _mm_loadu_pd(wp.add(2)), 1);
+            // Lag 0 as an exact zero, lag 1 from the buffer.
+            let first = _mm256_insertf128_pd(_mm256_setzero_pd(), _mm_loadu_pd(wp.add(2)), 1);
             let p: [__m256d; 4] = std::array::from_fn(|r| {
-                let w = if r == 0 { newest } else { _mm256_loadu_pd(wp.add(4 * r)) };
+                let w = if r == 0 { first } else { _mm256_loadu_pd(wp.add(4 * r)) };
                 _mm256_mul_pd(_mm256_loadu_pd(rp.add(4 * r)), w)
             });
             let window = halves(_mm256_add_pd(_mm256_add_pd(p[0], p[2]), _mm256_add_pd(p[1], p[3])));
             let v = _mm_mul_pd(_mm_set1_pd(self.kernel.scale), _mm_add_pd(window, tail));
-            (_mm_cvtsd_f64(v), _mm_cvtsd_f64(_mm_unpackhi_pd(v, v)))
+            _mm_storeu_pd(self.rest.as_mut_ptr(), v);
         }
+    }
+}
+
+/// The mode update and sum of [`FastGlPair::advance_avx`] in 8-lane registers: each holds two of its 4-lane
+/// accumulators side by side ([acc₀ | acc₁], [acc₂ | acc₃]), so the lanes, the operations and the order of the sums
+/// are the same and so are the bits (tested), with half the instructions.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn update_modes_avx512(
+    modes: &mut [f64],
+    decay: &[f64],
+    inflow: &[f64],
+    leaving: std::arch::x86_64::__m128d,
+) -> std::arch::x86_64::__m128d {
+    use std::arch::x86_64::*;
+    let n = modes.len().min(decay.len()).min(inflow.len()) / 16 * 16;
+    let (mp, dp, ip) = (modes.as_mut_ptr(), decay.as_ptr(), inflow.as_ptr());
+    let l = _mm512_castpd128_pd512(leaving);
+    // The two leaving samples in every 128-bit quarter.
+    let lv = _mm512_shuffle_f64x2(l, l, 0);
+    let (mut a0, mut a1) = (_mm512_setzero_pd(), _mm512_setzero_pd());
+    let mut i = 0;
+    while i < n {
+        // SAFETY: i + 16 ≤ n ≤ the length of each slice, so both 8-lane loads and stores are in bounds.
+        unsafe {
+            let v0 = _mm512_add_pd(
+                _mm512_mul_pd(_mm512_loadu_pd(dp.add(i)), _mm512_loadu_pd(mp.add(i))),
+                _mm512_mul_pd(_mm512_loadu_pd(ip.add(i)), lv),
+            );
+            let v1 = _mm512_add_pd(
+                _mm512_mul_pd(_mm512_loadu_pd(dp.add(i + 8)), _mm512_loadu_pd(mp.add(i + 8))),
+                _mm512_mul_pd(_mm512_loadu_pd(ip.add(i + 8)), lv),
+            );
+            _mm512_storeu_pd(mp.add(i), v0);
+            _mm512_storeu_pd(mp.add(i + 8), v1);
+            a0 = _mm512_add_pd(a0, v0);
+            a1 = _mm512_add_pd(a1, v1);
+        }
+        i += 16;
+    }
+    // [acc₀ + acc₂ | acc₁ + acc₃], then (acc₀ + acc₂) + (acc₁ + acc₃), then the two 2-lane halves.
+    let s = _mm512_add_pd(a0, a1);
+    let t = _mm256_add_pd(_mm512_castpd512_pd256(s), _mm512_extractf64x4_pd(s, 1));
+    _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd(t, 1))
+}
+
+/// Whether the AVX-512 mode update may run on this CPU.
+#[inline]
+fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -689,9 +788,25 @@ impl FracPair {
     /// Pushes the newest sample of each signal and returns the operators' values at its time.
     #[inline(always)]
     pub fn push(&mut self, x: [f64; 2]) -> [f64; 2] {
+        self.advance();
+        self.finish(x)
+    }
+
+    /// The part of a push that does not need the new samples ([`FastGlPair::advance`]; nothing for `exact`). Call
+    /// it once per step before [`FracPair::finish`].
+    #[inline(always)]
+    pub fn advance(&mut self) {
+        if let Self::Fast(op) = self {
+            op.advance();
+        }
+    }
+
+    /// The rest of the push begun by [`FracPair::advance`]: the operators' values at the new samples' time.
+    #[inline(always)]
+    pub fn finish(&mut self, x: [f64; 2]) -> [f64; 2] {
         match self {
             Self::Exact([a, b]) => [a.push(x[0]), b.push(x[1])],
-            Self::Fast(op) => op.push(x),
+            Self::Fast(op) => op.finish(x),
         }
     }
 }
@@ -772,13 +887,18 @@ mod tests {
     }
 
     /// The exponential modes reproduce the exact tail weights, every lag up to 8J and then geometrically sampled:
-    /// to 5e-12 relative over the paper's 20 000-step run and 5e-11 over the longest allowed run (2e6 steps), where
-    /// part of the budget is the round-off of the 2e6-term recursion of the reference weights themselves.
+    /// to 2.5e-12 relative over the paper's 20 000-step run, 5e-12 over 2e5 steps and 5e-11 over the longest allowed
+    /// run (2e6 steps), where part of the budget is the round-off of the 2e6-term recursion of the reference weights
+    /// themselves. Every mode decays (0 ≤ e^(−λ) ≤ 1) and every coefficient has the sign of the weights, so the
+    /// modes' sum has no cancellation.
     #[test]
     fn fast_kernel_tail_weights_match_exact() {
-        for (len, tol) in [(20_001, 5e-12), (2_000_000, 5e-11)] {
+        for (len, tol) in [(20_001, 2.5e-12), (200_001, 5e-12), (2_000_000, 5e-11)] {
             for &alpha in &[0.9, 0.5, 0.1, -0.1, -0.5, -0.9] {
                 let kernel = FastKernel::new(alpha, 1e-3, len);
+                assert!(kernel.decay.iter().all(|a| (0.0..=1.0).contains(a)), "alpha={alpha} len={len}");
+                let sign = gl_weights(alpha, FAST_WINDOW + 1)[FAST_WINDOW].signum();
+                assert!(kernel.inflow.iter().all(|b| b * sign >= 0.0), "alpha={alpha} len={len}");
                 let w = gl_weights(alpha, len);
                 let mut j = FAST_WINDOW;
                 while j < len {
