@@ -15,8 +15,17 @@ use foftsim_sim::rigid::{Model, Workspace};
 use foftsim_urdf::parse;
 use nalgebra::DMatrix;
 
-/// ns per call: the best of 40 windows of ~2 ms (on a loaded machine some window runs undisturbed).
+/// ns per call: the best of 40 windows of ~2 ms (on a loaded machine some window runs undisturbed). With
+/// FOFTSIM_BENCH_FIXED=N, exactly N calls once, for instruction counts under callgrind (`valgrind --tool=callgrind`,
+/// then `callgrind_annotate --inclusive=yes`: each algorithm's Ir divided by its call count).
 fn time(mut f: impl FnMut()) -> f64 {
+    if let Some(n) = std::env::var("FOFTSIM_BENCH_FIXED").ok().and_then(|v| v.parse::<usize>().ok()) {
+        let t = Instant::now();
+        for _ in 0..n {
+            f();
+        }
+        return t.elapsed().as_secs_f64() * 1e9 / n as f64;
+    }
     let mut calls = 1usize;
     loop {
         let t = Instant::now();
@@ -72,8 +81,10 @@ fn main() {
         ("panda (fingers locked)", "panda", &fingers),
         ("panda", "panda", &[]),
     ];
+    // FOFTSIM_BENCH_ONLY=LABEL: that model alone (for callgrind).
+    let only = std::env::var("FOFTSIM_BENCH_ONLY").ok();
     let mut rows = Vec::new();
-    for (label, file, locked) in cases {
+    for (label, file, locked) in cases.into_iter().filter(|c| only.as_deref().is_none_or(|o| o == c.0)) {
         let path = root.join(format!("models/{file}.urdf"));
         let urdf = parse(&std::fs::read_to_string(&path).expect("model file")).expect("valid URDF");
         let locks: Vec<(&str, f64)> = locked.iter().map(|n| (*n, 0.0)).collect();
