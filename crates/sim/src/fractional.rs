@@ -25,10 +25,10 @@
 //!   an 8-point Gauss rule of their discrete measure replaces them (exact to degree 15 in σ). Each mode updates
 //!   recursively, V_k ← e^(−λ_k) V_k + c_k e^(−λ_k J) f_{n−J}. With J = 8 and node spacing 0.3 the tail weights match
 //!   the exact ones to a few 1e-12 relative with 48 modes for the paper's 20 000-step run (56 for 2e5 steps, 64 for
-//!   2e6; tested). A pair of signals with one kernel ([`FracPair`]) is advanced in one pass over the kernel (AVX,
-//!   or AVX-512 for the modes where the CPU has it: the same operations in the same order, so the same bits), in
-//!   two halves: `advance` sums everything the earlier samples give before the new ones exist, `finish` adds
-//!   h^(−α)fₙ, so only one product and one sum of the operator are on the controller's chain.
+//!   2e6; tested). A pair of signals with one kernel ([`FracPair`]) is advanced in one pass over the kernel (AVX
+//!   where the CPU has it: the same operations in the same order, so the same bits), in two halves: `advance` sums
+//!   everything the earlier samples give before the new ones exist, `finish` adds h^(−α)fₙ, so only one product and
+//!   one sum of the operator are on the controller's chain.
 
 use std::sync::Arc;
 
@@ -518,8 +518,6 @@ pub struct FastGlPair {
     /// h^(−α) times what the samples before fₙ contribute to the step's sum, per signal (set by `advance`).
     rest: [f64; 2],
     avx: bool,
-    /// The AVX path's mode update in 8-lane registers (`update_modes_avx512`).
-    avx512: bool,
 }
 
 impl FastGlPair {
@@ -540,7 +538,6 @@ impl FastGlPair {
             modes: vec![0.0; 2 * kernel.modes()],
             rest: [0.0; 2],
             avx: kernel.avx,
-            avx512: kernel.avx && has_avx512(),
             kernel,
         }
     }
@@ -644,9 +641,7 @@ impl FastGlPair {
             let leaving = _mm_loadu_pd(bp.add(2 * h));
             // [a, b] + [c, d] of the two 2-lane halves: the last step of `reduce` for both signals at once.
             let halves = |v: __m256d| _mm_add_pd(_mm256_castpd256_pd128(v), _mm256_extractf128_pd(v, 1));
-            let tail = if self.count > j && self.avx512 {
-                update_modes_avx512(&mut self.modes, &self.decay, &self.inflow, leaving)
-            } else if self.count > j {
+            let tail = if self.count > j {
                 let lv = _mm256_insertf128_pd(_mm256_castpd128_pd256(leaving), leaving, 1);
                 let n = self.modes.len().min(self.decay.len()).min(self.inflow.len()) / 16 * 16;
                 let (mp, dp, ip) = (self.modes.as_mut_ptr(), self.decay.as_ptr(), self.inflow.as_ptr());
@@ -679,62 +674,6 @@ impl FastGlPair {
             let v = _mm_mul_pd(_mm_set1_pd(self.kernel.scale), _mm_add_pd(window, tail));
             _mm_storeu_pd(self.rest.as_mut_ptr(), v);
         }
-    }
-}
-
-/// The mode update and sum of [`FastGlPair::advance_avx`] in 8-lane registers: each holds two of its 4-lane
-/// accumulators side by side ([acc₀ | acc₁], [acc₂ | acc₃]), so the lanes, the operations and the order of the sums
-/// are the same and so are the bits (tested), with half the instructions.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-fn update_modes_avx512(
-    modes: &mut [f64],
-    decay: &[f64],
-    inflow: &[f64],
-    leaving: std::arch::x86_64::__m128d,
-) -> std::arch::x86_64::__m128d {
-    use std::arch::x86_64::*;
-    let n = modes.len().min(decay.len()).min(inflow.len()) / 16 * 16;
-    let (mp, dp, ip) = (modes.as_mut_ptr(), decay.as_ptr(), inflow.as_ptr());
-    let l = _mm512_castpd128_pd512(leaving);
-    // The two leaving samples in every 128-bit quarter.
-    let lv = _mm512_shuffle_f64x2(l, l, 0);
-    let (mut a0, mut a1) = (_mm512_setzero_pd(), _mm512_setzero_pd());
-    let mut i = 0;
-    while i < n {
-        // SAFETY: i + 16 ≤ n ≤ the length of each slice, so both 8-lane loads and stores are in bounds.
-        unsafe {
-            let v0 = _mm512_add_pd(
-                _mm512_mul_pd(_mm512_loadu_pd(dp.add(i)), _mm512_loadu_pd(mp.add(i))),
-                _mm512_mul_pd(_mm512_loadu_pd(ip.add(i)), lv),
-            );
-            let v1 = _mm512_add_pd(
-                _mm512_mul_pd(_mm512_loadu_pd(dp.add(i + 8)), _mm512_loadu_pd(mp.add(i + 8))),
-                _mm512_mul_pd(_mm512_loadu_pd(ip.add(i + 8)), lv),
-            );
-            _mm512_storeu_pd(mp.add(i), v0);
-            _mm512_storeu_pd(mp.add(i + 8), v1);
-            a0 = _mm512_add_pd(a0, v0);
-            a1 = _mm512_add_pd(a1, v1);
-        }
-        i += 16;
-    }
-    // [acc₀ + acc₂ | acc₁ + acc₃], then (acc₀ + acc₂) + (acc₁ + acc₃), then the two 2-lane halves.
-    let s = _mm512_add_pd(a0, a1);
-    let t = _mm256_add_pd(_mm512_castpd512_pd256(s), _mm512_extractf64x4_pd(s, 1));
-    _mm_add_pd(_mm256_castpd256_pd128(t), _mm256_extractf128_pd(t, 1))
-}
-
-/// Whether the AVX-512 mode update may run on this CPU.
-#[inline]
-fn has_avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
     }
 }
 
