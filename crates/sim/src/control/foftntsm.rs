@@ -13,8 +13,10 @@
 //! h^(−β) Σ w_j^(β) e_{n−j} = h^(1−β) Σ w_j^(β−1) (e_{n−j} − e_{n−j−1})/h with e₋₁ = 0, the same zero pre-history.
 //! Hence s = I^(1−β)[∇e/h + k₁⌈e⌋^ψ₁ + k₂⌈e⌋^ψ₂] exactly in exact arithmetic, for both methods, with one operator
 //! where three were pushed before. Each control step pushes one sample into each of the two operators per joint
-//! (I^(1−β), I^β), so s and the reaching integral include the current sample. Both joints advance in lockstep so
-//! that the six signed powers of a step take three two-lane logarithms and three four-lane exponentials.
+//! (I^(1−β), I^β), so s and the reaching integral include the current sample; both operators' sums over the earlier
+//! samples are taken first (`FracPair::advance`), so the chain q̄ → e → s → τ adds one product and one sum per
+//! operator. Both joints advance in lockstep so that the six signed powers of a step are three two-lane table
+//! evaluations ([`PowerPair`]).
 //!
 //! Choices where the paper is silent or inconsistent (all selectable):
 //! * ζ is a scalar added to a vector in Eq. 13: [`RobustTerm::Constant`] adds ζ·[1, …, 1] (as printed, default);
