@@ -22,5 +22,7 @@ pub mod spec;
 pub mod startup;
 /// The embedded SQLite database: experiments, trajectories, migrations.
 pub mod store;
+/// Studies: sweeps and Monte Carlo over a base spec, validation, expansion into child specs, bucket summaries.
+pub mod study;
 /// Logging setup through `tracing`.
 pub mod telemetry;
