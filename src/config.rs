@@ -109,6 +109,10 @@ pub struct ServeArgs {
     #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3,
         value_parser = RangedU64ValueParser::<u32>::new().range(1..=100))]
     pub max_attempts: u32,
+    /// Most runs (cells × variants × replicates) in one study, 1 to 10 000 000; a larger study is refused (422).
+    #[arg(long, env = "FOFTSIM_MAX_STUDY_RUNS", default_value_t = crate::study::DEFAULT_MAX_RUNS,
+        value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    pub max_study_runs: u64,
     /// Full-resolution trajectory reads (`GET /experiments/{id}/trajectory` without `max_points`) streamed at
     /// once (1 to 8: each holds one of the 12 database connections while it streams); one more waits up to 10 s for
     /// a turn, then gets 503 with `Retry-After`. Each takes a few MB.
@@ -183,6 +187,8 @@ pub struct Config {
     pub shutdown_grace: Duration,
     pub progress_interval: Duration,
     pub max_attempts: u32,
+    /// Most runs per study.
+    pub max_study_runs: u64,
     /// Full-resolution trajectory reads at once.
     pub max_full_reads: usize,
     /// Time allowed for a request head; see [`ServeArgs::header_timeout`].
@@ -229,6 +235,7 @@ impl From<ServeArgs> for Config {
             shutdown_grace: Duration::from_secs_f64(a.shutdown_grace.max(0.0)),
             progress_interval: Duration::from_millis(a.progress_interval_ms.max(10)),
             max_attempts: a.max_attempts.max(1),
+            max_study_runs: a.max_study_runs,
             max_full_reads: usize::from(a.max_full_reads.max(1)),
             header_timeout: Duration::from_secs_f64(a.header_timeout),
             body_timeout: Duration::from_secs_f64(a.body_timeout),

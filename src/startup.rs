@@ -51,6 +51,7 @@ impl Application {
                 queue_capacity: cfg.queue_capacity,
                 progress_interval: cfg.progress_interval,
                 max_attempts: cfg.max_attempts,
+                max_study_runs: cfg.max_study_runs,
             },
         );
         let rec = jobs.recover().await.context("recovering interrupted experiments")?;
@@ -62,6 +63,7 @@ impl Application {
                 "recovered experiments from the previous run"
             );
         }
+        jobs.recover_studies().await.context("resuming studies")?;
         let listener = TcpListener::bind(cfg.bind).await.with_context(|| format!("binding {}", cfg.bind))?;
         let addr = listener.local_addr()?;
         let settings = Settings {

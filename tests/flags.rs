@@ -78,6 +78,7 @@ const SAMPLES: &[(&str, &str)] = &[
     ("shutdown-grace", "2.5"),
     ("progress-interval-ms", "77"),
     ("max-attempts", "5"),
+    ("max-study-runs", "777"),
     ("web-dir", "/tmp/elsewhere"),
     ("max-full-reads", "3"),
     ("header-timeout", "2.5"),

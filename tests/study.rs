@@ -282,3 +282,14 @@ fn the_normal_quantile_inverts_the_cdf() {
         assert!((norm_cdf(z) - p).abs() < 1e-12);
     }
 }
+
+#[test]
+fn the_study_schema_carries_the_ranges_the_validator_uses() {
+    let doc = serde_json::to_value(foftsim::api::openapi()).unwrap();
+    let s = &doc["components"]["schemas"];
+    assert_eq!(s["Replicates"]["properties"]["count"]["maximum"], json!(foftsim::study::MAX_REPLICATES));
+    assert_eq!(s["Replicates"]["properties"]["count"]["minimum"], json!(1));
+    let design = serde_json::to_string(&s["Design"]).unwrap();
+    assert!(design.contains(&format!("\"maximum\":{}", foftsim::study::MAX_SAMPLES)), "{design}");
+    assert_eq!(s["Axis"]["properties"]["values"]["maxItems"], json!(foftsim::study::MAX_VALUES));
+}

@@ -84,6 +84,9 @@ pub enum ApiError {
     UnsupportedMediaType,
     #[error("{} invalid field(s)", .0.len())]
     InvalidSpec(Vec<FieldError>),
+    /// A study spec with invalid fields (its own, or a child's).
+    #[error("{} invalid field(s)", .0.len())]
+    InvalidStudy(Vec<FieldError>),
     #[error("this Idempotency-Key was used before with a different spec")]
     IdempotencyKeyReused,
     #[error("the queue is full")]
@@ -119,7 +122,9 @@ impl ApiError {
             Self::RequestTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
             Self::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
             Self::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            Self::InvalidSpec(_) | Self::IdempotencyKeyReused => StatusCode::UNPROCESSABLE_ENTITY,
+            Self::InvalidSpec(_) | Self::InvalidStudy(_) | Self::IdempotencyKeyReused => {
+                StatusCode::UNPROCESSABLE_ENTITY
+            }
             Self::QueueFull { .. } | Self::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -146,6 +151,7 @@ impl ApiError {
             Self::PayloadTooLarge { .. } => ("payload-too-large", "Request body too large"),
             Self::UnsupportedMediaType => ("unsupported-media-type", "Unsupported media type"),
             Self::InvalidSpec(_) => ("invalid-spec", "The experiment spec is invalid"),
+            Self::InvalidStudy(_) => ("invalid-study", "The study spec is invalid"),
             Self::IdempotencyKeyReused => ("idempotency-key-reused", "Idempotency-Key reused with a different body"),
             Self::QueueFull { .. } => ("queue-full", "The queue is full"),
             Self::Unavailable(_) => ("unavailable", "Service unavailable"),
@@ -157,7 +163,7 @@ impl ApiError {
     pub fn problem(&self) -> Problem {
         let (kind, title) = self.kind_and_title();
         let detail = match self {
-            Self::InvalidSpec(errors) => match errors.as_slice() {
+            Self::InvalidSpec(errors) | Self::InvalidStudy(errors) => match errors.as_slice() {
                 [one] => format!("{one}"),
                 many => format!("{} fields are invalid", many.len()),
             },
@@ -174,7 +180,7 @@ impl ApiError {
             status: self.status_code().as_u16(),
             detail,
             errors: match self {
-                Self::InvalidSpec(errors) => Some(errors.clone()),
+                Self::InvalidSpec(errors) | Self::InvalidStudy(errors) => Some(errors.clone()),
                 _ => None,
             },
         }

@@ -198,7 +198,7 @@ fn hex(bytes: &[u8]) -> String {
 
 /// List experiments, newest first.
 ///
-/// Filter by `status` and `controller`; page with `limit` and the `next_cursor` of the previous page.
+/// Filter by `status`, `controller` and `study` (the children of a study); page with `limit` and the `next_cursor` of the previous page.
 #[utoipa::path(
     get,
     path = "/experiments",
@@ -223,6 +223,7 @@ async fn list_experiments(
     let filter = ListFilter {
         status: q.status,
         controller: q.controller.map(|c| <&str>::from(c).to_owned()),
+        study: q.study,
         before,
         limit: limit + 1,
     };

@@ -14,6 +14,7 @@ pub mod experiments;
 pub mod extract;
 pub mod health;
 pub mod schema;
+pub mod studies;
 pub mod trajectory;
 pub mod types;
 mod web;
@@ -77,6 +78,8 @@ pub struct Settings {
     ),
     tags(
         (name = "experiments", description = "Submit, list, follow, cancel and delete experiments; read results."),
+        (name = "studies", description = "Parameter sweeps and Monte Carlo studies: paired variants, replicate \
+            seeds, summaries with confidence intervals, paired comparisons and percentile bands."),
         (name = "health", description = "Liveness and readiness."),
     ),
     components(
@@ -111,6 +114,7 @@ pub fn openapi_router() -> OpenApiRouter<AppState> {
         .merge(trajectory::router())
         .merge(events::router())
         .merge(health::router())
+        .merge(studies::router())
 }
 
 /// The OpenAPI document (what `GET /openapi.json` serves and `gen-openapi` writes).

@@ -91,6 +91,12 @@ async fn get_trajectory(
                 format!("experiment {id} is {status}; a trajectory exists once it has succeeded"),
             ));
         }
+        ResultRead::NotKept => {
+            return Err(ApiError::conflict(
+                "trajectory-not-kept",
+                format!("experiment {id} is a study child that keeps no trajectory (keep_trajectories)"),
+            ));
+        }
         ResultRead::Found(stored, reader) => (stored, reader),
     };
     let (stored, reader) = stored;

@@ -140,6 +140,8 @@ pub struct ListQuery {
     pub status: Option<Status>,
     /// Only experiments with this controller type.
     pub controller: Option<ControllerType>,
+    /// Only the children of this study.
+    pub study: Option<Uuid>,
     /// Page size, 1 to 100. Default 20.
     #[param(minimum = 1, maximum = 100)]
     pub limit: Option<u32>,

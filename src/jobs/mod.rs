@@ -16,6 +16,7 @@
 
 pub mod live;
 pub mod queue;
+pub mod studies;
 
 use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
@@ -59,6 +60,8 @@ pub struct JobsConfig {
     /// Minimum time between progress writes to the database, per experiment.
     pub progress_interval: Duration,
     pub max_attempts: u32,
+    /// Most runs per study.
+    pub max_study_runs: u64,
 }
 
 /// What [`Jobs::try_execute_job`] did.
@@ -90,13 +93,18 @@ struct Inner {
     /// The worker tasks; shutdown closes it and waits for them to end.
     workers: TaskTracker,
     worker_count: AtomicU64,
+    /// Woken when study children are inserted: workers take them from the database.
+    study_work: tokio::sync::Notify,
 }
 
 /// How a run on the blocking pool ended.
 enum Done {
     Succeeded {
         metrics_json: String,
-        trajectory: EncodedTrajectory,
+        /// `None` for a study child that does not keep its trajectory.
+        trajectory: Option<EncodedTrajectory>,
+        /// A study child's bucket summary.
+        buckets: Option<Vec<u8>>,
     },
     Failed {
         message: String,
@@ -123,12 +131,18 @@ impl Jobs {
                 avg_run_micros: AtomicU64::new(0),
                 workers: TaskTracker::new(),
                 worker_count: AtomicU64::new(0),
+                study_work: tokio::sync::Notify::new(),
             }),
         }
     }
 
     pub fn limits(&self) -> &Limits {
         &self.inner.cfg.limits
+    }
+
+    /// Most runs per study.
+    pub fn max_study_runs(&self) -> u64 {
+        self.inner.cfg.max_study_runs
     }
 
     /// Experiments waiting for a worker.
@@ -204,25 +218,71 @@ impl Jobs {
     async fn worker_loop(self, k: usize) {
         tracing::debug!(worker = k, "worker started");
         loop {
-            let id = tokio::select! {
+            if self.inner.stopping.is_cancelled() {
+                break;
+            }
+            // Single submissions first, then study children from the database, then wait for either (or a
+            // second: a missed wake-up costs at most that).
+            if let Some(id) = self.inner.queue.pop() {
+                if let Err(e) = self.execute(id).await {
+                    tracing::error!(experiment_id = %id, error = %e, "job failed in the store");
+                }
+                continue;
+            }
+            match self.execute_next_child().await {
+                Ok(Some(_)) => continue,
+                Ok(None) => {}
+                Err(e) => tracing::warn!(error = %e, "taking a study child failed"),
+            }
+            tokio::select! {
                 biased;
                 () = self.inner.stopping.cancelled() => break,
-                id = self.inner.queue.pop_wait() => id,
-            };
-            if let Err(e) = self.execute(id).await {
-                tracing::error!(experiment_id = %id, error = %e, "job failed in the store");
+                id = self.inner.queue.pop_wait() => {
+                    if let Err(e) = self.execute(id).await {
+                        tracing::error!(experiment_id = %id, error = %e, "job failed in the store");
+                    }
+                }
+                () = self.inner.study_work.notified() => {}
+                () = tokio::time::sleep(Duration::from_secs(1)) => {}
             }
         }
         tracing::debug!(worker = k, "worker stopped");
     }
 
     /// Runs one queued experiment on this task, if there is one. Lets tests drain the queue without sleeping.
+    /// Takes queued experiments first, then queued study children.
     pub async fn try_execute_job(&self) -> Result<ExecutionOutcome, StoreError> {
         let Some(id) = self.inner.queue.pop() else {
-            return Ok(ExecutionOutcome::EmptyQueue);
+            return Ok(match self.execute_next_child().await? {
+                Some(id) => ExecutionOutcome::Completed(id),
+                None => ExecutionOutcome::EmptyQueue,
+            });
         };
         self.execute(id).await?;
         Ok(ExecutionOutcome::Completed(id))
+    }
+
+    /// Claims the oldest queued study child and runs it; `None` when there is none.
+    async fn execute_next_child(&self) -> Result<Option<Uuid>, StoreError> {
+        if self.inner.stopping.is_cancelled() {
+            return Ok(None);
+        }
+        let Some(child) = self.inner.store.claim_next_child(db::now()).await? else {
+            return Ok(None);
+        };
+        let id = child.id;
+        let entry = self.inner.registry.entry(id);
+        let info = ChildInfo { keep_trajectory: child.keep_trajectory };
+        let res = self.run_claimed(id, entry, child.spec, Some(info)).await;
+        if let Err(e) = self.finalize_if_done(child.study_id).await {
+            tracing::warn!(study_id = %child.study_id, error = %e, "finalising the study failed; retried at the next child or restart");
+        }
+        res.map(|()| Some(id))
+    }
+
+    /// Wakes the workers: study children were inserted.
+    pub(crate) fn study_work(&self) {
+        self.inner.study_work.notify_waiters();
     }
 
     /// Claims, runs and stores one experiment. A store error never strands it: the claim is retried until it
@@ -248,6 +308,19 @@ impl Jobs {
                 return Err(e);
             }
         };
+        self.run_claimed(id, entry, spec_text, None).await
+    }
+
+    /// Runs and stores an experiment this worker has claimed (`running` on disk).
+    async fn run_claimed(
+        &self,
+        id: Uuid,
+        entry: Arc<Entry>,
+        spec_text: String,
+        child: Option<ChildInfo>,
+    ) -> Result<(), StoreError> {
+        let inner = &self.inner;
+        let store = &inner.store;
         // A cancel that won the race between claim and now is still seen: the flag is checked first thing.
         entry.publish(Live { status: Status::Running, progress: 0.0, sim_time: 0.0 });
         tracing::info!("experiment started");
@@ -266,19 +339,19 @@ impl Jobs {
             db_write_in_flight: Arc::new(AtomicBool::new(false)),
         };
         let limits = inner.cfg.limits;
-        let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, observer))
+        let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, observer, child))
             .await
             .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
 
         let elapsed = started.elapsed();
         let abort = &inner.abort;
         let stored = match done {
-            Done::Succeeded { metrics_json, trajectory } => {
+            Done::Succeeded { metrics_json, trajectory, buckets } => {
                 let deadline = Some(Instant::now() + RESULT_RETRY);
                 let now = db::now();
                 let res = self
                     .retry("store the result", deadline, abort, || {
-                        store.finish_succeeded(id, &metrics_json, &trajectory, now)
+                        store.finish_succeeded_with(id, &metrics_json, trajectory.as_ref(), buckets.as_deref(), now)
                     })
                     .await;
                 drop(trajectory);
@@ -428,25 +501,48 @@ impl Jobs {
     }
 }
 
-/// Runs the simulation and encodes its result, on a blocking thread. Never panics.
-fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver) -> Done {
-    let spec = match spec::parse_json(spec_text) {
+/// What a worker knows of a study child it runs.
+#[derive(Debug, Clone, Copy)]
+struct ChildInfo {
+    keep_trajectory: bool,
+}
+
+/// Runs the simulation and encodes its result, on a blocking thread. Never panics. A study child runs at full
+/// output resolution (when the limits allow it) for its bucket summary; a kept trajectory is then thinned to the
+/// spec's `output.every` (the core keeps rows n with n % every = 0, so the rows are the same).
+fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver, child: Option<ChildInfo>) -> Done {
+    let mut spec = match spec::parse_json(spec_text) {
         Ok(spec) => spec,
         Err(e) => {
             return Done::Failed { message: format!("the stored spec no longer parses: {e}"), sim_time: None };
         }
     };
+    let every = spec.output.every.max(1);
+    let steps = (spec.solver.duration / spec.solver.dt).round().max(1.0) as u64;
+    let thin = child.is_some() && every > 1 && steps < limits.max_output_points;
+    if thin {
+        spec.output.every = 1;
+    }
     let run = std::panic::catch_unwind(AssertUnwindSafe(|| runner::run_spec(&spec, limits, &mut observer)));
     match run {
-        Ok(Ok(outcome)) => {
+        Ok(Ok(mut outcome)) => {
+            let buckets = child.map(|_| crate::study::buckets::Buckets::from_columns(&outcome.columns).encode());
+            if thin {
+                for (_, col) in &mut outcome.columns {
+                    *col = col.iter().step_by(every as usize).copied().collect();
+                }
+            }
             let metrics_json = match serde_json::to_string(&outcome.metrics) {
                 Ok(m) => m,
                 Err(e) => {
                     return Done::Failed { message: format!("internal error: metrics: {e}"), sim_time: None };
                 }
             };
+            if child.is_some_and(|c| !c.keep_trajectory) {
+                return Done::Succeeded { metrics_json, trajectory: None, buckets };
+            }
             match codec::encode_chunks(&outcome.columns, codec::CHUNK_ROWS) {
-                Ok(trajectory) => Done::Succeeded { metrics_json, trajectory },
+                Ok(trajectory) => Done::Succeeded { metrics_json, trajectory: Some(trajectory), buckets },
                 Err(e) => Done::Failed { message: format!("internal error: encoding: {e}"), sim_time: None },
             }
         }

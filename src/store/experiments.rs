@@ -90,6 +90,8 @@ pub struct NewExperiment {
 pub struct ListFilter {
     pub status: Option<Status>,
     pub controller: Option<String>,
+    /// Only the children of this study.
+    pub study: Option<Uuid>,
     /// Only ids below this one (the cursor of the previous page).
     pub before: Option<Uuid>,
     pub limit: u32,
@@ -120,6 +122,7 @@ pub enum DeleteOutcome {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Recovery {
     /// Experiments to run, oldest first: those `queued`, and those found `running` (interrupted) and put back.
+    /// Study children are not listed: workers take them from the database ([`Store::claim_next_child`]).
     pub queued: Vec<Uuid>,
     /// How many of them had been found `running`.
     pub requeued_running: u64,
@@ -198,15 +201,19 @@ impl Store {
     pub async fn list_experiments(&self, filter: &ListFilter) -> Result<Vec<ExperimentRow>, StoreError> {
         let sql = format!(
             "SELECT {COLUMNS} FROM experiments \
-             WHERE (? IS NULL OR status = ?) AND (? IS NULL OR controller = ?) AND (? IS NULL OR id < ?) \
+             WHERE (? IS NULL OR status = ?) AND (? IS NULL OR controller = ?) AND (? IS NULL OR study_id = ?) \
+             AND (? IS NULL OR id < ?) \
              ORDER BY id DESC LIMIT ?"
         );
         let before = filter.before.map(|u| u.to_string());
+        let study = filter.study.map(|u| u.to_string());
         sqlx::query_as(sqlx::AssertSqlSafe(sql))
             .bind(filter.status)
             .bind(filter.status)
             .bind(&filter.controller)
             .bind(&filter.controller)
+            .bind(&study)
+            .bind(&study)
             .bind(&before)
             .bind(&before)
             .bind(i64::from(filter.limit))
@@ -260,13 +267,26 @@ impl Store {
         trajectory: &EncodedTrajectory,
         now: chrono::DateTime<chrono::Utc>,
     ) -> Result<bool, StoreError> {
+        self.finish_succeeded_with(id, metrics_json, Some(trajectory), None, now).await
+    }
+
+    /// [`Store::finish_succeeded`] with the trajectory optional and a study child's bucket summary.
+    pub async fn finish_succeeded_with(
+        &self,
+        id: Uuid,
+        metrics_json: &str,
+        trajectory: Option<&EncodedTrajectory>,
+        buckets: Option<&[u8]>,
+        now: chrono::DateTime<chrono::Utc>,
+    ) -> Result<bool, StoreError> {
         let mut tx = self.begin_write().await?;
         let done = sqlx::query(
             "UPDATE experiments SET status = 'succeeded', progress = 1, metrics = ?, finished_at = ?, \
-             error_message = NULL, error_sim_time = NULL WHERE id = ? AND status = 'running'",
+             error_message = NULL, error_sim_time = NULL, buckets = ? WHERE id = ? AND status = 'running'",
         )
         .bind(metrics_json)
         .bind(fmt_time(now))
+        .bind(buckets)
         .bind(id.to_string())
         .execute(&mut *tx)
         .await?
@@ -275,30 +295,8 @@ impl Store {
             tx.rollback().await?;
             return Ok(false);
         }
-        sqlx::query(
-            "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data, \
-             chunk_rows) VALUES (?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(id.to_string())
-        .bind(&trajectory.encoding)
-        .bind(i64::try_from(trajectory.row_count).unwrap_or(i64::MAX))
-        .bind(sqlx::types::Json(&trajectory.column_names))
-        .bind(i64::try_from(trajectory.raw_bytes).unwrap_or(i64::MAX))
-        .bind(&trajectory.data)
-        .bind(trajectory.chunk_rows.map(|n| i64::try_from(n).unwrap_or(i64::MAX)))
-        .execute(&mut *tx)
-        .await?;
-        if let Some(chunk_rows) = trajectory.chunk_rows {
-            let per_column = super::codec::chunk_count(trajectory.row_count, chunk_rows).max(1);
-            for (k, block) in trajectory.chunks.iter().enumerate() {
-                sqlx::query("INSERT INTO trajectory_chunks (experiment_id, col, chunk, data) VALUES (?, ?, ?, ?)")
-                    .bind(id.to_string())
-                    .bind(i64::try_from(k / per_column).unwrap_or(i64::MAX))
-                    .bind(i64::try_from(k % per_column).unwrap_or(i64::MAX))
-                    .bind(block)
-                    .execute(&mut *tx)
-                    .await?;
-            }
+        if let Some(trajectory) = trajectory {
+            insert_trajectory(&mut tx, id, trajectory).await?;
         }
         tx.commit().await?;
         Ok(true)
@@ -404,9 +402,10 @@ impl Store {
         .execute(&mut *tx)
         .await?
         .rows_affected();
-        let ids: Vec<Hyphenated> = sqlx::query_scalar("SELECT id FROM experiments WHERE status = 'queued' ORDER BY id")
-            .fetch_all(&mut *tx)
-            .await?;
+        let ids: Vec<Hyphenated> =
+            sqlx::query_scalar("SELECT id FROM experiments WHERE status = 'queued' AND study_id IS NULL ORDER BY id")
+                .fetch_all(&mut *tx)
+                .await?;
         tx.commit().await?;
         let queued = ids.into_iter().map(Hyphenated::into_uuid).collect();
         Ok(Recovery { queued, requeued_running: requeued, failed_interrupted: failed })
@@ -436,4 +435,38 @@ impl Store {
         tx.commit().await?;
         Ok(DeleteOutcome::Deleted)
     }
+}
+
+/// Inserts a result's trajectory (its shape row and its blocks) in `tx`.
+pub(super) async fn insert_trajectory(
+    tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>,
+    id: Uuid,
+    trajectory: &EncodedTrajectory,
+) -> Result<(), StoreError> {
+    sqlx::query(
+        "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data, \
+             chunk_rows) VALUES (?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(id.to_string())
+    .bind(&trajectory.encoding)
+    .bind(i64::try_from(trajectory.row_count).unwrap_or(i64::MAX))
+    .bind(sqlx::types::Json(&trajectory.column_names))
+    .bind(i64::try_from(trajectory.raw_bytes).unwrap_or(i64::MAX))
+    .bind(&trajectory.data)
+    .bind(trajectory.chunk_rows.map(|n| i64::try_from(n).unwrap_or(i64::MAX)))
+    .execute(&mut **tx)
+    .await?;
+    if let Some(chunk_rows) = trajectory.chunk_rows {
+        let per_column = super::codec::chunk_count(trajectory.row_count, chunk_rows).max(1);
+        for (k, block) in trajectory.chunks.iter().enumerate() {
+            sqlx::query("INSERT INTO trajectory_chunks (experiment_id, col, chunk, data) VALUES (?, ?, ?, ?)")
+                .bind(id.to_string())
+                .bind(i64::try_from(k / per_column).unwrap_or(i64::MAX))
+                .bind(i64::try_from(k % per_column).unwrap_or(i64::MAX))
+                .bind(block)
+                .execute(&mut **tx)
+                .await?;
+        }
+    }
+    Ok(())
 }

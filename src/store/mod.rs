@@ -15,6 +15,7 @@
 
 pub mod codec;
 pub mod experiments;
+pub mod studies;
 pub mod trajectories;
 
 use std::os::unix::fs::MetadataExt;

@@ -45,6 +45,8 @@ pub enum ResultRead {
     NotFound,
     /// The experiment exists but has not succeeded.
     NoResult(Status),
+    /// It succeeded as a study child that keeps no trajectory (metrics and bucket summary only).
+    NotKept,
     /// It succeeded: its trajectory's shape (and blob, if stored as one), and a reader of its blocks.
     Found(StoredTrajectory, ResultReader),
 }
@@ -103,10 +105,24 @@ impl Store {
                     .fetch_optional(&mut *tx)
                     .await
                     .map_err(|e| self.db_error(e))?;
-                let stored = stored.ok_or_else(|| {
-                    StoreError::Corrupt(format!("experiment {id} succeeded but its trajectory is not stored"))
-                })?;
-                ResultRead::Found(stored, ResultReader { tx, id })
+                match stored {
+                    Some(stored) => ResultRead::Found(stored, ResultReader { tx, id }),
+                    None => {
+                        let child: Option<i64> =
+                            sqlx::query_scalar("SELECT keep_trajectory FROM experiments WHERE id = ?")
+                                .bind(id.to_string())
+                                .fetch_optional(&mut *tx)
+                                .await
+                                .map_err(|e| self.db_error(e))?;
+                        if child == Some(0) {
+                            ResultRead::NotKept
+                        } else {
+                            return Err(StoreError::Corrupt(format!(
+                                "experiment {id} succeeded but its trajectory is not stored"
+                            )));
+                        }
+                    }
+                }
             }
             Some(other) => ResultRead::NoResult(other),
         })

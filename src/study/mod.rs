@@ -9,6 +9,7 @@
 
 pub mod buckets;
 pub mod plan;
+pub mod summary;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};

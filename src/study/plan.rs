@@ -287,7 +287,8 @@ impl Plan {
         (key.replicate * self.cells.len() as u64 + key.cell) * self.variants() as u64 + u64::from(key.variant)
     }
 
-    fn seed_of(&self, replicate: u64) -> Option<u64> {
+    /// The seed of a replicate, when the study writes one.
+    pub fn seed_of(&self, replicate: u64) -> Option<u64> {
         self.seeds.then(|| self.spec.replicates.base_seed + replicate)
     }
 

@@ -20,5 +20,6 @@ mod races;
 mod restart;
 mod storage;
 mod streaming;
+mod studies;
 mod submit;
 mod trajectory;
