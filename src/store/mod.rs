@@ -15,6 +15,7 @@
 
 pub mod codec;
 pub mod experiments;
+pub mod studies;
 pub mod trajectories;
 
 use std::os::unix::fs::MetadataExt;
@@ -138,6 +139,7 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
     (1, "experiments", include_str!("../../migrations/0001_experiments.sql")),
     (2, "readiness probe", include_str!("../../migrations/0002_readiness_probe.sql")),
     (3, "trajectory chunks", include_str!("../../migrations/0003_trajectory_chunks.sql")),
+    (4, "studies", include_str!("../../migrations/0004_studies.sql")),
 ];
 
 impl Store {
