@@ -43,42 +43,8 @@ pub enum Status {
     Cancelled,
 }
 
-// The column is the strum text, for any database whose `str` is a column type. Written out instead of
-// `#[derive(sqlx::Type)]`: that derive emits its SQLite impl only when the proc-macro crate is built with a SQLite
-// driver, which compiled a second bundled SQLite into every cold build (see Cargo.toml).
-impl<DB: sqlx::Database> sqlx::Type<DB> for Status
-where
-    str: sqlx::Type<DB>,
-{
-    fn type_info() -> DB::TypeInfo {
-        <str as sqlx::Type<DB>>::type_info()
-    }
-
-    fn compatible(ty: &DB::TypeInfo) -> bool {
-        <str as sqlx::Type<DB>>::compatible(ty)
-    }
-}
-
-impl<'q, DB: sqlx::Database> sqlx::Encode<'q, DB> for Status
-where
-    &'static str: sqlx::Encode<'q, DB>,
-{
-    fn encode_by_ref(
-        &self,
-        buf: &mut <DB as sqlx::Database>::ArgumentBuffer,
-    ) -> Result<sqlx::encode::IsNull, sqlx::error::BoxDynError> {
-        <&'static str as sqlx::Encode<'q, DB>>::encode(self.into(), buf)
-    }
-}
-
-impl<'r, DB: sqlx::Database> sqlx::Decode<'r, DB> for Status
-where
-    &'r str: sqlx::Decode<'r, DB>,
-{
-    fn decode(value: <DB as sqlx::Database>::ValueRef<'r>) -> Result<Self, sqlx::error::BoxDynError> {
-        Ok(<&'r str as sqlx::Decode<'r, DB>>::decode(value)?.parse()?)
-    }
-}
+// The column is the strum text (see `text_column!`).
+super::text_column!(Status);
 
 impl Status {
     /// Whether the experiment will not change any more.

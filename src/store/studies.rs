@@ -13,8 +13,7 @@ use super::experiments::insert_trajectory;
 use super::{Status, Store, StoreError, fmt_time};
 
 /// Where a study is in its life, as stored.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, sqlx::Type, strum::Display)]
-#[sqlx(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, strum::Display, strum::IntoStaticStr, strum::EnumString)]
 #[strum(serialize_all = "snake_case")]
 pub enum StudyState {
     /// Children queued or running (or still being inserted).
@@ -25,6 +24,9 @@ pub enum StudyState {
     Failed,
     Cancelled,
 }
+
+// The column is the strum text (see `text_column!`).
+super::text_column!(StudyState);
 
 impl StudyState {
     pub fn is_final(self) -> bool {
