@@ -80,15 +80,38 @@ export const api = {
   remove: (id) => request('DELETE', experimentUrl(id)),
 };
 
+export const studyUrl = (id) => `/studies/${enc(id)}`;
+const query = (o) => {
+  const p = new URLSearchParams();
+  for (const [k, v] of Object.entries(o)) if (v !== undefined && v !== null && v !== '') p.set(k, String(v));
+  const s = p.toString();
+  return s ? `?${s}` : '';
+};
+
+/** Studies (issue 9): a base spec with axes, a design, replicates and variants; its children are experiments. */
+export const studies = {
+  create: (spec) => request('POST', '/studies', spec),
+  get: (id) => request('GET', studyUrl(id)),
+  list: ({ limit = 25, cursor } = {}) => request('GET', `/studies${query({ limit, cursor })}`),
+  summary: (id) => request('GET', `${studyUrl(id)}/summary`),
+  /** Percentile bands over time of `signal` for one cell and variant. */
+  bands: (id, { cell, variant, signal }) => request('GET', `${studyUrl(id)}/bands${query({ cell, variant, signal })}`),
+  runs: (id, { cell, variant, sort, limit, cursor } = {}) => request('GET', `${studyUrl(id)}/runs${query({ cell, variant, sort, limit, cursor, format: 'json' })}`),
+  runsCsvUrl: (id, { cell, variant, sort } = {}) => `${studyUrl(id)}/runs${query({ cell, variant, sort, format: 'csv' })}`,
+  cancel: (id) => request('POST', `${studyUrl(id)}/cancel`),
+  remove: (id) => request('DELETE', studyUrl(id)),
+};
+
 /**
- * Follows an experiment until it ends: `progress` events from the SSE stream, then the final Experiment.
- * If the stream breaks before the final `status` event, falls back to polling. Returns a function that stops.
+ * Follows an experiment (or, with `get` and `eventsUrl`, a study) until it ends: `progress` events from the SSE
+ * stream, then the final resource. If the stream breaks before the final `status` event, falls back to polling.
+ * Returns a function that stops.
  */
-export function watch(exp, { onProgress, onDone, onError }) {
+export function watch(exp, { onProgress, onDone, onError, get = api.get, eventsUrl = `${experimentUrl(exp.id)}/events` }) {
   let stopped = false;
   let timer = null;
   let es = null;
-  const url = exp.links?.events || `${experimentUrl(exp.id)}/events`;
+  const url = exp.links?.events || eventsUrl;
   const finish = (final) => {
     if (stopped) return;
     stopped = true;
@@ -99,9 +122,9 @@ export function watch(exp, { onProgress, onDone, onError }) {
   const poll = async () => {
     if (stopped) return;
     try {
-      const cur = await api.get(exp.id);
+      const cur = await get(exp.id);
       if (TERMINAL.has(cur.status)) return finish(cur);
-      onProgress({ id: cur.id, status: cur.status, progress: cur.progress });
+      onProgress({ ...cur, id: cur.id, status: cur.status, progress: cur.progress });
     } catch (err) {
       if (err.status === 404) { stopped = true; onError?.(err); return; }
     }

@@ -22,13 +22,13 @@ export const QUANTITIES = [
 ];
 
 /** Tick labels: short, with exponent form for tiny or huge values. */
-function tickValues(u, splits) {
+export function tickValues(u, splits) {
   return splits.map((v) => (v === null || v === undefined ? '' : fmt(v)));
 }
 
 const isPow10 = (v) => v !== 0 && Math.abs(Math.log10(Math.abs(v)) - Math.round(Math.log10(Math.abs(v)))) < 1e-9;
 /** On log and asinh axes keep ticks and grid lines at 0 and the powers of ten only. */
-const decadeFilter = (u, splits) => splits.map((v) => (v === 0 || isPow10(v) ? v : null));
+export const decadeFilter = (u, splits) => splits.map((v) => (v === 0 || isPow10(v) ? v : null));
 
 /**
  * Splits of an asinh axis: 0, then ±10^k, ±5·10^k and ±2·10^k in that order of preference, each kept only if it lies
@@ -71,7 +71,7 @@ function asinhThreshold(values) {
   return Math.max(mags[Math.floor(mags.length / 2)] * 0.5, 1e-12);
 }
 
-function logTickValues(u, splits) {
+export function logTickValues(u, splits) {
   return splits.map((v) => {
     if (!v) return '';
     const e = Math.log10(v);
@@ -90,7 +90,7 @@ function sameGrid(a, b) {
   return true;
 }
 
-function alignTables(tables) {
+export function alignTables(tables) {
   if (tables.length === 1) return tables[0];
   if (tables.every((t) => sameGrid(t[0], tables[0][0]))) return [tables[0][0], ...tables.flatMap((t) => t.slice(1))];
   return uPlot.join(tables);

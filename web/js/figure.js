@@ -25,7 +25,7 @@ function yTransform(sc) {
 function chartFragment(u, rec, items, w, h) {
   const shown = u.series.map((s, i) => ({ s, i, color: s._stroke ?? (typeof s.stroke === 'function' ? s.stroke(u, i) : s.stroke) }))
     .filter(({ s, i }) => i > 0 && s.show);
-  const legendRows = Math.ceil(shown.length / 2);
+  const legendRows = Math.ceil(shown.filter(({ s }) => s.inLegend !== false).length / 2);
   const plot = { x: M.left, y: M.top, w: w - M.left - M.right, h: h - M.top - M.bottom - legendRows * LEGEND_ROW };
   const xs = u.scales.x;
   const ys = u.scales.y;
@@ -74,9 +74,27 @@ function chartFragment(u, rec, items, w, h) {
     out.push(`<line x1="${x}" y1="${plot.y}" x2="${x}" y2="${plot.y + plot.h}" stroke="#6c757d" stroke-dasharray="6 3 1 3"/>`);
     out.push(`<text x="${num(px(m.t) + 3)}" y="${plot.y + 12}" font-size="11" fill="#6c757d">t_tr</text>`);
   }
+  // Bands (uPlot's `bands`: the fill between an upper and a lower series, as the percentile bands of a study).
+  const t = u.data[0];
+  for (const band of u.bands ?? []) {
+    const [hi, lo] = band.series;
+    if (!u.series[hi]?.show || !u.series[lo]?.show) continue;
+    const upper = [];
+    const lower = [];
+    for (let k = 0; k < t.length; k++) {
+      const a = u.data[hi][k];
+      const b = u.data[lo][k];
+      if (a === null || a === undefined || b === null || b === undefined || t[k] < xs.min || t[k] > xs.max) continue;
+      const Ya = py(a);
+      const Yb = py(b);
+      if (!Number.isFinite(Ya) || !Number.isFinite(Yb)) continue;
+      upper.push(`${num(px(t[k]))},${num(Ya)}`);
+      lower.push(`${num(px(t[k]))},${num(Yb)}`);
+    }
+    if (upper.length) out.push(`<polygon fill="${esc(band.fill)}" stroke="none" points="${[...upper, ...lower.reverse()].join(' ')}"/>`);
+  }
   // Series: every sample in view, reduced per horizontal pixel to its first, minimum, maximum and last value, so a
   // chattering signal keeps its envelope and the file stays small.
-  const t = u.data[0];
   for (const { s, i, color } of shown) {
     const yv = u.data[i];
     const pts = [];
@@ -107,7 +125,9 @@ function chartFragment(u, rec, items, w, h) {
   out.push('</g>');
   // Legend: a line sample in each series' colour and dash, two per row, runs in overlay order (as on screen).
   const n = items.length;
-  const legend = [...shown.filter(({ i }) => i <= n).reverse(), ...shown.filter(({ i }) => i > n)];
+  // Series marked `inLegend: false` (a band's edges) are drawn but not listed.
+  const listed = shown.filter(({ s }) => s.inLegend !== false);
+  const legend = [...listed.filter(({ i }) => i <= n).reverse(), ...listed.filter(({ i }) => i > n)];
   legend.forEach(({ s, color }, k) => {
     const row = Math.floor(k / 2);
     const colX = plot.x + (k % 2) * (plot.w / 2);

@@ -20,6 +20,15 @@ export function parseFmt(text) {
   return Number(t);
 }
 
+/**
+ * Okabe–Ito colours (safe for the common colour-vision deficiencies): blue and its neighbours for FoFtNTSM, vermilion
+ * and warm ones for FTSMC, so the controller shows at a glance (the charts, the metrics and the study's band plots).
+ */
+export const PALETTE = {
+  foftntsm: ['#0072B2', '#009E73', '#56B4E9', '#000000'],
+  ftsmc: ['#D55E00', '#E69F00', '#CC79A7', '#8C510A'],
+};
+
 export function controllerLabel(type) {
   return type === 'foftntsm' ? 'FoFtNTSM' : type === 'ftsmc' ? 'FTSMC' : String(type ?? '?');
 }

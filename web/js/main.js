@@ -1,24 +1,19 @@
 // The dashboard: compose → run/compare → watch progress (SSE) → charts and metrics of the overlaid experiments;
 // history with filters; permalinks /#/experiments/{id}; export. Talks only to the JSON API of the same origin.
 
-import { api, ApiError, TERMINAL, watch } from './api.js';
+import { api, ApiError, studies, TERMINAL, watch } from './api.js';
 import { ChartGrid } from './charts.js';
 import { comparisonMetricsCsv, comparisonTrajectoryCsv, download, EXPORTS, exportExperiment } from './export.js';
 import { figureSvg, svgToPng } from './figure.js';
-import { controllerLabel, expName, fmt, fmtTime, h, shortId, slug } from './format.js';
+import { controllerLabel, expName, fmt, fmtTime, h, PALETTE, shortId, slug } from './format.js';
 import { renderMetrics } from './metrics.js';
 import { loadSpecSchema } from './schema.js';
 import { leaves, PRESETS, SpecForm } from './spec-form.js';
+import { STUDY_PRESETS, StudyComposer } from './study-form.js';
+import { StudyView } from './study.js';
 
-/**
- * Okabe–Ito colours (safe for the common colour-vision deficiencies): blue and its neighbours for FoFtNTSM, vermilion
- * and warm ones for FTSMC, so the controller shows at a glance. Each run on the charts also gets its own dash pattern
- * (by its place in the overlay), so the runs stay apart in greyscale print.
- */
-const PALETTE = {
-  foftntsm: ['#0072B2', '#009E73', '#56B4E9', '#000000'],
-  ftsmc: ['#D55E00', '#E69F00', '#CC79A7', '#8C510A'],
-};
+// Each run on the charts gets a colour of its controller's family (PALETTE) and its own dash pattern (by its place in
+// the overlay), so the runs stay apart in greyscale print.
 const DASHES = [undefined, [9, 4], [2, 3], [12, 4, 3, 4], [5, 5]];
 
 const $ = (sel) => document.querySelector(sel);
@@ -35,6 +30,10 @@ const state = {
 // The form's ranges, defaults and descriptions come from the service's OpenAPI document, the one place they are
 // published; without it the page cannot offer a form.
 const form = new SpecForm($('#form-fields'), await loadSpecSchema());
+// The service's cap on the runs of one study (GET /healthz `max_study_runs`), shown next to the run count.
+const maxStudyRuns = await fetch('/healthz').then((r) => r.json()).then((b) => b.max_study_runs ?? null, () => null);
+const composer = new StudyComposer(form, $('#study-fields'), { maxRuns: maxStudyRuns });
+const studyView = new StudyView($('#study-panel'), { symbolOf: (p) => form.symbolOf(p), say: (...a) => say(...a) });
 const refetchSoon = debounce(onXRange, 250);
 const charts = new ChartGrid($('#charts'), {
   onXRange: (min, max, ext) => { showRange(min, max); refetchSoon(min, max, ext); },
@@ -183,6 +182,74 @@ async function withdraw(exps) {
     } catch { /* it finished or went already: the history shows what is left */ }
   }
   return gone;
+}
+
+// ------------------------------------------------------------------ studies
+
+/** Experiment or study mode: the study mode shows the "vary" controls, the study settings and "Run study". */
+function setMode(mode) {
+  const study = mode === 'study';
+  document.body.classList.toggle('mode-study', study);
+  $('#mode-study').checked = study;
+  $('#mode-experiment').checked = !study;
+  $('#compose-h').textContent = study ? 'Compose a study' : 'Compose an experiment';
+  $('#presets').hidden = study;
+  $('#study-presets').hidden = !study;
+  $('#study-compose').hidden = !study;
+  $('#run-btn').hidden = study;
+  $('#compare-btn').hidden = study;
+  $('#study-run-btn').hidden = !study;
+}
+for (const r of document.querySelectorAll('input[name=mode]')) r.addEventListener('change', () => setMode(r.value));
+
+for (const [key, preset] of Object.entries(STUDY_PRESETS)) {
+  $('#study-presets').append(h('button', { type: 'button', class: 'preset', dataset: { studyPreset: key }, onclick: () => {
+    composer.applyPreset(preset);
+    say(`Study preset “${preset.label}” applied.`);
+  } }, preset.label));
+}
+
+/** A study error's field in the form: a child's problem names the variant ("cell 7, variant ftsmc: …"). */
+function studyErrors(errors) {
+  return errors.map((e) => {
+    const v = /variant (foftntsm|ftsmc)\b/.exec(e.message ?? '')?.[1];
+    return v && e.pointer?.startsWith('/controller/') ? { ...e, ctl: v } : e;
+  });
+}
+
+$('#study-run-btn').addEventListener('click', async () => {
+  form.clearErrors();
+  composer.clearErrors();
+  const r = composer.read();
+  if (r.errors) {
+    composer.showErrors(r.errors);
+    form.showErrors(studyErrors(r.errors), { title: 'Please fix these fields:' });
+    return;
+  }
+  const btn = $('#study-run-btn');
+  btn.disabled = true;
+  try {
+    if (!r.spec.name) delete r.spec.name;
+    const study = await studies.create(r.spec);
+    say(`Submitted the study “${study.name || shortId(study.id)}” (${study.total?.toLocaleString('en') ?? r.runs} runs).`);
+    openStudy(study);
+  } catch (err) {
+    const errors = err instanceof ApiError && err.errors.length ? err.errors : [{ pointer: '', message: err.message }];
+    composer.showErrors(errors);
+    const n = form.showErrors(studyErrors(errors), { title: 'The service rejected the study:' });
+    say(`${n} problem${n === 1 ? '' : 's'} in the study — see the marked fields.`, 'error');
+  } finally {
+    btn.disabled = false;
+  }
+});
+
+function openStudy(study) {
+  studyView.show(study);
+  const hash = `#/studies/${study.id}`;
+  if (location.hash !== hash) history.replaceState(null, '', `${location.pathname}${location.search}${hash}`);
+  const head = $('#study-h');
+  head.focus({ preventScroll: true });
+  head.scrollIntoView({ block: 'start' });
 }
 
 // ------------------------------------------------------------------ runs and progress (SSE)
@@ -594,6 +661,13 @@ function updateHash() {
 }
 
 async function route() {
+  const sm = location.hash.match(/^#\/studies\/(.+)$/);
+  if (sm) {
+    const id = decodeURIComponent(sm[1]);
+    if (studyView.study?.id === id) return;
+    try { openStudy(await studies.get(id)); } catch (err) { say(`Study ${id}: ${err.status === 404 ? 'not found' : err.message}`, 'error'); }
+    return;
+  }
   const m = location.hash.match(/^#\/(experiments|compare)\/(.+)$/);
   if (!m) return;
   const ids = m[2].split(',').map(decodeURIComponent).filter(Boolean);
