@@ -9,70 +9,40 @@
 
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
-import { copyFile, mkdir, mkdtemp, readFile, rm } from 'node:fs/promises';
-import { tmpdir } from 'node:os';
+import { copyFile, mkdir, readFile } from 'node:fs/promises';
 import { join } from 'node:path';
-import { fileURLToPath } from 'node:url';
-import { chromium } from 'playwright-core';
-import { createRequire } from 'node:module';
 import { fmt } from '../../web/js/format.js';
+import { ARTIFACTS, axeViolations as axe, launch, ROOT, serviceUrl } from './harness.mjs';
 
-const AXE = createRequire(import.meta.url).resolve('axe-core/axe.min.js');
-
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-const ARTIFACTS = join(ROOT, 'artifacts');
 const DOCS_SHOT = join(ROOT, 'docs', 'screenshot-comparison.png');
-const EXECUTABLE = process.env.CHROMIUM ?? '/usr/bin/chromium';
 const DURATION = '2';
 const TRANSIENT = '1';
 
-let base = process.env.FOFTSIM_URL;
-let context;
+let base;
+let browser;
 let page;
-let userDataDir;
-const consoleErrors = [];
-const foreignRequests = [];
+let consoleErrors = [];
+let foreignRequests = [];
 let expected422 = 0;
 let withdrawing = false;
 
 before(async () => {
-  if (!base) throw new Error('FOFTSIM_URL is not set: run scripts/test-browser.sh');
-  base = base.replace(/\/$/, '');
-  await mkdir(ARTIFACTS, { recursive: true });
-  userDataDir = await mkdtemp(join(tmpdir(), 'foftsim-chromium-'));
-  context = await chromium.launchPersistentContext(userDataDir, {
-    executablePath: EXECUTABLE,
-    headless: true,
-    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
-      '--disable-sync', '--no-first-run', '--disable-quic',
-      // Containers often have a tiny /dev/shm; Chromium then crashes without this.
-      '--disable-dev-shm-usage'],
-    viewport: { width: 1440, height: 960 },
-    deviceScaleFactor: 1,
-    acceptDownloads: true,
+  base = serviceUrl();
+  browser = await launch(base, {
+    ignore: (msg) => {
+      const text = msg.text();
+      // The one error a person causes on purpose below: the service answers 422 to β = 1.5, and Chromium logs every
+      // non-2xx response as "Failed to load resource". Anything else fails the test.
+      if (expected422 > 0 && /status of 422/.test(text)) { expected422 -= 1; return true; }
+      // Withdrawing the accepted half of a rejected comparison may race its (millisecond) run: cancel then answers 409.
+      return withdrawing && /status of 409/.test(text) && /\/cancel$/.test(msg.location()?.url ?? '');
+    },
   });
-  page = context.pages()[0] ?? await context.newPage();
-  const origin = new URL(base).origin;
-  page.on('console', (msg) => {
-    if (msg.type() !== 'error') return;
-    const text = msg.text();
-    // The one error a person causes on purpose below: the service answers 422 to β = 1.5, and Chromium logs every
-    // non-2xx response as "Failed to load resource". Anything else fails the test.
-    if (expected422 > 0 && /status of 422/.test(text)) { expected422 -= 1; return; }
-    // Withdrawing the accepted half of a rejected comparison may race its (millisecond) run: cancel then answers 409.
-    if (withdrawing && /status of 409/.test(text) && /\/cancel$/.test(msg.location()?.url ?? '')) return;
-    consoleErrors.push(`${text} (${msg.location()?.url ?? ''})`);
-  });
-  page.on('pageerror', (err) => consoleErrors.push(`uncaught: ${err.message}`));
-  page.on('request', (req) => {
-    const u = req.url();
-    if (!u.startsWith('data:') && !u.startsWith('blob:') && new URL(u).origin !== origin) foreignRequests.push(u);
-  });
+  ({ page, consoleErrors, foreignRequests } = browser);
 });
 
 after(async () => {
-  await context?.close();
-  if (userDataDir) await rm(userDataDir, { recursive: true, force: true });
+  await browser?.close();
 });
 
 /** Hides the transient toast so that it does not cover what a screenshot is for. */
@@ -769,17 +739,7 @@ test('Scenario 2 (noise) comparison runs and draws', { timeout: 90_000 }, async 
   await shot(page.locator('.charts-panel'), 'scenario2-charts.png');
 });
 
-/** Runs axe-core (WCAG 2.x A/AA rules) on the page; returns the serious and critical violations, summarised. */
-async function axeViolations() {
-  // Evaluated through the DevTools protocol, which the page's Content-Security-Policy (no inline scripts) does not
-  // govern; a script tag would be refused, as it should be.
-  if (!(await page.evaluate(() => typeof window.axe !== 'undefined'))) await page.evaluate(await readFile(AXE, 'utf8'));
-  const result = await page.evaluate(async () => window.axe.run(document, {
-    runOnly: { type: 'tag', values: ['wcag2a', 'wcag2aa', 'wcag21a', 'wcag21aa'] },
-  }));
-  return result.violations.filter((v) => v.impact === 'serious' || v.impact === 'critical')
-    .map((v) => `${v.id} (${v.impact}): ${v.nodes.slice(0, 3).map((n) => n.target.join(' ')).join(' | ')}`);
-}
+const axeViolations = () => axe(page);
 
 test('accessibility: axe-core finds no serious or critical violation at desktop and phone sizes', { timeout: 40_000 }, async () => {
   await page.setViewportSize({ width: 1440, height: 960 });

@@ -91,7 +91,8 @@ function chartFragment(u, rec, items, w, h) {
       upper.push(`${num(px(t[k]))},${num(Ya)}`);
       lower.push(`${num(px(t[k]))},${num(Yb)}`);
     }
-    if (upper.length) out.push(`<polygon fill="${esc(band.fill)}" stroke="none" points="${[...upper, ...lower.reverse()].join(' ')}"/>`);
+    const fill = typeof band.fill === 'function' ? band.fill(u, u.bands.indexOf(band)) : band.fill;
+    if (upper.length && fill) out.push(`<polygon fill="${esc(fill)}" stroke="none" points="${[...upper, ...lower.reverse()].join(' ')}"/>`);
   }
   // Series: every sample in view, reduced per horizontal pixel to its first, minimum, maximum and last value, so a
   // chattering signal keeps its envelope and the file stays small.

@@ -285,6 +285,7 @@ export class StudyComposer {
     const axes = st.axes.map((a, i) => {
       const p = `/axes/${i}`;
       if (a.kind === 'values') {
+        if (st.design !== 'grid') errors.push({ pointer: `${p}/values`, message: 'random and Latin hypercube designs draw from a distribution: pick one, or the grid design' });
         const values = parseList(a.values);
         if (!values) errors.push({ pointer: `${p}/values`, message: 'enter numbers separated by commas' });
         return { pointer: a.pointer, values: values ?? [] };
