@@ -243,7 +243,24 @@ $('#study-run-btn').addEventListener('click', async () => {
   }
 });
 
+/** The studies of the service, newest first: name, status, runs; each opens the study. */
+async function refreshStudies() {
+  try {
+    const page = await studies.list({ limit: 20 });
+    $('#studies-list').replaceChildren(...page.items.map((st) => h('li', { dataset: { id: st.id, status: st.status } },
+      h('a', { href: `#/studies/${st.id}` }, st.name || `Study ${shortId(st.id)}`), ' ',
+      h('span', { class: `badge status-${st.status}` }, st.status),
+      ` · ${(st.total ?? 0).toLocaleString('en')} runs · ${fmtTime(st.created_at)}`)));
+    $('#studies-status').textContent = page.items.length ? '' : 'No study yet: switch the form to “Study” to compose one.';
+  } catch (err) {
+    $('#studies-status').textContent = `Could not load the studies: ${err.message}`;
+  }
+}
+studyView.onFinished = () => refreshStudies();
+studyView.onDeleted = () => { refreshStudies(); history.replaceState(null, '', `${location.pathname}${location.search}`); };
+
 function openStudy(study) {
+  refreshStudies();
   studyView.show(study);
   const hash = `#/studies/${study.id}`;
   if (location.hash !== hash) history.replaceState(null, '', `${location.pathname}${location.search}${hash}`);
@@ -708,6 +725,7 @@ document.addEventListener('keydown', (ev) => {
 
 renderOverlay();
 refreshHistory();
+refreshStudies();
 route();
 setInterval(() => {
   if (state.history.items.some((e) => !TERMINAL.has(e.status))) refreshHistorySoon();

@@ -174,6 +174,7 @@ export class StudyView {
     this.renderSummary();
     await Promise.all([this.loadBands(), this.loadRuns()]);
     this.root.dataset.ready = 'true';
+    this.onFinished?.(final);
   }
 
   variants() {
