@@ -573,7 +573,7 @@ function orderLegend(u, n) {
 }
 
 /** With the cursor away, the legend shows each series' value at the right edge of the view, not "—". */
-function restLegend(u) {
+export function restLegend(u) {
   if (u.cursor.left >= 0 && u.cursor.idx !== null && u.cursor.idx !== undefined) return;
   const t = u.data[0];
   if (!t?.length) return;

@@ -4,7 +4,7 @@
 // the ChartGrid shape (charts, cards, drawOrder) so figure.js exports them as SVG/PNG like the other charts.
 
 import uPlot from '../vendor/uplot/uPlot.esm.js';
-import { alignTables, decadeFilter, logTickValues, tickValues } from './charts.js';
+import { alignTables, decadeFilter, logTickValues, restLegend, tickValues } from './charts.js';
 import { controllerLabel, fmt, h, PALETTE } from './format.js';
 
 const SUB = ['₁', '₂', '₃', '₄', '₅', '₆'];
@@ -105,7 +105,11 @@ export class BandGrid {
           series,
           bands: bandOpts,
           legend: { live: true },
-          hooks: { draw: [(x) => { card.dataset.yMin = String(x.scales.y.min); card.dataset.yMax = String(x.scales.y.max); }] },
+          hooks: {
+            // At rest the legend shows the values at the right edge of the view, as the experiment charts do.
+            setCursor: [(x) => { if (x.cursor.idx === null || x.cursor.idx === undefined) restLegend(x); }],
+            draw: [(x) => { restLegend(x); card.dataset.yMin = String(x.scales.y.min); card.dataset.yMax = String(x.scales.y.max); }],
+          },
         }, data, body);
         // The legend lists the medians; the band edges are drawn but not listed.
         u.root.querySelectorAll('.u-legend .u-series').forEach((row, i) => { if (series[i]?.inLegend === false) row.hidden = true; });

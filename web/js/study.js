@@ -245,12 +245,13 @@ export class StudyView {
           variants.length > 1 ? h('td', { class: 'num' }, c && c.n_pairs > 0 ? `${roundTo(c.mean_difference, c.ci95 ? (c.ci95[1] - c.ci95[0]) / 2 : 0)} · ${pct(c.a_better)} / ${pct(c.b_better)}` : '—') : null));
       }
     }
-    return h('div', { class: 'table-scroll' }, h('table', { class: 'metrics-table study-stats' },
+    return h('details', { class: 'study-stats-box' }, h('summary', {}, 'Every metric: means with 95 % intervals and the paired differences'),
+      h('div', { class: 'table-scroll', tabindex: '0', role: 'region', 'aria-label': 'Every metric of the cell' }, h('table', { class: 'metrics-table study-stats' },
       h('caption', {}, `Means with their 95 % confidence intervals (Student t)${variants.length > 1 ? `; paired difference ${variantLabel(variants[0])} − ${variantLabel(variants[1])} and the share of pairs in which each is better` : ''}.`),
       h('thead', {}, h('tr', {}, h('th', { scope: 'col' }, 'Metric'), h('th', { scope: 'col' }, 'Unit'),
         variants.map((v) => h('th', { scope: 'col', class: 'num' }, h('span', { class: 'swatch', style: { background: variantColor(v, variants.indexOf(v)) }, 'aria-hidden': 'true' }), ` ${variantLabel(v)}`)),
         variants.length > 1 ? h('th', { scope: 'col', class: 'num' }, 'difference · better in') : null)),
-      h('tbody', {}, rows)));
+      h('tbody', {}, rows))));
   }
 
   renderBoxes() {
