@@ -278,12 +278,42 @@ test('a run of the study opens as an experiment', { timeout: 20_000 }, async () 
   await page.locator(`#study-runs-body tr[data-id="${kept.experiment_id}"] a`).click();
   await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '1', null, { timeout: 15_000 });
   assert.equal(await page.evaluate(() => location.hash), `#/experiments/${kept.experiment_id}`);
-  // The study link still opens the study.
+  // The study's link still opens the study, and it is in the list of studies.
   await page.goto(`${base}/#/studies/${study.id}`);
   await page.waitForFunction(() => document.querySelector('#study-panel')?.dataset.ready === 'true', null, { timeout: 15_000 });
+  await page.locator(`#studies-list li[data-id="${study.id}"]`).waitFor({ timeout: 5_000 });
+});
+
+test('a large study shows its progress while it runs, can be cancelled, then deleted', { timeout: 30_000 }, async () => {
+  await page.goto(`${base}/`);
+  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  await page.getByLabel('Study (sweep, Monte Carlo)').check();
+  await page.getByRole('button', { name: 'Paper Scenario 2, 1000 noise seeds, FoFtNTSM vs FTSMC' }).click();
+  await page.getByRole('button', { name: 'Run study' }).click();
+  await page.locator('#study-panel[data-id]').waitFor({ timeout: 10_000 });
+  const id = await page.locator('#study-panel').getAttribute('data-id');
+  // Mid-run: some runs finished, the bar neither empty nor full, the text saying how many of the 2 000.
+  await page.waitForFunction(() => Number(document.querySelector('#study-counts li[data-status=succeeded]')?.dataset.count) > 0, null, { timeout: 15_000, polling: 50 });
+  const mid = await page.evaluate(() => ({ value: document.querySelector('#study-bar').value, max: document.querySelector('#study-bar').max, text: document.querySelector('#study-progress-text').textContent }));
+  assert.ok(mid.value > 0 && mid.value < mid.max, JSON.stringify(mid));
+  assert.match(mid.text, /^[0-9,]+ of 2,000 runs finished/);
+  await page.getByRole('button', { name: 'Cancel study' }).click();
+  await page.waitForFunction(() => document.querySelector('#study-panel')?.dataset.status === 'cancelled', null, { timeout: 10_000 });
+  const st = await api(`/studies/${id}`);
+  assert.equal(st.status, 'cancelled');
+  await page.waitForFunction((n) => Number(document.querySelector('#study-counts li[data-status=cancelled]')?.dataset.count) === n, st.counts.cancelled, { timeout: 5_000 });
+  assert.ok(st.counts.cancelled > 0, 'queued runs were cancelled');
+  page.once('dialog', (d) => d.accept());
+  await page.getByRole('button', { name: 'Delete study' }).click();
+  await page.locator('#study-panel').waitFor({ state: 'hidden', timeout: 10_000 });
+  const gone = await fetch(`${base}/studies/${id}`);
+  assert.equal(gone.status, 404);
 });
 
 test('accessibility: axe-core finds no serious or critical violation in study mode, desktop and phone', { timeout: 30_000 }, async () => {
+  // The finished study's results and the composer with a two-axis preset, on one page.
+  await page.goto(`${base}/#/studies/${study.id}`);
+  await page.waitForFunction(() => document.querySelector('#study-panel')?.dataset.ready === 'true', null, { timeout: 15_000 });
   await page.getByLabel('Study (sweep, Monte Carlo)').check();
   await page.getByRole('button', { name: 'mass mismatch ±20 % × 100 seeds' }).click();
   assert.deepEqual(await axeViolations(page), [], 'desktop');
