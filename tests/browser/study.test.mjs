@@ -144,6 +144,15 @@ test('study mode: vary controls next to the fields, presets, run count, local er
   assert.equal(await page.getByLabel('values of β (FoFtNTSM)').inputValue(), '0.72, 0.9, 1.08');
   await page.getByLabel('values of β (FoFtNTSM)').fill('0.8, 0.9');
   assert.equal((await page.locator('#study-count').textContent()).split(' (')[0], '4,000 runs = 2 cells × 2 controllers × 1000 replicates');
+  // A distribution needs a random or Latin hypercube design: the count is then samples × controllers × replicates.
+  await page.getByLabel('Distribution of β (FoFtNTSM)').selectOption('log_uniform');
+  assert.match(await page.locator('#study-count').textContent(), /^A grid needs a list/);
+  await page.getByLabel('design', { exact: true }).selectOption('latin_hypercube');
+  await page.getByLabel('samples', { exact: true }).fill('7');
+  assert.equal((await page.locator('#study-count').textContent()).split(' (')[0], '14,000 runs = 7 cells × 2 controllers × 1000 replicates');
+  assert.equal(await page.getByLabel('a of β (FoFtNTSM)').inputValue(), '0.72');
+  await page.getByLabel('design', { exact: true }).selectOption('grid');
+  await page.getByLabel('Distribution of β (FoFtNTSM)').selectOption('values');
   // β is a FoFtNTSM gain: with FTSMC compared too the composer says so next to the axis, and nothing is sent.
   let posted = 0;
   const count = (req) => { if (req.method() === 'POST') posted += 1; };

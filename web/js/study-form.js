@@ -32,7 +32,8 @@ export const VARIANTS = [['foftntsm', 'FoFtNTSM'], ['ftsmc', 'FTSMC']];
 
 /**
  * The number of runs a composition gives: cells × variants × replicates, where cells is the product of the value
- * lists' lengths for a grid (1 without axes) and the sample count otherwise. null if a list is not yet valid.
+ * lists' lengths for a grid (1 without axes) and the sample count otherwise (the service draws that many cells even
+ * without an axis). null if a list is not yet valid.
  */
 export function runCount({ design, samples, axes, variants, replicates }) {
   let cells = 1;
@@ -44,7 +45,7 @@ export function runCount({ design, samples, axes, variants, replicates }) {
       cells *= v.length;
     }
   } else {
-    cells = axes.length ? Math.max(0, Math.floor(samples)) : 1;
+    cells = Number.isFinite(samples) ? Math.max(0, Math.floor(samples)) : 0;
   }
   return cells * Math.max(0, variants.length) * Math.max(0, Math.floor(replicates));
 }
