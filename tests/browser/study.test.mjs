@@ -14,10 +14,12 @@ import { ARTIFACTS, axeViolations, launch, serviceUrl } from './harness.mjs';
 let base;
 let browser;
 let page;
+let expected422 = 0;
 
 before(async () => {
   base = serviceUrl();
-  browser = await launch(base);
+  // The one error caused on purpose: a study the service refuses (422), which Chromium logs as a failed load.
+  browser = await launch(base, { ignore: (msg) => expected422 > 0 && /status of 422/.test(msg.text()) && expected422-- > 0 });
   page = browser.page;
   await page.goto(`${base}/`);
   await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
@@ -183,6 +185,22 @@ test('study mode: vary controls next to the fields, presets, run count, local er
   assert.equal(body.variants[1].set['/controller'].gamma1, 2, 'each variant carries its own gains from the form');
   assert.ok(body.base.noise && body.base.noise.position_std[0] === 0.001, 'Scenario 2 noise in the base');
   await page.getByRole('button', { name: 'Stop varying β (FoFtNTSM)' }).click();
+});
+
+test('a study the service refuses: the child\'s problem next to the axis and the field, nothing stored', { timeout: 20_000 }, async () => {
+  const before_ = (await api('/studies?limit=100')).items.length;
+  await page.getByRole('button', { name: 'mass mismatch ±20 % × 100 seeds' }).click();
+  await page.getByLabel('values of m₂ simulated factor').fill('0.8, -1');
+  expected422 += 1;
+  await page.getByRole('button', { name: 'Run study' }).click();
+  await page.locator('#form-summary:not([hidden])').waitFor({ timeout: 10_000 });
+  const summary = await page.locator('#form-summary').textContent();
+  assert.match(summary, /The service rejected the study/);
+  assert.match(summary, /cell \d+, variant (foftntsm|ftsmc): \/plant\/actual_scale\/m2/, summary);
+  assert.match(await page.locator('fieldset.axis[data-axis="/plant/actual_scale/m2"] .error').textContent(), /actual_scale\/m2/);
+  assert.match(await page.locator('td.cell-field[data-pointer="/plant/actual_scale/m2"] .error').textContent(), /actual_scale\/m2/);
+  assert.equal((await api('/studies?limit=100')).items.length, before_, 'nothing stored');
+  assert.equal(expected422, 0, 'the 422 was seen');
 });
 
 let study;

@@ -343,7 +343,9 @@ export class StudyComposer {
     if (pointer?.startsWith('/replicates')) return this.repPointer.closest('.field');
     if (pointer?.startsWith('/variants')) return this.root.querySelector('.study-variants');
     if (pointer === '') return this.count;
-    return null;
+    // A child's problem names the spec field: when it is an axis, the axis is where to fix it.
+    const i = [...this.axes.values()].findIndex((a) => a.pointer === pointer);
+    return i >= 0 ? this.axesBox.querySelectorAll('fieldset.axis')[i] ?? null : null;
   }
 
   /** Marks the composer's fields that study errors name, with the message next to them. */
