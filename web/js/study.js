@@ -216,7 +216,7 @@ export class StudyView {
           h('strong', {}, `joint ${c.joint}: `), comparisonSentence(c, unitOf(c.metric))));
       }
     }
-    const settled = (s.settled ?? []).filter((x) => x.cell === this.cell).map((x) => h('li', { dataset: { variant: x.variant, joint: String(x.joint) } },
+    const settled = (s.settled ?? []).filter((x) => x.cell === this.cell && x.fraction !== null && x.fraction !== undefined).map((x) => h('li', { dataset: { variant: x.variant, joint: String(x.joint) } },
       `${variantLabel(x.variant)}, joint ${x.joint}: settled in ${x.settled.toLocaleString('en')} of ${x.n.toLocaleString('en')} runs (${pct(x.fraction)}` +
       `${x.ci95 ? `, 95 % CI ${pct(x.ci95[0])} – ${pct(x.ci95[1])}` : ''})`));
     this.el.comparison.replaceChildren(
