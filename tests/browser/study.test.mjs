@@ -135,10 +135,10 @@ test('study mode: vary controls next to the fields, presets, run count, local er
   assert.equal(await page.locator('button.vary').first().isVisible(), false, 'no vary control in experiment mode');
   await page.getByLabel('Study (sweep, Monte Carlo)').check();
   await page.getByRole('heading', { name: 'Compose a study' }).waitFor();
-  await page.getByRole('button', { name: 'mass mismatch ±20 % × 100 seeds' }).click();
+  await page.getByRole('button', { name: 'mass mismatch ±20 % × 100 seeds', exact: true }).click();
   assert.equal((await page.locator('#study-count').textContent()).split(' (')[0], '1,800 runs = 9 cells × 2 controllers × 100 replicates');
   assert.deepEqual(await page.$$eval('button.vary[aria-pressed=true]', (b) => b.map((x) => x.dataset.varyKey)), ['/plant/actual_scale/m1', '/plant/actual_scale/m2']);
-  await page.getByRole('button', { name: 'Paper Scenario 2, 1000 noise seeds, FoFtNTSM vs FTSMC' }).click();
+  await page.getByRole('button', { name: 'Paper Scenario 2, 1000 noise seeds, FoFtNTSM vs FTSMC', exact: true }).click();
   assert.equal((await page.locator('#study-count').textContent()).split(' (')[0], '2,000 runs = 1 cell × 2 controllers × 1000 replicates');
   assert.equal(await page.getByLabel('Add Gaussian noise').isChecked(), true, 'Scenario 2: noise on');
   // β from the form itself: its vary control adds an axis with values around the form's value.
@@ -189,7 +189,7 @@ test('study mode: vary controls next to the fields, presets, run count, local er
 
 test('a study the service refuses: the child\'s problem next to the axis and the field, nothing stored', { timeout: 20_000 }, async () => {
   const before_ = (await api('/studies?limit=100')).items.length;
-  await page.getByRole('button', { name: 'mass mismatch ±20 % × 100 seeds' }).click();
+  await page.getByRole('button', { name: 'mass mismatch ±20 % × 100 seeds', exact: true }).click();
   await page.getByLabel('values of m₂ simulated factor').fill('0.8, -1');
   expected422 += 1;
   await page.getByRole('button', { name: 'Run study' }).click();
@@ -206,7 +206,7 @@ test('a study the service refuses: the child\'s problem next to the axis and the
 let study;
 
 test('a small Monte Carlo: 10 seeds × 2 controllers, watched to the end; bands, comparison and runs match the API', { timeout: 60_000 }, async () => {
-  await page.getByRole('button', { name: 'Paper Scenario 2, 1000 noise seeds, FoFtNTSM vs FTSMC' }).click();
+  await page.getByRole('button', { name: 'Paper Scenario 2, 1000 noise seeds, FoFtNTSM vs FTSMC', exact: true }).click();
   await page.getByLabel('count', { exact: true }).fill('10');
   await page.getByLabel('T simulated time').fill('2');
   const output = page.locator('details.group-output');
@@ -315,7 +315,7 @@ test('a large study shows its progress while it runs, can be cancelled, then del
   await page.goto(`${base}/`);
   await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
   await page.getByLabel('Study (sweep, Monte Carlo)').check();
-  await page.getByRole('button', { name: 'Paper Scenario 2, 1000 noise seeds, FoFtNTSM vs FTSMC' }).click();
+  await page.getByRole('button', { name: 'Paper Scenario 2, 1000 noise seeds, FoFtNTSM vs FTSMC', exact: true }).click();
   await page.getByRole('button', { name: 'Run study' }).click();
   await page.locator('#study-panel[data-id]').waitFor({ timeout: 10_000 });
   const id = await page.locator('#study-panel').getAttribute('data-id');
@@ -342,7 +342,7 @@ test('accessibility: axe-core finds no serious or critical violation in study mo
   await page.goto(`${base}/#/studies/${study.id}`);
   await page.waitForFunction(() => document.querySelector('#study-panel')?.dataset.ready === 'true', null, { timeout: 15_000 });
   await page.getByLabel('Study (sweep, Monte Carlo)').check();
-  await page.getByRole('button', { name: 'mass mismatch ±20 % × 100 seeds' }).click();
+  await page.getByRole('button', { name: 'mass mismatch ±20 % × 100 seeds', exact: true }).click();
   assert.deepEqual(await axeViolations(page), [], 'desktop');
   await page.setViewportSize({ width: 390, height: 844 });
   await page.waitForTimeout(300);

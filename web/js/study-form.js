@@ -309,6 +309,12 @@ export class StudyComposer {
     const first = specs[st.variants[0]];
     const base = { ...first };
     delete base.name;
+    // An axis under the simulated plant's values or factors needs that object in the base (the form leaves it out
+    // when every entry is blank): {} is the nominal plant, so nothing else changes.
+    for (const a of st.axes) {
+      const part = /^\/plant\/(actual|actual_scale)\//.exec(a.pointer)?.[1];
+      if (part && !base.plant?.[part]) base.plant = { ...base.plant, [part]: {} };
+    }
     // The seed varied must exist in the base spec: replicates over the noise seed need the noise on.
     if (replicates.pointer === '/noise/seed' && !base.noise && replicates.count > 1) {
       return { errors: [{ pointer: '/noise', message: 'replicates vary the noise seed: switch the measurement noise on' }] };

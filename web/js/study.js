@@ -354,6 +354,7 @@ export class StudyView {
     } catch (err) {
       this.say(`Export failed: ${err.message}`, 'error');
     }
+    this.root.querySelector('details.menu')?.removeAttribute('open');
   }
 
   async exportFigure(indices, kind) {
