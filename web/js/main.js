@@ -479,8 +479,8 @@ function renderOverlay({ keepZoom = false } = {}) {
     eps: o.exp.spec?.metrics?.settling_tolerance, settling: o.exp.metrics?.settling_time, transient: o.exp.spec?.metrics?.transient_time,
   }));
   charts.setItems(chartItems, { keepZoom });
-  $('.chart-toolbar').hidden = chartItems.length === 0;
-  $('.chart-help').hidden = chartItems.length === 0;
+  $('.charts-panel .chart-toolbar').hidden = chartItems.length === 0;
+  $('.charts-panel .chart-help').hidden = chartItems.length === 0;
   $('#charts').dataset.ready = String(chartItems.length);
   renderMetrics($('#metrics'), state.overlay.map((o) => ({ id: o.id, label: labels.get(o.id), fullName: expName(o.exp), color: o.color, exp: o.exp })), diffs);
   renderResolution();
