@@ -1,4 +1,5 @@
-//! `foftsim simulate SPEC.json|- [--format json|csv]`: run one spec and print the result to stdout.
+//! `foftsim simulate SPEC.json|- [--format json|csv]`: run one spec and print the result to stdout; `foftsim
+//! study SPEC.json`: run a study without the service and print its summary.
 
 use std::io::{IsTerminal, Read, Write};
 use std::time::{Duration, Instant};
@@ -120,4 +121,115 @@ fn run(args: &SimulateCmd) -> anyhow::Result<i32> {
     }
     out.flush()?;
     Ok(0)
+}
+
+/// `foftsim study SPEC.json|- [--workers N]`: checks the study, runs its children on `workers` threads (no
+/// service, no database), and prints the summary JSON; a progress line on standard error when it is a terminal.
+/// Exit code 0 success, 2 invalid study.
+pub fn study(args: &crate::config::StudyCmd) -> anyhow::Result<i32> {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    use crate::study::summary::{self, CellInfo, RunMetrics, StatusCounts, StudySummary};
+    use crate::study::{ParseError, Plan};
+
+    let text = if args.spec == "-" {
+        let mut s = Vec::new();
+        std::io::stdin().read_to_end(&mut s).context("reading the study from standard input")?;
+        s
+    } else {
+        std::fs::read(&args.spec).with_context(|| format!("reading the study file {}", args.spec))?
+    };
+    let limits = Limits::default();
+    let checked = crate::study::parse(&text)
+        .map_err(|e| match e {
+            ParseError::NotJson(j) => vec![spec::FieldError { pointer: String::new(), message: j.to_string() }],
+            ParseError::Invalid(errors) => errors,
+        })
+        .and_then(|s| Plan::new(s, &limits, args.max_study_runs))
+        .and_then(|p| p.check_children().map(|()| p));
+    let plan = match checked {
+        Ok(p) => p,
+        Err(errors) => {
+            for e in errors {
+                eprintln!("{e}");
+            }
+            return Ok(2);
+        }
+    };
+    let workers = args.workers.unwrap_or_else(crate::config::default_workers).max(1);
+    let next = AtomicU64::new(0);
+    let done = AtomicU64::new(0);
+    let results: Mutex<Vec<RunMetrics>> = Mutex::new(Vec::new());
+    let counts = Mutex::new(StatusCounts::default());
+    let tty = std::io::stderr().is_terminal();
+    let total = plan.total;
+    std::thread::scope(|s| {
+        for _ in 0..workers {
+            s.spawn(|| {
+                let mut cache = std::collections::HashMap::new();
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= total {
+                        break;
+                    }
+                    let outcome = plan.checked_child(k, &mut cache).ok().and_then(|c| {
+                        run_spec(&c.spec, &limits, &mut crate::sim::run::NoObserver).ok().map(|o| (c, o))
+                    });
+                    let mut cs = counts.lock().unwrap_or_else(|p| p.into_inner());
+                    match outcome {
+                        Some((c, o)) => {
+                            cs.succeeded += 1;
+                            results.lock().unwrap_or_else(|p| p.into_inner()).push(RunMetrics {
+                                cell: c.key.cell,
+                                variant: c.key.variant,
+                                replicate: c.key.replicate,
+                                metrics: o.metrics,
+                            });
+                        }
+                        None => cs.failed += 1,
+                    }
+                    drop(cs);
+                    let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+                    if tty && (n == total || n % 10 == 0) {
+                        eprint!("\r{n} / {total} runs ({:.1} %) ", 100.0 * n as f64 / total as f64);
+                    }
+                }
+            });
+        }
+    });
+    if tty {
+        eprint!("\r\x1b[2K");
+    }
+    let runs = results.into_inner().unwrap_or_else(|p| p.into_inner());
+    let variants = plan.variant_names();
+    let (metrics, settled, comparisons) =
+        summary::aggregate(&variants, plan.cells.len() as u64, plan.spec.replicates.count, spec::DOF, &runs);
+    let axes: Vec<String> = plan.spec.axes.iter().map(|a| a.pointer.clone()).collect();
+    let out = StudySummary {
+        study_id: uuid::Uuid::nil(),
+        complete: true,
+        total,
+        counts: counts.into_inner().unwrap_or_else(|p| p.into_inner()),
+        cells: plan
+            .cells
+            .iter()
+            .enumerate()
+            .map(|(i, v)| CellInfo { index: i as u64, axes: axes.iter().cloned().zip(v.iter().cloned()).collect() })
+            .collect(),
+        variants,
+        metrics,
+        settled,
+        comparisons,
+    };
+    let stdout = std::io::stdout();
+    let mut lock = stdout.lock();
+    match serde_json::to_writer_pretty(&mut lock, &out).map_err(anyhow::Error::from).and_then(|()| {
+        writeln!(lock)?;
+        Ok(())
+    }) {
+        Err(e) if is_broken_pipe(&e) => Ok(0),
+        Err(e) => Err(e),
+        Ok(()) => Ok(0),
+    }
 }

@@ -38,6 +38,21 @@ pub enum Command {
     Serve(ServeArgs),
     /// Run one experiment spec and print its result.
     Simulate(SimulateCmd),
+    /// Run a study (without the service) and print its summary as JSON.
+    Study(StudyCmd),
+}
+
+/// `foftsim study SPEC.json|- [--workers N]`: the arguments [`crate::cli::study`] takes.
+#[derive(Debug, Clone, Args)]
+pub struct StudyCmd {
+    /// Path of a JSON study spec, or `-` for standard input.
+    pub spec: String,
+    /// Simulations run at once, 1 to 1024; default: the number of cores.
+    #[arg(long, value_parser = RangedU64ValueParser::<usize>::new().range(1..=1024))]
+    pub workers: Option<usize>,
+    /// Most runs (cells × variants × replicates) in the study.
+    #[arg(long, default_value_t = crate::study::DEFAULT_MAX_RUNS)]
+    pub max_study_runs: u64,
 }
 
 /// `foftsim simulate SPEC.json|- [--format json|csv]`: the arguments [`crate::cli::simulate`] takes.

@@ -14,6 +14,10 @@ fn main() -> anyhow::Result<ExitCode> {
             let code = foftsim::cli::simulate(&cmd)?;
             Ok(ExitCode::from(u8::try_from(code).unwrap_or(1)))
         }
+        Command::Study(cmd) => {
+            let code = foftsim::cli::study(&cmd)?;
+            Ok(ExitCode::from(u8::try_from(code).unwrap_or(1)))
+        }
         Command::Serve(args) => {
             telemetry::init_subscriber(telemetry::DEFAULT_FILTER);
             let cfg = Config::from(args);

@@ -293,3 +293,40 @@ fn the_study_schema_carries_the_ranges_the_validator_uses() {
     assert!(design.contains(&format!("\"maximum\":{}", foftsim::study::MAX_SAMPLES)), "{design}");
     assert_eq!(s["Axis"]["properties"]["values"]["maxItems"], json!(foftsim::study::MAX_VALUES));
 }
+
+#[test]
+fn the_cli_runs_a_study_and_prints_its_summary() {
+    let dir = std::env::temp_dir().join(format!("foftsim-study-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("s.json");
+    let spec = json!({
+        "base": {"solver": {"duration": 0.2}, "metrics": {"transient_time": 0.1}, "noise": {}},
+        "variants": [{"name": "foftntsm"}, {"name": "ftsmc", "set": {"/controller": {"type": "ftsmc"}}}],
+        "replicates": {"count": 3}
+    });
+    std::fs::write(&path, spec.to_string()).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_foftsim"))
+        .args(["study", path.to_str().unwrap(), "--workers", "2"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.stderr.is_empty(), "no progress bar when stderr is not a terminal");
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["counts"]["succeeded"], 6);
+    let iae = summary["metrics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|m| m["metric"] == "iae" && m["variant"] == "ftsmc")
+        .unwrap();
+    assert_eq!(iae["summary"]["n"], 3);
+    assert_eq!(summary["comparisons"][0]["n_pairs"], 3);
+    std::fs::write(&path, json!({"replicates": {"count": 0}}).to_string()).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_foftsim"))
+        .args(["study", path.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/replicates/count: must be in [1, 100000], got 0"));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -24,7 +24,6 @@ use super::error::{ApiError, InvalidId, Problem, Unauthorized};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
 use crate::jobs::studies::plan_of;
 use crate::result::Metrics;
-use crate::spec::FieldError;
 use crate::store::Status;
 use crate::store::studies::{CancelStudy, DeleteStudy, StudyRow, StudyState};
 use crate::study::buckets::{Buckets, Signal};
@@ -279,20 +278,9 @@ async fn load(st: &AppState, id: Uuid, with_summary: bool) -> Result<Study, ApiE
 
 /// Parses and checks a study body: 400 for malformed JSON, 422 naming the study field or the child and its field.
 fn check_study(body: &[u8], limits: &crate::spec::Limits, max_runs: u64) -> Result<Plan, ApiError> {
-    let value: serde_json::Value = serde_json::from_slice(body).map_err(|e| {
-        ApiError::bad_request("malformed-json", format!("the body is {}", crate::spec::JsonError::from(e)))
-    })?;
-    let spec: StudySpec = serde_path_to_error::deserialize(value).map_err(|err| {
-        let pointer: String = err
-            .path()
-            .iter()
-            .filter_map(|seg| match seg {
-                serde_path_to_error::Segment::Seq { index } => Some(format!("/{index}")),
-                serde_path_to_error::Segment::Map { key } => Some(format!("/{}", crate::study::plan::escape(key))),
-                _ => None,
-            })
-            .collect();
-        ApiError::InvalidStudy(vec![FieldError { pointer, message: err.into_inner().to_string() }])
+    let spec = crate::study::parse(body).map_err(|e| match e {
+        crate::study::ParseError::NotJson(j) => ApiError::bad_request("malformed-json", format!("the body is {j}")),
+        crate::study::ParseError::Invalid(errors) => ApiError::InvalidStudy(errors),
     })?;
     let plan = Plan::new(spec, limits, max_runs).map_err(ApiError::InvalidStudy)?;
     plan.check_children().map_err(ApiError::InvalidStudy)?;

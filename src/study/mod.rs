@@ -250,3 +250,30 @@ impl MetricName {
         }
     }
 }
+
+/// Why a text is not a study spec.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParseError {
+    /// Not JSON (line, column, reason).
+    NotJson(crate::spec::JsonError),
+    /// JSON, but not a study spec: the field and why.
+    Invalid(Vec<crate::spec::FieldError>),
+}
+
+/// Parses a study spec (shape only; [`Plan::new`] and [`Plan::check_children`] check the rest). Shared by
+/// `POST /studies` and `foftsim study`.
+pub fn parse(text: &[u8]) -> Result<StudySpec, ParseError> {
+    let value: Value = serde_json::from_slice(text).map_err(|e| ParseError::NotJson(e.into()))?;
+    serde_path_to_error::deserialize(value).map_err(|err| {
+        let pointer: String = err
+            .path()
+            .iter()
+            .filter_map(|seg| match seg {
+                serde_path_to_error::Segment::Seq { index } => Some(format!("/{index}")),
+                serde_path_to_error::Segment::Map { key } => Some(format!("/{}", plan::escape(key))),
+                _ => None,
+            })
+            .collect();
+        ParseError::Invalid(vec![crate::spec::FieldError { pointer, message: err.into_inner().to_string() }])
+    })
+}
