@@ -191,7 +191,7 @@ pub fn study(args: &crate::config::StudyCmd) -> anyhow::Result<i32> {
                     }
                     drop(cs);
                     let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-                    if tty && (n == total || n % 10 == 0) {
+                    if tty && (n == total || n.is_multiple_of(10)) {
                         eprint!("\r{n} / {total} runs ({:.1} %) ", 100.0 * n as f64 / total as f64);
                     }
                 }
