@@ -291,7 +291,10 @@ fn the_study_schema_carries_the_ranges_the_validator_uses() {
     assert_eq!(s["Replicates"]["properties"]["count"]["minimum"], json!(1));
     let design = serde_json::to_string(&s["Design"]).unwrap();
     assert!(design.contains(&format!("\"maximum\":{}", foftsim::study::MAX_SAMPLES)), "{design}");
-    assert_eq!(s["Axis"]["properties"]["values"]["maxItems"], json!(foftsim::study::MAX_VALUES));
+    // utoipa writes no item bounds for `Option<Vec<Value>>`: the description states them.
+    let values = s["Axis"]["properties"]["values"]["description"].as_str().unwrap();
+    assert!(values.contains("1 to 10 000"), "{values}");
+    assert_eq!(foftsim::study::MAX_VALUES, 10_000);
 }
 
 #[test]

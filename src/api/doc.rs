@@ -13,7 +13,14 @@ pub fn finish(doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
         crate::spec::schema::finish(schemas);
     }
     crate::spec::schema::bound_integers(&mut v);
-    serde_json::from_value(v).unwrap_or(doc)
+    match serde_json::from_value(v) {
+        Ok(finished) => finished,
+        Err(e) => {
+            // A test fails on this (the published document would lack the ranges and the named variants).
+            tracing::error!(error = %e, "the finished OpenAPI document does not read back; publishing it unfinished");
+            doc
+        }
+    }
 }
 
 #[cfg(test)]

@@ -151,6 +151,7 @@ pub struct Variant {
     /// JSON pointer → value, e.g. `{"/controller": {"type": "ftsmc"}}`. A pointer must exist in the normalised
     /// base spec; an object value replaces the field and its omitted members take their defaults.
     #[serde(default)]
+    #[schema(value_type = Object)]
     pub set: Map<String, Value>,
 }
 
