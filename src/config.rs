@@ -40,6 +40,8 @@ pub enum Command {
     Simulate(SimulateCmd),
     /// Print a URDF model's rigid-body dynamics at one state (τ, M, C q̇ + G, G, and q̈ for a given τ) as JSON.
     Dynamics(DynamicsCmd),
+    /// Run a study (without the service) and print its summary as JSON.
+    Study(StudyCmd),
 }
 
 /// `foftsim dynamics MODEL --q Q [--dq DQ] [--ddq DDQ] [--tau TAU] [--gravity G]`: the arguments
@@ -64,6 +66,19 @@ pub struct DynamicsCmd {
     /// Gravity in the world frame, x,y,z in m/s² (URDF convention: z up).
     #[arg(long, allow_hyphen_values = true, default_value = "0,0,-9.81")]
     pub gravity: String,
+}
+
+/// `foftsim study SPEC.json|- [--workers N]`: the arguments [`crate::cli::study`] takes.
+#[derive(Debug, Clone, Args)]
+pub struct StudyCmd {
+    /// Path of a JSON study spec, or `-` for standard input.
+    pub spec: String,
+    /// Simulations run at once, 1 to 1024; default: the number of cores.
+    #[arg(long, value_parser = RangedU64ValueParser::<usize>::new().range(1..=1024))]
+    pub workers: Option<usize>,
+    /// Most runs (cells × variants × replicates) in the study.
+    #[arg(long, default_value_t = crate::study::DEFAULT_MAX_RUNS)]
+    pub max_study_runs: u64,
 }
 
 /// `foftsim simulate SPEC.json|- [--format json|csv]`: the arguments [`crate::cli::simulate`] takes.
