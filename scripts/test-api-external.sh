@@ -51,7 +51,7 @@ log "starting the service on $BASE (database in $WORK)"
 # Small step limits keep the specs that schemathesis generates cheap to run.
 RUST_LOG=warn "$BIN" serve --bind "127.0.0.1:$PORT" --database "sqlite://$WORK/api.db" \
     --api-token "$TOKEN" --workers 2 --queue-capacity 256 \
-    --max-steps 20000 --max-exact-steps 2000 --max-output-points 20001 \
+    --max-steps 20000 --max-exact-steps 2000 --max-output-points 20001 --max-study-runs 50 \
     > "$WORK/server.log" 2>&1 &
 SERVER_PID=$!
 for _ in $(seq 1 100); do

@@ -92,6 +92,19 @@ fn invalid_studies_name_the_field_or_the_child() {
         (json!({"replicates": {"count": 3}}), 100, "/replicates/pointer", "set `base.noise`"),
         (json!({"replicates": {"count": 0}}), 100, "/replicates/count", "must be in [1, 100000], got 0"),
         (json!({"base": {"solver": {"dt": "x"}}}), 100, "/base/solver/dt", ""),
+        // The base is checked as an experiment, even where the replicates replace the field.
+        (
+            json!({"base": {"noise": {"seed": 9_223_372_036_854_775_808_u64}}, "replicates": {"count": 2}}),
+            100,
+            "/base/noise/seed",
+            "must be an integer in [0, 9007199254740992)",
+        ),
+        (
+            json!({"base": {"controller": {"type": "foftntsm", "k1": -1}}}),
+            100,
+            "/base/controller/k1",
+            "must be in (0, ",
+        ),
         (
             json!({"base": {"noise": {}}, "replicates": {"count": 1000},
                 "variants": [{"name": "a"}, {"name": "b"}]}),

@@ -1,4 +1,5 @@
-"""Uses the client generated from openapi/openapi.json: submit an experiment, wait for it, read its results.
+"""Uses the client generated from openapi/openapi.json: submit an experiment, wait for it, read its results; the
+same for a small paired study (its runs, summary and bands).
 
 Run by scripts/test-api-external.sh with the generated package on PYTHONPATH:
     python client_smoke.py BASE_URL TOKEN
@@ -14,6 +15,7 @@ from foftsim_client.api.experiments import (
     list_experiments,
     submit_experiment,
 )
+from foftsim_client.api.studies import get_study, study_bands, study_runs, study_summary, submit_study
 from foftsim_client.models import (
     ControllerSpecFtsmc,
     ControllerSpecFtsmcType,
@@ -21,6 +23,7 @@ from foftsim_client.models import (
     MetricsSpec,
     SolverSpec,
     Status,
+    StudySpec,
     Trajectory,
 )
 
@@ -78,11 +81,63 @@ def main() -> int:
     page = list_experiments.sync(client=anonymous, status=Status.SUCCEEDED, limit=100)
     assert any(item.id == exp.id for item in page.items)
 
+    study = run_study(client, anonymous)
+
     print(
-        f"client smoke: experiment {exp.id} succeeded; IAE = {metrics.iae}; "
+        f"client smoke: study {study} succeeded; experiment {exp.id} succeeded; IAE = {metrics.iae}; "
         f"{len(traj.t)} samples, {len(small.t)} after decimation"
     )
     return 0
+
+
+def run_study(client: AuthenticatedClient, anonymous: Client) -> str:
+    """A 2-variant × 3-seed study through the generated study operations; returns its id."""
+    spec = StudySpec.from_dict(
+        {
+            "name": "client smoke study",
+            "base": {
+                "solver": {"duration": 1.0},
+                "metrics": {"transient_time": 0.5},
+                "noise": {"position_std": [0.001, 0.001], "velocity_std": [0.01, 0.01], "seed": 1},
+            },
+            "variants": [
+                {"name": "foftntsm", "set": {"/controller": {"type": "foftntsm"}}},
+                {"name": "ftsmc", "set": {"/controller": {"type": "ftsmc"}}},
+            ],
+            "replicates": {"count": 3},
+        }
+    )
+    refused = submit_study.sync_detailed(client=anonymous, body=spec)
+    assert refused.status_code == 401, refused.status_code
+    created = submit_study.sync_detailed(client=client, body=spec)
+    assert created.status_code == 202, (created.status_code, created.content)
+    study = created.parsed
+    assert study is not None and study.total == 6, study
+    assert created.headers["location"] == f"/studies/{study.id}"
+
+    deadline = time.monotonic() + 60
+    while study.status.value in ("queued", "running"):
+        assert time.monotonic() < deadline, "study did not finish within 60 s"
+        time.sleep(0.05)
+        study = get_study.sync(client=anonymous, id=study.id)
+    assert study.status.value == "succeeded", study
+    assert study.counts.succeeded == 6, study.counts
+
+    runs = study_runs.sync(client=anonymous, id=study.id)
+    assert len(runs.items) == 6, len(runs.items)
+    seeds = {(r.variant, r.seed) for r in runs.items}
+    assert seeds == {(v, s) for v in ("foftntsm", "ftsmc") for s in (1, 2, 3)}, seeds  # paired seeds
+
+    summary = study_summary.sync(client=anonymous, id=study.id)
+    iae = [m for m in summary.metrics if m.metric == "iae" and m.joint == 1 and m.variant == "ftsmc"]
+    assert len(iae) == 1 and iae[0].summary.n == 3, iae
+    values = sorted(r.metrics.iae[0] for r in runs.items if r.variant == "ftsmc")
+    assert abs(iae[0].summary.median - values[1]) <= 1e-12 * values[1], (iae[0].summary.median, values)
+    assert any(c.a == "foftntsm" and c.b == "ftsmc" for c in summary.comparisons)
+
+    bands = study_bands.sync(client=anonymous, id=study.id, variant="ftsmc")
+    assert bands.n == 3 and len(bands.joints) == 2 and len(bands.joints[0].p50) == len(bands.t), bands.n
+    return str(study.id)
 
 
 if __name__ == "__main__":

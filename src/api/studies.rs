@@ -722,7 +722,8 @@ type EventStream = Sse<axum::response::sse::KeepAliveStream<ReceiverStream<Resul
     params(("id" = Uuid, Path, description = "Study id.")),
     responses(
         (status = 200, description = "An event stream: `progress` events (data: StudyProgressEvent), then one \
-            `status` event (data: Study).", content_type = "text/event-stream", body = StudyProgressEvent),
+            `status` event (data: Study). The schema describes one event.", content_type = "text/event-stream",
+            body = crate::api::types::ServerSentEventDoc),
         (status = 400, response = InvalidId),
         (status = 404, description = "No study has this id.", body = Problem, content_type = "application/problem+json"),
     ),

@@ -110,9 +110,19 @@ impl Plan {
         {
             e.fail("/name", format!("must be at most 200 characters, got {}", name.chars().count()));
         }
-        // The base: its shape through the experiment parser, reported under /base.
+        // The base: its shape through the experiment parser and its ranges and rules through the experiment
+        // checks, reported under /base. A base must be a valid experiment by itself (it is stored and shown as
+        // one), even where every variant or axis later replaces a field.
         let base = match normalise(&spec.base) {
-            Ok((_, v)) => Some(v),
+            Ok((base_spec, v)) => match base_spec.validate(limits) {
+                Ok(()) => Some(v),
+                Err(errors) => {
+                    for err in errors {
+                        e.fail(format!("/base{}", err.pointer), err.message);
+                    }
+                    None
+                }
+            },
             Err(errors) => {
                 for err in errors {
                     e.fail(format!("/base{}", err.pointer), err.message);
