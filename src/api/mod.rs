@@ -83,7 +83,7 @@ pub struct Settings {
         (name = "health", description = "Liveness and readiness."),
     ),
     components(
-        schemas(types::ControllerType, types::TrajectoryFormat, types::ProgressEvent, studies::StudyProgressEvent),
+        schemas(types::ControllerType, types::TrajectoryFormat, types::ProgressEvent, studies::StudyProgressEvent, studies::RunsFormat),
         responses(error::InvalidId, error::Unauthorized, error::ExperimentNotFound),
     ),
     modifiers(&BearerAuth),

@@ -163,7 +163,8 @@ pub enum RunsFormat {
 #[into_params(parameter_in = Query)]
 pub struct RunsQuery {
     /// Only this cell.
-    pub cell: Option<u64>,
+    #[param(minimum = 0, maximum = 4_294_967_295_u64)]
+    pub cell: Option<u32>,
     /// Only this variant (by name).
     pub variant: Option<String>,
     /// Only children with this status.
@@ -184,7 +185,8 @@ pub struct RunsQuery {
 #[into_params(parameter_in = Query)]
 pub struct BandsQuery {
     /// Cell index. Default 0.
-    pub cell: Option<u64>,
+    #[param(minimum = 0, maximum = 4_294_967_295_u64)]
+    pub cell: Option<u32>,
     /// Variant name. Default: the first.
     pub variant: Option<String>,
     /// `abs_q_err` (default) or `tau`.
@@ -547,7 +549,7 @@ async fn study_runs(
             c.parse().map_err(|_| ApiError::bad_request("invalid-query", "cursor is not one this service gave"))?
         }
     };
-    let rows = st.store.study_children(id, q.cell, variant).await?;
+    let rows = st.store.study_children(id, q.cell.map(u64::from), variant).await?;
     let names = plan.variant_names();
     let axes: Vec<String> = plan.spec.axes.iter().map(|a| a.pointer.clone()).collect();
     let mut runs: Vec<StudyRun> = Vec::with_capacity(rows.len());
@@ -686,7 +688,7 @@ async fn study_bands(
     ApiQuery(q): ApiQuery<BandsQuery>,
 ) -> Result<Json<Bands>, ApiError> {
     let (_, plan) = plan_for(&st, id).await?;
-    let cell = q.cell.unwrap_or(0);
+    let cell = u64::from(q.cell.unwrap_or(0));
     if cell >= plan.cells.len() as u64 {
         return Err(ApiError::bad_request(
             "invalid-query",
