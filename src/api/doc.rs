@@ -13,13 +13,28 @@ pub fn finish(doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
         crate::spec::schema::finish(schemas);
     }
     crate::spec::schema::bound_integers(&mut v);
-    match serde_json::from_value(v) {
-        Ok(finished) => finished,
+    match serde_json::from_value::<utoipa::openapi::OpenApi>(v) {
+        Ok(mut finished) => {
+            set_axis_values(&mut finished);
+            finished
+        }
         Err(e) => {
             // A test fails on this (the published document would lack the ranges and the named variants).
             tracing::error!(error = %e, "the finished OpenAPI document does not read back; publishing it unfinished");
             doc
         }
+    }
+}
+
+/// `Axis.values` as [`crate::study::axis_values_schema`] (see there why it is set on the read-back document).
+fn set_axis_values(doc: &mut utoipa::openapi::OpenApi) {
+    use utoipa::openapi::RefOr;
+    use utoipa::openapi::schema::Schema;
+    if let Some(components) = doc.components.as_mut()
+        && let Some(RefOr::T(Schema::Object(axis))) = components.schemas.get_mut("Axis")
+        && let Some(values) = axis.properties.get_mut("values")
+    {
+        *values = RefOr::T(Schema::Array(crate::study::axis_values_schema()));
     }
 }
 

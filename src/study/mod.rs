@@ -87,11 +87,26 @@ pub struct Axis {
     pub pointer: String,
     /// The values, for a `grid` design (1 to 10 000 JSON values).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schema(min_items = 1, max_items = 10_000)]
     pub values: Option<Vec<Value>>,
     /// The distribution, for a `random` or `latin_hypercube` design.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub distribution: Option<Distribution>,
+}
+
+/// The published schema of [`Axis::values`]: an array of any JSON values (absent when not given). Put in by
+/// [`crate::api::doc::finish`] after the document is read back: utoipa reads an array schema whose items are any
+/// value back as an object schema, losing `items` and the bounds, and client generators (openapi-python-client) then
+/// drop every study type.
+pub fn axis_values_schema() -> utoipa::openapi::schema::Array {
+    use utoipa::openapi::schema::{Array, Object, SchemaType};
+    let mut any = Object::with_type(SchemaType::AnyValue);
+    // With a description, so that the item schema is written (an empty one is left out as the default).
+    any.description = Some("A JSON value for the field, of its type.".to_owned());
+    let mut values = Array::new(any);
+    values.description = Some("The values, for a `grid` design (1 to 10 000 JSON values).".to_owned());
+    values.min_items = Some(1);
+    values.max_items = Some(10_000);
+    values
 }
 
 /// A distribution of a numeric axis.
