@@ -5,15 +5,14 @@
 # Needs cargo and python3 (3.11+, with venv and pip); installs schemathesis and openapi-python-client into a venv
 # under ${XDG_CACHE_HOME:-~/.cache}/foftsim (reused across runs). Exits non-zero on any failure.
 #
-# Environment: SCHEMATHESIS_MAX_EXAMPLES (default 1000 per operation and phase: ≈ 5 400 generated cases), CARGO_TARGET_DIR (honoured).
-# The document carries every range, so most generated specs are valid and run; 500 gave 4 335 cases in 2 min 36 s
-# for the whole script on a 2-core machine with the release binary already built.
+# Environment: SCHEMATHESIS_MAX_EXAMPLES (default 400 per operation and phase: 8 582 generated cases over the 18
+# operations, 3 min 40 s; 1000 gave 17 222 in 8 min 54 s), CARGO_TARGET_DIR (honoured).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 SCHEMATHESIS_VERSION="4.32.5"
 OPENAPI_PYTHON_CLIENT_VERSION="0.29.1"
-MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-1000}"
+MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-400}"
 CACHE="${XDG_CACHE_HOME:-$HOME/.cache}/foftsim"
 VENV="$CACHE/apitest-venv-st${SCHEMATHESIS_VERSION}-opc${OPENAPI_PYTHON_CLIENT_VERSION}"
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/foftsim-api-external.XXXXXX")"
