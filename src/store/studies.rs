@@ -328,10 +328,7 @@ impl Store {
     /// Cancels an active or finalizing study and its queued and running children, in one transaction.
     pub async fn cancel_study(&self, id: Uuid, now: chrono::DateTime<chrono::Utc>) -> Result<CancelStudy, StoreError> {
         let mut tx = self.begin_write().await?;
-        let status: Option<StudyState> = sqlx::query_scalar("SELECT status FROM studies WHERE id = ?")
-            .bind(id.to_string())
-            .fetch_optional(&mut *tx)
-            .await?;
+        let status = study_status(&mut tx, id).await?;
         let Some(status) = status else {
             tx.rollback().await?;
             return Ok(CancelStudy::NotFound);
@@ -378,10 +375,7 @@ impl Store {
     /// Deletes a final study with its children and their results.
     pub async fn delete_study(&self, id: Uuid) -> Result<DeleteStudy, StoreError> {
         let mut tx = self.begin_write().await?;
-        let status: Option<StudyState> = sqlx::query_scalar("SELECT status FROM studies WHERE id = ?")
-            .bind(id.to_string())
-            .fetch_optional(&mut *tx)
-            .await?;
+        let status = study_status(&mut tx, id).await?;
         let Some(status) = status else {
             tx.rollback().await?;
             return Ok(DeleteStudy::NotFound);
@@ -501,4 +495,15 @@ impl Store {
         .await
         .map_err(|e| self.db_error(e))
     }
+}
+
+/// A study's status inside a write transaction (`None`: no such study), read before a conditional change.
+async fn study_status(
+    tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>,
+    id: Uuid,
+) -> Result<Option<StudyState>, StoreError> {
+    Ok(sqlx::query_scalar("SELECT status FROM studies WHERE id = ?")
+        .bind(id.to_string())
+        .fetch_optional(&mut **tx)
+        .await?)
 }
