@@ -175,3 +175,45 @@ fn every_range_message_names_the_published_range() {
     assert!(leaves.len() >= 40 && checked >= 60, "the walk found {} fields, {checked} cases", leaves.len());
     assert!(failures.is_empty(), "{} problems:\n{}", failures.len(), failures.join("\n"));
 }
+
+/// Every integer the document publishes has bounds its `format` can hold. A `u32` parameter is published by utoipa
+/// as `int32`; with `maximum: 4294967295` the two disagree, and a client (or schemathesis) takes 2^31 as invalid
+/// while the server accepts it. Walks the whole document: parameters, bodies and responses.
+#[test]
+fn integer_bounds_fit_their_format() {
+    fn visit(node: &Value, at: &str, bad: &mut Vec<String>, seen: &mut usize) {
+        match node {
+            Value::Object(map) => {
+                if map.get("type") == Some(&json!("integer")) {
+                    *seen += 1;
+                    let (lo, hi) = match map.get("format").and_then(Value::as_str) {
+                        Some("int32") => (f64::from(i32::MIN), f64::from(i32::MAX)),
+                        Some("int64") => (i64::MIN as f64, i64::MAX as f64),
+                        _ => (f64::NEG_INFINITY, f64::INFINITY),
+                    };
+                    for key in ["minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"] {
+                        if let Some(v) = map.get(key).and_then(Value::as_f64)
+                            && !(lo..=hi).contains(&v)
+                        {
+                            bad.push(format!("{at}: {key} {v} outside its format {:?}", map.get("format")));
+                        }
+                    }
+                }
+                for (k, v) in map {
+                    visit(v, &format!("{at}/{k}"), bad, seen);
+                }
+            }
+            Value::Array(items) => {
+                for (i, v) in items.iter().enumerate() {
+                    visit(v, &format!("{at}/{i}"), bad, seen);
+                }
+            }
+            _ => {}
+        }
+    }
+    let doc = serde_json::to_value(foftsim::api::openapi()).expect("document");
+    let (mut bad, mut seen) = (vec![], 0);
+    visit(&doc, "", &mut bad, &mut seen);
+    assert!(seen >= 10, "only {seen} integer schemas found");
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}

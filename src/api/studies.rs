@@ -163,7 +163,7 @@ pub enum RunsFormat {
 #[into_params(parameter_in = Query)]
 pub struct RunsQuery {
     /// Only this cell.
-    #[param(minimum = 0, maximum = 4_294_967_295_u64)]
+    #[param(value_type = Option<u64>, minimum = 0, maximum = 4_294_967_295_u64)]
     pub cell: Option<u32>,
     /// Only this variant (by name).
     pub variant: Option<String>,
@@ -185,7 +185,7 @@ pub struct RunsQuery {
 #[into_params(parameter_in = Query)]
 pub struct BandsQuery {
     /// Cell index. Default 0.
-    #[param(minimum = 0, maximum = 4_294_967_295_u64)]
+    #[param(value_type = Option<u64>, minimum = 0, maximum = 4_294_967_295_u64)]
     pub cell: Option<u32>,
     /// Variant name. Default: the first.
     pub variant: Option<String>,
