@@ -529,7 +529,8 @@ fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver, chi
             let buckets = child.map(|_| crate::study::buckets::Buckets::from_columns(&outcome.columns).encode());
             if thin {
                 for (_, col) in &mut outcome.columns {
-                    *col = col.iter().step_by(every as usize).copied().collect();
+                    let thinned = col.iter().step_by(every as usize).copied().collect();
+                    crate::sim::run::recycle_columns([std::mem::replace(col, thinned)]);
                 }
             }
             let metrics_json = match serde_json::to_string(&outcome.metrics) {
@@ -538,12 +539,14 @@ fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver, chi
                     return Done::Failed { message: format!("internal error: metrics: {e}"), sim_time: None };
                 }
             };
-            if child.is_some_and(|c| !c.keep_trajectory) {
-                return Done::Succeeded { metrics_json, trajectory: None, buckets };
-            }
-            match codec::encode_chunks(&outcome.columns, codec::CHUNK_ROWS) {
-                Ok(trajectory) => Done::Succeeded { metrics_json, trajectory: Some(trajectory), buckets },
-                Err(e) => Done::Failed { message: format!("internal error: encoding: {e}"), sim_time: None },
+            let keep = child.is_none_or(|c| c.keep_trajectory);
+            let encoded = keep.then(|| codec::encode_chunks(&outcome.columns, codec::CHUNK_ROWS));
+            // This thread's next run writes into these columns instead of faulting new pages in (sim::run::RunBuffers).
+            crate::sim::run::recycle_columns(outcome.columns.into_iter().map(|(_, c)| c));
+            match encoded {
+                None => Done::Succeeded { metrics_json, trajectory: None, buckets },
+                Some(Ok(trajectory)) => Done::Succeeded { metrics_json, trajectory: Some(trajectory), buckets },
+                Some(Err(e)) => Done::Failed { message: format!("internal error: encoding: {e}"), sim_time: None },
             }
         }
         Ok(Err(RunError::Sim(SimError::Cancelled { time }))) => {

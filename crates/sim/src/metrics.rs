@@ -125,6 +125,12 @@ fn trapezoid_of(sum: f64, n: usize, h: f64) -> f64 {
 /// Computes the metrics from the full-resolution series: `err[i][n]` = q̄ᵢ(tₙ), `tau[i][n]` = τᵢ(tₙ), n = 0..=steps.
 /// One pass over each series (plus the high-frequency residual's pass over the torque after the transient).
 pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) -> Metrics {
+    compute_with(err, tau, h, cfg, &mut Vec::new())
+}
+
+/// [`compute`] with the moving average's prefix sums in `prefix`, a buffer the caller keeps between runs (a new one
+/// of a long run is fresh pages, faulted in on first use).
+pub fn compute_with(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig, prefix: &mut Vec<f64>) -> Metrics {
     let len = err.first().map_or(0, Vec::len);
     let steps = len.saturating_sub(1);
     let duration = steps as f64 * h;
@@ -134,8 +140,7 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
     let steady = first_steady.min(len);
     let half = ((cfg.hf_window / h) / 2.0).round() as usize;
     let mut m = Metrics { steps: steps as u64, ..Metrics::default() };
-    // The moving average's prefix sums, one buffer for every joint (a fresh one per joint would be fresh pages).
-    let mut prefix = Vec::new();
+    // The moving average's prefix sums: one buffer for every joint (a fresh one per joint would be fresh pages).
     for (e, u) in err.iter().zip(tau) {
         let n = e.len();
         let sums = error_sums(e, h, steady, cfg.settling_tolerance);
@@ -177,7 +182,7 @@ pub fn compute(err: &[Vec<f64>], tau: &[Vec<f64>], h: f64, cfg: &MetricsConfig) 
         }
         m.control_effort.push(trapezoid_of(effort, nu, h));
         m.control_tv_rate.push(if duration > 0.0 { tv / duration } else { 0.0 });
-        m.control_hf_rms.push(has_steady.then(|| hf_rms(u, &prefix, half, steady)));
+        m.control_hf_rms.push(has_steady.then(|| hf_rms(u, prefix, half, steady)));
         m.max_abs_torque.push(peak);
     }
     m

@@ -6,11 +6,12 @@
 //! [`SimError::NonFinite`] naming the time. The [`Observer`] is called at least every 10 ms of wall time (and at the
 //! end) to report progress and may stop the run.
 
+use std::cell::RefCell;
 use std::time::{Duration, Instant};
 
 use nalgebra::SVector;
 
-use super::control::{ControllerConfig, FoftntsmParams, RefSample};
+use super::control::{ControllerConfig, FoftntsmParams, Parts, RefSample};
 use super::fractional::Method;
 use super::metrics::{self, FixedTimeBounds, Metrics, MetricsConfig};
 use super::plant::{Plant, TwoLink};
@@ -178,8 +179,9 @@ struct Rows<const C: usize> {
 }
 
 impl<const C: usize> Rows<C> {
-    fn with_capacity(rows: usize) -> Self {
-        Self { block: [[0.0; BLOCK]; C], len: 0, cols: std::array::from_fn(|_| Vec::with_capacity(rows)) }
+    /// Columns for exactly `rows` rows, taken from `spare` where it has them: no growth while they fill.
+    fn with_capacity(rows: usize, spare: &mut Vec<Vec<f64>>) -> Self {
+        Self { block: [[0.0; BLOCK]; C], len: 0, cols: std::array::from_fn(|_| take_column(spare, rows)) }
     }
 
     #[inline(always)]
@@ -207,6 +209,94 @@ impl<const C: usize> Rows<C> {
     }
 }
 
+/// An empty column with room for `rows` values: the smallest of `spare` that has it, or a new one of exactly that
+/// capacity.
+fn take_column(spare: &mut Vec<Vec<f64>>, rows: usize) -> Vec<f64> {
+    if rows == 0 {
+        return Vec::new();
+    }
+    let fits = spare.iter().enumerate().filter(|(_, c)| c.capacity() >= rows).min_by_key(|(_, c)| c.capacity());
+    match fits.map(|(i, _)| i) {
+        Some(i) => {
+            let mut col = spare.swap_remove(i);
+            col.clear();
+            col
+        }
+        None => Vec::with_capacity(rows),
+    }
+}
+
+/// At most this many spare columns are kept by [`RunBuffers`] (a trajectory's 15 and the metrics' 4)…
+const SPARE_COLUMNS: usize = 19;
+/// … holding at most this many bytes (a 200 000-step trajectory is 24 MB).
+const SPARE_BYTES: usize = 32 << 20;
+
+/// What a run allocates, kept between runs by a caller that runs many (a worker, a benchmark): the columns of the
+/// trajectory and of the metrics' series, the metrics' scratch buffer, and the controller's kernels and power
+/// tables ([`Parts`]). [`run_with`] takes them from here and puts back what it does not return; [`RunBuffers::recycle`]
+/// takes back a returned trajectory's columns once the caller is done with them. Then the next run of a similar
+/// length allocates nothing large, and its columns are pages already in memory: a new 2.4 MB trajectory per run is
+/// about 600 page faults, as the allocator returns the freed one to the system. The results are the same bits
+/// either way (tested). At most [`SPARE_COLUMNS`] columns of at most [`SPARE_BYTES`] in all are kept.
+#[derive(Debug, Default)]
+pub struct RunBuffers {
+    spare: Vec<Vec<f64>>,
+    /// The metrics' prefix sums.
+    scratch: Vec<f64>,
+    parts: Parts,
+}
+
+impl RunBuffers {
+    pub const fn new() -> Self {
+        Self { spare: Vec::new(), scratch: Vec::new(), parts: Parts::new() }
+    }
+
+    /// Takes back the columns of a trajectory that [`run_with`] returned, for the next run.
+    pub fn recycle(&mut self, trajectory: Trajectory) {
+        let Trajectory { t, q, dq, q_d, q_err, tau, s, d } = trajectory;
+        self.recycle_columns(std::iter::once(t).chain([q, dq, q_d, q_err, tau, s, d].into_iter().flatten()));
+    }
+
+    /// Takes back columns (e.g. those of [`Trajectory::into_columns`]) for the next run: the largest are kept, within
+    /// the limits above.
+    pub fn recycle_columns(&mut self, columns: impl IntoIterator<Item = Vec<f64>>) {
+        self.spare.extend(columns.into_iter().filter(|c| c.capacity() > 0));
+        self.spare.sort_by_key(|c| std::cmp::Reverse(c.capacity()));
+        let mut bytes = 0;
+        let mut kept = 0;
+        self.spare.retain(|c| {
+            let size = c.capacity() * size_of::<f64>();
+            let keep = kept < SPARE_COLUMNS && bytes + size <= SPARE_BYTES;
+            if keep {
+                kept += 1;
+                bytes += size;
+            }
+            keep
+        });
+    }
+
+    /// The number of spare columns held: for tests.
+    pub fn spare_columns(&self) -> usize {
+        self.spare.len()
+    }
+}
+
+thread_local! {
+    /// The buffers [`run`] uses on this thread.
+    static BUFFERS: RefCell<RunBuffers> = const { RefCell::new(RunBuffers::new()) };
+}
+
+/// Gives the columns of a trajectory that [`run`] returned on this thread back to the thread's buffers, for its
+/// next run (see [`RunBuffers`]).
+pub fn recycle(trajectory: Trajectory) {
+    let _ = BUFFERS.try_with(|b| b.try_borrow_mut().map(|mut b| b.recycle(trajectory)));
+}
+
+/// [`recycle`] for columns, e.g. those of [`Trajectory::into_columns`].
+pub fn recycle_columns(columns: impl IntoIterator<Item = Vec<f64>>) {
+    let _ = BUFFERS.try_with(|b| b.try_borrow_mut().map(|mut b| b.recycle_columns(columns)));
+}
+
 /// The result of a run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunOutput {
@@ -227,9 +317,19 @@ pub fn fixed_time_bounds(p: &FoftntsmParams) -> FixedTimeBounds {
 const CLOCK_EVERY: usize = 16;
 const REPORT_PERIOD: Duration = Duration::from_millis(5);
 
-/// Runs the scenario to the end, or until the observer stops it.
+/// Runs the scenario to the end, or until the observer stops it, with this thread's [`RunBuffers`] (see
+/// [`recycle`]).
 pub fn run(sc: &Scenario, observer: &mut dyn Observer) -> Result<RunOutput, SimError> {
-    simulate(sc, sc.nominal, &sc.actual, observer)
+    BUFFERS.with(|b| match b.try_borrow_mut() {
+        Ok(mut buffers) => run_with(sc, observer, &mut buffers),
+        // In use by a run further up this thread's stack (one started by an observer): fresh ones.
+        Err(_) => run_with(sc, observer, &mut RunBuffers::new()),
+    })
+}
+
+/// [`run`] with the caller's buffers.
+pub fn run_with(sc: &Scenario, observer: &mut dyn Observer, buffers: &mut RunBuffers) -> Result<RunOutput, SimError> {
+    simulate(sc, sc.nominal, &sc.actual, observer, buffers)
 }
 
 /// The time-stepping loop of [`run`] for any plant: `nominal` is the model the controller uses, `plant` the one
@@ -239,25 +339,26 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
     nominal: P,
     plant: &P,
     observer: &mut dyn Observer,
+    buffers: &mut RunBuffers,
 ) -> Result<RunOutput, SimError> {
     let h = sc.dt;
     let n_steps = sc.steps;
     // With an exact model and no measurement noise the controller's M, C q̇, G are the plant's at the start of the
     // step (same model, same state, same operations): RK4's first stage takes them (the same bits, tested).
     let share_terms = sc.noise.is_none() && nominal == *plant;
-    let mut ctrl = sc.controller.build(nominal, h, n_steps, sc.method);
+    let mut ctrl = sc.controller.build_with(nominal, h, n_steps, sc.method, &mut buffers.parts);
     let mut noise = sc.noise.as_ref().map(|n| Noise::<2>::new(n.seed, n.position_std, n.velocity_std));
     let mut q = SVector::<f64, 2>::from(sc.q0);
     let mut dq = SVector::<f64, 2>::from(sc.dq0);
 
     let every = sc.output_every.max(1);
     // A countdown instead of a division by `every` per step.
-    let mut rows = Rows::<15>::with_capacity(n_steps / every + 1);
+    let mut rows = Rows::<15>::with_capacity(n_steps / every + 1, &mut buffers.spare);
     let mut until_row = 0usize;
     // The metrics need q̄ and τ at every grid point: the trajectory has them when it keeps every point, otherwise
     // they are kept here (q̄₁, q̄₂, τ₁, τ₂).
     let separate = every > 1;
-    let mut kept = Rows::<4>::with_capacity(if separate { n_steps + 1 } else { 0 });
+    let mut kept = Rows::<4>::with_capacity(if separate { n_steps + 1 } else { 0 }, &mut buffers.spare);
 
     let mut last_report = Instant::now();
     // q_d on the step grid and d on the half-step grid (RK4 stage times), without a sine call per sample.
@@ -270,6 +371,7 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
         if n % CLOCK_EVERY == 0 && last_report.elapsed() >= REPORT_PERIOD {
             last_report = Instant::now();
             if observer.progress(n as f64 / n_steps.max(1) as f64, t) == Flow::Stop {
+                buffers.recycle_columns(rows.finish().into_iter().chain(kept.finish()));
                 return Err(SimError::Cancelled { time: t });
             }
         }
@@ -290,6 +392,7 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
             }
         }
         if !(tau[0].is_finite() && tau[1].is_finite()) {
+            buffers.recycle_columns(rows.finish().into_iter().chain(kept.finish()));
             return Err(SimError::NonFinite { time: t, quantity: "control torque" });
         }
         let e = q - qd;
@@ -318,6 +421,7 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
         d_now = d_end;
         // Four tests without short-circuit branches: this runs every step.
         if !(q[0].is_finite() & q[1].is_finite() & dq[0].is_finite() & dq[1].is_finite()) {
+            buffers.recycle_columns(rows.finish().into_iter().chain(kept.finish()));
             return Err(SimError::NonFinite { time: t + h, quantity: "plant state" });
         }
     }
@@ -325,9 +429,12 @@ fn simulate<P: Plant<2> + PartialEq + Send + 'static>(
     let traj = Trajectory::from_columns(rows.finish());
     let mut metrics = if separate {
         let [e1, e2, u1, u2] = kept.finish();
-        metrics::compute(&[e1, e2], &[u1, u2], h, &sc.metrics)
+        let (e, u) = ([e1, e2], [u1, u2]);
+        let m = metrics::compute_with(&e, &u, h, &sc.metrics, &mut buffers.scratch);
+        buffers.recycle_columns(e.into_iter().chain(u));
+        m
     } else {
-        metrics::compute(&traj.q_err, &traj.tau, h, &sc.metrics)
+        metrics::compute_with(&traj.q_err, &traj.tau, h, &sc.metrics, &mut buffers.scratch)
     };
     if let ControllerConfig::Foftntsm(p) = &sc.controller {
         metrics.fixed_time_bounds = Some(fixed_time_bounds(p));
@@ -388,6 +495,95 @@ pub fn energy<P: Plant<N>, const N: usize>(plant: &P, q: &SVector<f64, N>, dq: &
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn trajectory_bits(t: &Trajectory) -> Vec<u64> {
+        t.clone().into_columns().into_iter().flat_map(|(_, c)| c.into_iter().map(f64::to_bits)).collect()
+    }
+
+    fn column_addresses(t: &Trajectory) -> Vec<*const f64> {
+        std::iter::once(&t.t)
+            .chain([&t.q, &t.dq, &t.q_d, &t.q_err, &t.tau, &t.s, &t.d].into_iter().flatten())
+            .map(|c| c.as_ptr())
+            .collect()
+    }
+
+    /// Runs with kept buffers give the bits of runs with new ones, whatever ran before with them (longer, shorter,
+    /// thinned, the other controller, a failed run); a new run's columns have exactly the capacity of its rows, and
+    /// a run after a recycled one of the same length writes into the recycled columns (no new allocation).
+    #[test]
+    fn kept_buffers_give_the_same_bits_and_reuse_the_columns() {
+        let paper = Scenario { steps: 3000, ..Scenario::paper() };
+        let scenarios = [
+            paper.clone(),
+            paper.clone(),
+            Scenario { steps: 5000, output_every: 7, ..paper.clone() },
+            Scenario { controller: ControllerConfig::Ftsmc(crate::control::FtsmcParams::default()), ..paper.clone() },
+            Scenario { steps: 1000, dt: 1e-4, ..paper.clone() },
+            Scenario { steps: 2000, q0: [f64::NAN, 0.0], ..paper.clone() },
+            Scenario { method: Method::Exact, steps: 500, ..paper.clone() },
+            paper.clone(),
+        ];
+        let mut buffers = RunBuffers::new();
+        let mut previous: Option<(Scenario, Vec<*const f64>)> = None;
+        for sc in &scenarios {
+            let fresh = run_with(sc, &mut NoObserver, &mut RunBuffers::new());
+            let kept = run_with(sc, &mut NoObserver, &mut buffers);
+            let (fresh, kept) = match (fresh, kept) {
+                (Ok(f), Ok(k)) => (f, k),
+                (Err(f), Err(k)) => {
+                    assert_eq!(f, k);
+                    continue;
+                }
+                (f, k) => panic!("one run failed, the other did not: {f:?} / {k:?}"),
+            };
+            assert_eq!(trajectory_bits(&fresh.trajectory), trajectory_bits(&kept.trajectory));
+            assert_eq!(fresh.metrics, kept.metrics);
+            let rows = sc.steps / sc.output_every + 1;
+            assert!(fresh.trajectory.t.capacity() == rows && fresh.trajectory.d[1].capacity() == rows);
+            let addresses = column_addresses(&kept.trajectory);
+            if let Some((prev, recycled)) = &previous
+                && prev == sc
+            {
+                let mut a = addresses.clone();
+                let mut r = recycled.clone();
+                a.sort();
+                r.sort();
+                assert_eq!(a, r, "the run after a recycled one of the same length takes its columns");
+            }
+            previous = Some((sc.clone(), addresses));
+            buffers.recycle(kept.trajectory);
+            assert!(buffers.spare_columns() <= SPARE_COLUMNS);
+        }
+    }
+
+    /// [`run`] keeps its buffers per thread: a trajectory given back with [`recycle`] is the next run's storage.
+    #[test]
+    fn run_reuses_a_recycled_trajectory_on_its_thread() {
+        let sc = Scenario { steps: 2000, ..Scenario::paper() };
+        let first = run(&sc, &mut NoObserver).expect("run");
+        let bits = trajectory_bits(&first.trajectory);
+        let mut recycled = column_addresses(&first.trajectory);
+        recycle(first.trajectory);
+        let second = run(&sc, &mut NoObserver).expect("run");
+        assert_eq!(trajectory_bits(&second.trajectory), bits);
+        let mut addresses = column_addresses(&second.trajectory);
+        addresses.sort();
+        recycled.sort();
+        assert_eq!(addresses, recycled);
+    }
+
+    /// The kept columns are bounded in number and bytes, the largest kept first.
+    #[test]
+    fn recycled_columns_are_bounded() {
+        let mut buffers = RunBuffers::new();
+        buffers.recycle_columns((0..40).map(|k| Vec::with_capacity(1000 + k)));
+        assert_eq!(buffers.spare_columns(), SPARE_COLUMNS);
+        assert!(buffers.spare.iter().all(|c| c.capacity() >= 1000 + 40 - SPARE_COLUMNS));
+        buffers.recycle_columns([Vec::with_capacity(SPARE_BYTES / 8 + 1), Vec::with_capacity(SPARE_BYTES / 8 - 5000)]);
+        let bytes: usize = buffers.spare.iter().map(|c| c.capacity() * 8).sum();
+        assert!(bytes <= SPARE_BYTES, "{bytes}");
+        assert_eq!(buffers.spare[0].capacity(), SPARE_BYTES / 8 - 5000);
+    }
 
     /// Sharing the controller's M, C q̇, G with RK4's first stage (exact model, no noise) gives the bits of the run
     /// that evaluates them again: a zero-variance noise turns the sharing off without changing the measurement.

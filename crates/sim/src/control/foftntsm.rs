@@ -27,10 +27,12 @@
 //! * RL operators start at t = 0 with zero pre-history, so D^β e behaves like e(0)t^(−β)/Γ(1−β) near 0 and the first
 //!   torques are large. It is not smoothed away; validation requires ω₂·β < 1 so that I^β⌈s⌋^ω₂ stays finite.
 
+use std::sync::Arc;
+
 use nalgebra::SVector;
 
-use super::{ControlOutput, Controller, RefSample};
-use crate::fractional::{FracPair, Method};
+use super::{ControlOutput, Controller, Parts, RefSample};
+use crate::fractional::{FastGlPair, FracPair, Method};
 use crate::plant::Plant;
 use crate::sigpow::PowerPair;
 
@@ -126,28 +128,23 @@ pub struct Foftntsm<P> {
     /// e(0), subtracted before D^β for the Caputo definition.
     e0: Option<[f64; 2]>,
     /// The power tables of (ψ₁₁, ψ₂₂), (ψ₁, ψ₂) and (ω₁, ω₂).
-    powers: Box<[PowerPair; 3]>,
+    powers: [Arc<PowerPair>; 3],
 }
 
 impl<P: Plant<2>> Foftntsm<P> {
     pub fn new(p: FoftntsmParams, plant: P, h: f64, max_len: usize, method: Method) -> Self {
-        let op = |alpha: f64| FracPair::new(method, alpha, h, max_len);
-        let powers = Box::new([
-            PowerPair::new(p.psi11, p.psi22),
-            PowerPair::new(p.psi1, p.psi2),
-            PowerPair::new(p.omega1, p.omega2),
-        ]);
-        Self {
-            i_surface: op(p.beta - 1.0),
-            prev_e: [0.0; 2],
-            i_reach: op(-p.beta),
-            p,
-            plant,
-            h,
-            prev_sig: None,
-            e0: None,
-            powers,
-        }
+        Self::with_parts(p, plant, h, max_len, method, &mut Parts::new())
+    }
+
+    /// [`Foftntsm::new`] with the fast kernels and the power tables from `parts` (see [`Parts`]).
+    pub fn with_parts(p: FoftntsmParams, plant: P, h: f64, max_len: usize, method: Method, parts: &mut Parts) -> Self {
+        let mut op = |alpha: f64| match method {
+            Method::Fast => FracPair::Fast(FastGlPair::new(parts.kernel(alpha, h, max_len))),
+            Method::Exact => FracPair::new(method, alpha, h, max_len),
+        };
+        let (i_surface, i_reach) = (op(p.beta - 1.0), op(-p.beta));
+        let powers = [parts.powers(p.psi11, p.psi22), parts.powers(p.psi1, p.psi2), parts.powers(p.omega1, p.omega2)];
+        Self { i_surface, prev_e: [0.0; 2], i_reach, p, plant, h, prev_sig: None, e0: None, powers }
     }
 }
 
