@@ -75,6 +75,32 @@ fn page_faults() -> Option<u64> {
     Some(fields.get(7)?.parse::<u64>().ok()? + fields.get(9)?.parse::<u64>().ok()?)
 }
 
+/// This thread's time on a CPU so far in ns (`clock_gettime(CLOCK_THREAD_CPUTIME_ID)`, Linux x86-64), or None
+/// elsewhere: unlike wall time, it leaves out the time other processes hold the CPU, so its ratios stay usable on a
+/// loaded machine (not their cache and memory traffic, though).
+fn cpu_ns() -> Option<u64> {
+    #[cfg(all(target_os = "linux", target_arch = "x86_64"))]
+    {
+        #[repr(C)]
+        struct Timespec {
+            sec: i64,
+            nsec: i64,
+        }
+        unsafe extern "C" {
+            fn clock_gettime(clock: i32, tp: *mut Timespec) -> i32;
+        }
+        const CLOCK_THREAD_CPUTIME_ID: i32 = 3;
+        let mut ts = Timespec { sec: 0, nsec: 0 };
+        // SAFETY: `ts` is a valid timespec for the call to fill; glibc is linked by std.
+        let rc = unsafe { clock_gettime(CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        (rc == 0).then(|| ts.sec as u64 * 1_000_000_000 + ts.nsec as u64)
+    }
+    #[cfg(not(all(target_os = "linux", target_arch = "x86_64")))]
+    {
+        None
+    }
+}
+
 /// A benchmark case: name, h, method, FTSMC instead of FoFtNTSM, repetitions, and whether each run's storage is
 /// kept for the next (the thread's [`RunBuffers`] with the trajectory given back by `recycle`, as a service worker
 /// does) or made new (a fresh `RunBuffers`, so every run allocates and faults in its trajectory).
@@ -138,8 +164,8 @@ fn main() {
     let base_us = base_time.as_secs_f64() * 1e6 / BASELINE_STEPS as f64;
 
     println!(
-        "{:<44} {:>10} {:>12} {:>12} {:>14} {:>10} {:>12}",
-        "case", "steps", "run time", "µs/step", "× plant-only", "best/best", "faults/run"
+        "{:<44} {:>10} {:>12} {:>12} {:>14} {:>10} {:>12} {:>12}",
+        "case", "steps", "run time", "µs/step", "× plant-only", "best/best", "faults/run", "CPU-time ×"
     );
     println!(
         "{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2}",
@@ -168,23 +194,33 @@ fn main() {
 
 /// Times the case's runs, each right after a baseline run, and prints the median time per step, the median ratio
 /// to the baseline of its pair (so that load from other processes, which changes over seconds, affects both
-/// members of a pair alike) and the page faults per timed run. Returns the median run time.
+/// members of a pair alike), the page faults per timed run and the median ratio of CPU times of the pairs. Returns the median run time.
 fn measure(c: &Case, sc: &Scenario, base: &Scenario) -> Duration {
     c.run_once(sc);
     let mut times = Vec::new();
     let mut ratios = Vec::new();
     let mut best_base = f64::INFINITY;
     let mut faults = Some(0);
+    let mut cpu_ratios = Some(Vec::new());
     for _ in 0..c.reps {
+        let cpu0 = cpu_ns();
         let t = Instant::now();
         baseline(base);
         let b = t.elapsed().as_secs_f64() / BASELINE_STEPS as f64;
+        let cpu1 = cpu_ns();
         best_base = best_base.min(b);
         let before = page_faults();
         let t = Instant::now();
         c.run_once(sc);
         let d = t.elapsed();
+        let cpu2 = cpu_ns();
         faults = faults.zip(before.zip(page_faults())).map(|(f, (b, a))| f + a - b);
+        if let (Some(r), Some(c0), Some(c1), Some(c2)) = (cpu_ratios.as_mut(), cpu0, cpu1, cpu2) {
+            let per_step = |ns: u64, steps: usize| ns as f64 / steps as f64;
+            r.push(per_step(c2 - c1, sc.steps) / per_step(c1 - c0, BASELINE_STEPS));
+        } else {
+            cpu_ratios = None;
+        }
         times.push(d);
         ratios.push(d.as_secs_f64() / sc.steps as f64 / b);
     }
@@ -194,15 +230,20 @@ fn measure(c: &Case, sc: &Scenario, base: &Scenario) -> Duration {
     let us = d.as_secs_f64() * 1e6 / sc.steps as f64;
     let ratio = ratios[ratios.len() / 2];
     let faults = faults.map_or("n/a".to_string(), |f| format!("{:.0}", f as f64 / c.reps as f64));
+    let cpu = cpu_ratios.filter(|r| !r.is_empty()).map_or("n/a".to_string(), |mut r| {
+        r.sort_by(f64::total_cmp);
+        format!("{:.2}", r[r.len() / 2])
+    });
     println!(
-        "{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2} {:>10.2} {:>12}",
+        "{:<44} {:>10} {:>10.3}ms {:>12.4} {:>14.2} {:>10.2} {:>12} {:>12}",
         c.name,
         sc.steps,
         d.as_secs_f64() * 1e3,
         us,
         ratio,
         best / best_base,
-        faults
+        faults,
+        cpu
     );
     d
 }
