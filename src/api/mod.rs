@@ -32,7 +32,6 @@ use tower_http::trace::{DefaultOnResponse, TraceLayer};
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 use utoipa_axum::router::OpenApiRouter;
-use utoipa_swagger_ui::SwaggerUi;
 
 use crate::jobs::Jobs;
 use crate::store::Store;
@@ -144,11 +143,17 @@ pub fn router(state: AppState) -> Router {
     let settings = Arc::clone(&state.settings);
     let x_request_id = HeaderName::from_static("x-request-id");
 
-    // No `validatorUrl`: by default Swagger UI sends the document's URL to validator.swagger.io.
-    let swagger = SwaggerUi::new("/docs")
-        .url("/openapi.json", doc)
-        .config(utoipa_swagger_ui::Config::default().validator_url("none"));
-    let routes = routes.merge(swagger);
+    // The document serialised once; Swagger UI (vendored in web/vendor/swagger-ui/, configured there to read
+    // /openapi.json without an outside validator) from the built-in dashboard's files.
+    let doc = axum::body::Bytes::from(serde_json::to_vec(&doc).unwrap_or_default());
+    let routes = routes
+        .route(
+            "/openapi.json",
+            axum::routing::get(move || async move { ([(header::CONTENT_TYPE, "application/json")], doc) }),
+        )
+        .route("/docs", axum::routing::get(web::docs_redirect))
+        .route("/docs/", axum::routing::get(web::docs_index))
+        .route("/docs/{file}", axum::routing::get(web::docs_file));
     // The dashboard's files are the fallback: every path no API route claims, and a problem+json 404 past them;
     // from `--web-dir` when given, else the copy built into the binary.
     let routes = match &settings.web_dir {

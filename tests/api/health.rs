@@ -51,3 +51,45 @@ async fn the_dashboard_is_served_at_the_root() {
     assert_eq!(missing.status().as_u16(), 404);
     assert_eq!(missing.headers()["content-type"], "application/problem+json");
 }
+
+/// `/docs` is the vendored Swagger UI (web/vendor/swagger-ui/): the page loads every file it names, with its
+/// content type, and its configuration reads this service's `/openapi.json`.
+#[tokio::test]
+async fn swagger_ui_loads_from_docs_and_reads_the_openapi_document() {
+    let app = spawn_app().await;
+    let res = app.client.get(app.url("/docs")).send().await.expect("request");
+    assert_eq!(res.url().path(), "/docs/", "/docs redirects to the folder, so relative links resolve");
+    assert_eq!(res.status(), 200);
+    assert!(res.headers()["content-type"].to_str().unwrap_or_default().starts_with("text/html"));
+    let page = res.text().await.expect("html");
+    let linked: Vec<&str> = page
+        .split(['"', '\''])
+        .filter(|s| s.starts_with("./") || s.ends_with(".css") || s.ends_with(".js") || s.ends_with(".png"))
+        .filter(|s| !s.contains(' '))
+        .collect();
+    for file in ["swagger-ui.css", "index.css", "swagger-ui-bundle.js", "swagger-ui-standalone-preset.js"] {
+        assert!(linked.iter().any(|l| l.trim_start_matches("./") == file), "{file} in {linked:?}");
+    }
+    assert!(linked.iter().any(|l| l.trim_start_matches("./") == "swagger-initializer.js"), "{linked:?}");
+    for file in &linked {
+        let name = file.trim_start_matches("./");
+        let res = app.client.get(app.url(&format!("/docs/{name}"))).send().await.expect("request");
+        assert_eq!(res.status(), 200, "/docs/{name}");
+        let ct = res.headers()["content-type"].to_str().unwrap_or_default().to_owned();
+        let want = match name.rsplit('.').next() {
+            Some("js") => "javascript",
+            Some("css") => "text/css",
+            _ => "image/png",
+        };
+        assert!(ct.contains(want), "/docs/{name}: {ct}");
+        assert!(!res.bytes().await.expect("body").is_empty(), "/docs/{name}");
+    }
+    let init = app.get_text("/docs/swagger-initializer.js").await;
+    assert!(init.contains(r#""url": "/openapi.json""#), "{init}");
+    let bundle = app.get_text("/docs/swagger-ui-bundle.js").await;
+    assert!(bundle.contains("SwaggerUIBundle"), "the bundle defines what the initializer calls");
+    let res = app.client.get(app.url("/openapi.json")).send().await.expect("request");
+    assert_eq!(res.headers()["content-type"], "application/json");
+    let doc: serde_json::Value = res.json().await.expect("json");
+    assert!(doc["openapi"].as_str().is_some_and(|v| v.starts_with("3.")), "{}", doc["openapi"]);
+}
