@@ -2,19 +2,16 @@
 # External API tests: schemathesis against the running service's /openapi.json (every check), then a Python
 # client generated from the committed openapi/openapi.json submits an experiment, waits and reads its results.
 #
-# Needs cargo and python3 (3.11+, with venv and pip); installs schemathesis and openapi-python-client into a venv
-# under ${XDG_CACHE_HOME:-~/.cache}/foftsim (reused across runs). Exits non-zero on any failure.
+# Needs cargo and python3 (3.11+, with venv and pip); schemathesis and openapi-python-client come from the cached venv
+# of scripts/apitest-venv.sh. Exits non-zero on any failure.
 #
 # Environment: SCHEMATHESIS_MAX_EXAMPLES (default 400 per operation and phase: 8 582 generated cases over the 18
-# operations, 3 min 40 s; 1000 gave 17 222 in 8 min 54 s), CARGO_TARGET_DIR (honoured).
+# operations, 3 min 40 s; 1000 gave 17 222 in 8 min 54 s), CARGO_TARGET_DIR (honoured), FOFTSIM_BIN (a built
+# binary to test instead of building one: scripts/test runs this beside the benchmark build).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-SCHEMATHESIS_VERSION="4.32.5"
-OPENAPI_PYTHON_CLIENT_VERSION="0.29.1"
 MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-400}"
-CACHE="${XDG_CACHE_HOME:-$HOME/.cache}/foftsim"
-VENV="$CACHE/apitest-venv-st${SCHEMATHESIS_VERSION}-opc${OPENAPI_PYTHON_CLIENT_VERSION}"
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/foftsim-api-external.XXXXXX")"
 TOKEN="external-test-token"
 SERVER_PID=""
@@ -30,19 +27,17 @@ trap cleanup EXIT
 
 log() { printf '== %s\n' "$*"; }
 
-log "building the release binary"
-(cd "$ROOT" && cargo build --release --quiet --bin foftsim)
-TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
-BIN="$TARGET_DIR/release/foftsim"
-
-log "preparing the Python tools in $VENV"
-if [[ ! -x "$VENV/bin/schemathesis" || ! -x "$VENV/bin/openapi-python-client" ]]; then
-    rm -rf "$VENV"
-    mkdir -p "$CACHE"
-    python3 -m venv "$VENV"
-    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
-        "schemathesis==$SCHEMATHESIS_VERSION" "openapi-python-client==$OPENAPI_PYTHON_CLIENT_VERSION"
+if [[ -n "${FOFTSIM_BIN:-}" ]]; then
+    BIN="$FOFTSIM_BIN"
+else
+    log "building the release binary"
+    (cd "$ROOT" && cargo build --release --quiet --bin foftsim)
+    TARGET_DIR="${CARGO_TARGET_DIR:-$ROOT/target}"
+    BIN="$TARGET_DIR/release/foftsim"
 fi
+
+log "preparing the Python tools (scripts/apitest-venv.sh)"
+VENV="$(bash "$ROOT/scripts/apitest-venv.sh")"
 
 PORT="$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')"
 BASE="http://127.0.0.1:$PORT"

@@ -1,39 +1,29 @@
 #!/usr/bin/env bash
 # The dashboard's browser test: builds and starts the real service on a free port with a temporary database, drives
 # web/ in headless Chromium (Debian's package) with playwright-core, and stops the service. Exits non-zero on failure.
-# Installs what it needs on a fresh machine: chromium (apt) and tests/browser's npm packages (npm ci).
+# Installs what it needs on a fresh machine (scripts/browser-deps.sh: chromium and Node.js from apt, tests/browser's
+# npm packages), unless FOFTSIM_BROWSER_DEPS_READY=1 says scripts/test has already done so.
 #
 #   scripts/test-browser.sh            # CARGO_TARGET_DIR is respected; screenshots land in artifacts/
+#   FOFTSIM_BIN=path/to/foftsim scripts/test-browser.sh    # that binary, without building one
 set -euo pipefail
 
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 mkdir -p artifacts
 
-as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
-
-if [ ! -x /usr/bin/chromium ]; then
-  echo "test-browser: installing chromium (Debian package)"
-  as_root apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -qq chromium >/dev/null
-fi
-if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
-  echo "test-browser: installing nodejs and npm (Debian packages)"
-  as_root apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -qq nodejs npm >/dev/null
-fi
-node_major="$(node -p 'process.versions.node.split(".")[0]')"
-if [ "$node_major" -lt 20 ]; then
-  echo "test-browser: Node.js >= 20 is needed (playwright-core); found $(node --version)" >&2
-  exit 1
+if [ "${FOFTSIM_BROWSER_DEPS_READY:-}" != 1 ]; then
+  bash scripts/browser-deps.sh
 fi
 
-(cd tests/browser && npm ci --no-audit --no-fund --loglevel=error)
-
-echo "test-browser: building the release binary"
-cargo build --release --locked --bin foftsim
-target_dir="${CARGO_TARGET_DIR:-$root/target}"
-bin="$target_dir/release/foftsim"
+if [ -n "${FOFTSIM_BIN:-}" ]; then
+  bin="$FOFTSIM_BIN"
+else
+  echo "test-browser: building the release binary"
+  cargo build --release --locked --bin foftsim
+  target_dir="${CARGO_TARGET_DIR:-$root/target}"
+  bin="$target_dir/release/foftsim"
+fi
 
 tmp="$(mktemp -d)"
 port="$(node -e 'const s=require("net").createServer();s.listen(0,"127.0.0.1",()=>{console.log(s.address().port);s.close()})')"

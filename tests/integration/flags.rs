@@ -18,7 +18,7 @@ struct Row {
 }
 
 fn readme_rows() -> Vec<Row> {
-    let readme = include_str!("../README.md");
+    let readme = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md"));
     let start = readme.find("| flag | env | default |").expect("README has the flag table");
     readme[start..]
         .lines()
