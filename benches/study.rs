@@ -2,8 +2,9 @@
 //! FoFtNTSM and FTSMC, through the service (in-process, port 0, temporary embedded database, one worker per core).
 //! Prints the wall time, runs per second, the ratio to the simulation bound (cores ÷ the mean single-run time
 //! measured in the same run, before the study), the p99 of `GET /studies/{id}` and `GET /experiments/{id}` while
-//! it runs, the latency of the summary and of a band request once it has finished, the bytes stored per child,
-//! and the study's headline numbers. Fails (exit code ≠ 0) when the study does not succeed or a GET fails.
+//! it runs, the write transactions per child (claims, commits, the study's own rows; load-independent) and the
+//! children per batched result commit, the latency of the summary and of a band request once it has finished, the
+//! bytes stored per child, and the study's headline numbers. Fails (exit code ≠ 0) when the study does not succeed or a GET fails.
 //!
 //! Run: `cargo bench --bench study` (`STUDYBENCH_SEEDS=100` for a short run).
 
@@ -61,6 +62,7 @@ fn main() -> anyhow::Result<()> {
         let base = format!("http://127.0.0.1:{}", app.port());
         let stop = app.stop_token();
         let store = app.state().store.clone();
+        let jobs = app.state().jobs.clone();
         let server = tokio::spawn(app.run_until_stopped());
         let client = reqwest::Client::builder().build()?;
         let body = json!({
@@ -69,6 +71,7 @@ fn main() -> anyhow::Result<()> {
             "variants": [{"name": "foftntsm"}, {"name": "ftsmc", "set": {"/controller": {"type": "ftsmc"}}}],
             "replicates": {"count": seeds, "base_seed": 1}
         });
+        let writes_before = store.write_transactions();
         let started = Instant::now();
         let res = client.post(format!("{base}/studies")).json(&body).send().await?;
         anyhow::ensure!(res.status() == 202, "submit: {}", res.status());
@@ -96,6 +99,7 @@ fn main() -> anyhow::Result<()> {
             }
         }
         let wall = started.elapsed();
+        let writes = store.write_transactions() - writes_before;
         let t = Instant::now();
         let summary: Value = client.get(format!("{base}/studies/{id}/summary")).send().await?.error_for_status()?.json().await?;
         let summary_latency = t.elapsed();
@@ -109,6 +113,12 @@ fn main() -> anyhow::Result<()> {
         println!("  wall time                                {:8.2} s", wall.as_secs_f64());
         println!("  runs per second                          {runs_per_s:8.1}");
         println!("  ratio to the bound                       {:8.3}  (target ≥ 0.85)", bound.as_secs_f64() / wall.as_secs_f64());
+        println!("  write transactions per child             {:8.3}  ({writes} for {total} runs)", writes as f64 / total as f64);
+        let batches = jobs.batch_stats();
+        println!(
+            "  children per result commit               {:8.2}  ({} commits, largest {})",
+            batches.children as f64 / batches.commits.max(1) as f64, batches.commits, batches.largest
+        );
         println!("  GET /studies/{{id}} p99 while running      {:8.2} ms  ({} requests)", ms(p99(study_gets.clone())), study_gets.len());
         println!("  GET /experiments/{{id}} p99 while running  {:8.2} ms  ({} requests)", ms(p99(exp_gets.clone())), exp_gets.len());
         println!("  GET /studies/{{id}}/summary (stored)       {:8.2} ms", ms(summary_latency));

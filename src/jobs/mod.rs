@@ -9,6 +9,13 @@
 //! cancelled or the grace period of a shutdown has passed. The result (metrics and compressed trajectory) is
 //! encoded on the blocking thread and committed in one transaction with the status.
 //!
+//! Study children are taken from the database in batches: a worker with nothing to do claims the oldest queued
+//! children in one transaction (as many as fill about [`CLAIM_SPAN`] at the mean run time, at most
+//! [`CLAIM_MAX`]), runs the first and holds the others for the next free worker (a cancel drops a held child
+//! from memory at once; shutdown puts held ones back to `queued`). A finished child's result goes to one commit
+//! task, which commits the results that arrive within [`COMMIT_DELAY`] together, in one transaction that also
+//! moves a study whose last child that was to `finalizing`; watchers hear the final status once it is committed.
+//!
 //! Restart: on start-up [`Jobs::recover`] puts experiments found `running` back in the queue (they were
 //! interrupted), up to `max_attempts` starts, after which they are marked `failed` with `interrupted`.
 //! Shutdown: workers stop taking jobs, running ones get `shutdown_grace` to finish, then are stopped and put back
@@ -18,9 +25,10 @@ pub mod live;
 pub mod queue;
 pub mod studies;
 
+use std::collections::{HashSet, VecDeque};
 use std::panic::AssertUnwindSafe;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use tokio_util::sync::CancellationToken;
@@ -31,6 +39,7 @@ use crate::runner::{self, RunError};
 use crate::sim::{Flow, Observer, SimError};
 use crate::spec::{self, Limits};
 use crate::store::codec::{self, EncodedTrajectory};
+use crate::store::studies::{ChildOutcome, ClaimedChild, FinishedChild};
 use crate::store::{self as db, Status, Store, StoreError};
 
 pub use live::{Entry, Live, Registry};
@@ -46,6 +55,57 @@ pub const RESULT_RETRY: Duration = Duration::from_secs(30);
 /// First wait and longest wait between retries of a failed store call.
 const RETRY_FIRST: Duration = Duration::from_millis(50);
 const RETRY_MAX: Duration = Duration::from_secs(2);
+
+/// Study children claimed in one transaction cover about this much simulation at the mean run time, so a
+/// claimed child waits for a worker about this long at most (and a cancel drops it from memory at once).
+pub const CLAIM_SPAN: Duration = Duration::from_millis(100);
+
+/// Most study children claimed in one transaction.
+pub const CLAIM_MAX: u32 = 32;
+
+/// Longest time a study child's result waits for its commit: the commit task gathers the results that finish
+/// meanwhile into the same transaction.
+pub const COMMIT_DELAY: Duration = Duration::from_millis(20);
+
+/// Most study children, and about the most bytes (kept trajectories are MBs each), per commit.
+pub const COMMIT_MAX: usize = 64;
+pub const COMMIT_MAX_BYTES: usize = 16 << 20;
+
+/// Results waiting for the commit task; a worker with a result waits while it is full.
+const COMMIT_QUEUE: usize = 256;
+
+/// Where workers send finished study children.
+type Commits = tokio::sync::mpsc::Sender<FinishedChild>;
+
+/// A lock that a panic elsewhere does not poison for good.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// A study child claimed and registered, not started yet.
+#[derive(Debug)]
+struct Held {
+    child: ClaimedChild,
+    entry: Arc<Entry>,
+}
+
+/// Claims in flight, and the ids cancelled meanwhile.
+#[derive(Debug, Default)]
+struct Claiming {
+    in_flight: usize,
+    cancelled: HashSet<Uuid>,
+}
+
+/// Batched commits of study children since start.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BatchStats {
+    /// Transactions.
+    pub commits: u64,
+    /// Children committed in them.
+    pub children: u64,
+    /// The most children in one.
+    pub largest: u64,
+}
 
 /// What a client reads about a store error in an experiment's `error.message`.
 fn reason(e: &StoreError) -> String {
@@ -93,8 +153,14 @@ struct Inner {
     /// The worker tasks; shutdown closes it and waits for them to end.
     workers: TaskTracker,
     worker_count: AtomicU64,
-    /// Woken when study children are inserted: workers take them from the database.
+    /// Woken when study children are inserted (or claimed and held): workers take them.
     study_work: tokio::sync::Notify,
+    /// Study children claimed in a batch and not started yet (`running` on disk), oldest first.
+    held: Mutex<VecDeque<Held>>,
+    claiming: Mutex<Claiming>,
+    batch_commits: AtomicU64,
+    batch_children: AtomicU64,
+    batch_largest: AtomicU64,
 }
 
 /// How a run on the blocking pool ended.
@@ -132,6 +198,11 @@ impl Jobs {
                 workers: TaskTracker::new(),
                 worker_count: AtomicU64::new(0),
                 study_work: tokio::sync::Notify::new(),
+                held: Mutex::default(),
+                claiming: Mutex::default(),
+                batch_commits: AtomicU64::new(0),
+                batch_children: AtomicU64::new(0),
+                batch_largest: AtomicU64::new(0),
             }),
         }
     }
@@ -186,14 +257,30 @@ impl Jobs {
         self.inner.registry.subscribe(id)
     }
 
-    /// Called after the store has marked `id` cancelled: drops it from the queue, or stops its simulation (the
-    /// simulation polls the flag at least every 10 ms), and tells watchers.
+    /// Called after the store has marked `id` cancelled: drops it from the queue or from the children claimed
+    /// and not started, or stops its simulation (the simulation polls the flag at least every 10 ms), and tells
+    /// watchers.
     pub fn cancelled(&self, id: Uuid) {
         self.inner.queue.remove(id);
+        {
+            let mut claiming = lock(&self.inner.claiming);
+            if claiming.in_flight > 0 {
+                claiming.cancelled.insert(id);
+            }
+        }
+        let dropped = {
+            let mut held = lock(&self.inner.held);
+            held.iter().position(|h| h.child.id == id).and_then(|k| held.remove(k))
+        };
         if let Some(entry) = self.inner.registry.get(id) {
             entry.request_cancel();
         }
         self.inner.registry.finish(id, Status::Cancelled);
+        if let Some(h) = dropped {
+            // It may have been its study's last open child.
+            let jobs = self.clone();
+            self.inner.workers.spawn(async move { jobs.finalize_logged(h.child.study_id).await });
+        }
     }
 
     /// Start-up recovery: see [`Store::recover`]. Queues what is to run, oldest first.
@@ -206,21 +293,32 @@ impl Jobs {
         Ok(rec)
     }
 
-    /// Starts `n` workers on the current runtime.
+    /// Starts `n` workers on the current runtime, and the task that commits their study children's results.
     pub fn spawn_workers(&self, n: usize) {
+        if n == 0 {
+            return;
+        }
+        let (commits, results) = tokio::sync::mpsc::channel(COMMIT_QUEUE);
+        let jobs = self.clone();
+        self.inner.workers.spawn(async move { jobs.commit_loop(results).await });
         for k in 0..n {
             let jobs = self.clone();
-            self.inner.workers.spawn(async move { jobs.worker_loop(k).await });
+            let commits = commits.clone();
+            self.inner.workers.spawn(async move { jobs.worker_loop(k, commits).await });
         }
         self.inner.worker_count.fetch_add(n as u64, Ordering::Relaxed);
     }
 
-    async fn worker_loop(self, k: usize) {
+    async fn worker_loop(self, k: usize, commits: Commits) {
         tracing::debug!(worker = k, "worker started");
         loop {
             if self.inner.stopping.is_cancelled() {
                 break;
             }
+            // Armed before looking for work, so a wake-up sent while this worker looks is not missed.
+            let study_work = self.inner.study_work.notified();
+            tokio::pin!(study_work);
+            study_work.as_mut().enable();
             // Single submissions first, then study children from the database, then wait for either (or a
             // second: a missed wake-up costs at most that).
             if let Some(id) = self.inner.queue.pop() {
@@ -229,8 +327,14 @@ impl Jobs {
                 }
                 continue;
             }
-            match self.execute_next_child().await {
-                Ok(Some(_)) => continue,
+            match self.next_child(self.claim_size()).await {
+                Ok(Some(child)) => {
+                    let id = child.child.id;
+                    if let Err(e) = self.run_child(child, Some(&commits)).await {
+                        tracing::error!(experiment_id = %id, error = %e, "job failed in the store");
+                    }
+                    continue;
+                }
                 Ok(None) => {}
                 Err(e) => tracing::warn!(error = %e, "taking a study child failed"),
             }
@@ -242,7 +346,7 @@ impl Jobs {
                         tracing::error!(experiment_id = %id, error = %e, "job failed in the store");
                     }
                 }
-                () = self.inner.study_work.notified() => {}
+                () = study_work => {}
                 () = tokio::time::sleep(Duration::from_secs(1)) => {}
             }
         }
@@ -250,34 +354,250 @@ impl Jobs {
     }
 
     /// Runs one queued experiment on this task, if there is one. Lets tests drain the queue without sleeping.
-    /// Takes queued experiments first, then queued study children.
+    /// Takes queued experiments first, then study children (one claimed at a time, its result committed before
+    /// it returns).
     pub async fn try_execute_job(&self) -> Result<ExecutionOutcome, StoreError> {
-        let Some(id) = self.inner.queue.pop() else {
-            return Ok(match self.execute_next_child().await? {
-                Some(id) => ExecutionOutcome::Completed(id),
-                None => ExecutionOutcome::EmptyQueue,
-            });
-        };
-        self.execute(id).await?;
-        Ok(ExecutionOutcome::Completed(id))
+        if let Some(id) = self.inner.queue.pop() {
+            self.execute(id).await?;
+            return Ok(ExecutionOutcome::Completed(id));
+        }
+        match self.next_child(1).await? {
+            Some(child) => {
+                let id = child.child.id;
+                self.run_child(child, None).await?;
+                Ok(ExecutionOutcome::Completed(id))
+            }
+            None => Ok(ExecutionOutcome::EmptyQueue),
+        }
     }
 
-    /// Claims the oldest queued study child and runs it; `None` when there is none.
-    async fn execute_next_child(&self) -> Result<Option<Uuid>, StoreError> {
+    /// Children to claim per transaction: enough for about [`CLAIM_SPAN`] of runs at the mean run time (one while
+    /// that is unknown or longer), at most [`CLAIM_MAX`].
+    fn claim_size(&self) -> u32 {
+        let avg = self.inner.avg_run_micros.load(Ordering::Relaxed);
+        if avg == 0 {
+            return 1;
+        }
+        let k = (CLAIM_SPAN.as_micros() as u64) / avg;
+        k.clamp(1, u64::from(CLAIM_MAX)) as u32
+    }
+
+    /// The next study child to run: the oldest one claimed and not started, or else the first of `k` claimed now
+    /// in one transaction (the others are held for the next workers). `None` when none is queued or at shutdown.
+    async fn next_child(&self, k: u32) -> Result<Option<Held>, StoreError> {
         if self.inner.stopping.is_cancelled() {
             return Ok(None);
         }
-        let Some(child) = self.inner.store.claim_next_child(db::now()).await? else {
-            return Ok(None);
-        };
-        let id = child.id;
-        let entry = self.inner.registry.entry(id);
-        let info = ChildInfo { keep_trajectory: child.keep_trajectory };
-        let res = self.run_claimed(id, entry, child.spec, Some(info)).await;
-        if let Err(e) = self.finalize_if_done(child.study_id).await {
-            tracing::warn!(study_id = %child.study_id, error = %e, "finalising the study failed; retried at the next child or restart");
+        if let Some(h) = lock(&self.inner.held).pop_front() {
+            return Ok(Some(h));
         }
-        res.map(|()| Some(id))
+        let mut claimed = self.claim_batch(k).await?.into_iter();
+        let first = claimed.next();
+        let mut more = false;
+        {
+            let mut held = lock(&self.inner.held);
+            for h in claimed {
+                held.push_back(h);
+                more = true;
+            }
+        }
+        if more {
+            self.study_work();
+        }
+        Ok(first)
+    }
+
+    /// Claims up to `k` queued children and registers them. A cancel that commits between the claim and the
+    /// registration (it finds no entry to flag) is recorded in `claiming` and applied here.
+    async fn claim_batch(&self, k: u32) -> Result<Vec<Held>, StoreError> {
+        lock(&self.inner.claiming).in_flight += 1;
+        let claimed = self.inner.store.claim_children(k, db::now()).await;
+        let held: Vec<Held> = claimed
+            .as_ref()
+            .map(|cs| cs.iter().map(|c| Held { child: c.clone(), entry: self.inner.registry.entry(c.id) }).collect())
+            .unwrap_or_default();
+        let mut claiming = lock(&self.inner.claiming);
+        for h in &held {
+            if claiming.cancelled.contains(&h.child.id) {
+                h.entry.request_cancel();
+            }
+        }
+        claiming.in_flight -= 1;
+        if claiming.in_flight == 0 {
+            claiming.cancelled.clear();
+        }
+        claimed.map(|_| held)
+    }
+
+    /// Finalises a study if its last child is final, logging a failure (retried at the next child or restart).
+    async fn finalize_logged(&self, study: Uuid) {
+        if let Err(e) = self.finalize_if_done(study).await {
+            tracing::warn!(study_id = %study, error = %e, "finalising the study failed; retried at the next child or restart");
+        }
+    }
+
+    /// Runs a claimed study child and hands its result to the commit task (`commits`), or commits it here and
+    /// finalises its study (`None`). A child cancelled while it was held is dropped without running.
+    #[tracing::instrument(skip_all, fields(experiment_id = %held.child.id))]
+    async fn run_child(&self, held: Held, commits: Option<&Commits>) -> Result<(), StoreError> {
+        let Held { child, entry } = held;
+        let (id, study_id) = (child.id, child.study_id);
+        let inner = &self.inner;
+        if entry.cancel_requested() {
+            inner.registry.finish(id, Status::Cancelled);
+            self.finalize_logged(study_id).await;
+            return Ok(());
+        }
+        let info = ChildInfo { keep_trajectory: child.keep_trajectory };
+        let (done, elapsed) = self.simulate(id, &entry, child.spec, Some(info)).await;
+        self.record_run_time(elapsed);
+        let store = &inner.store;
+        let outcome = match done {
+            Done::Succeeded { metrics_json, trajectory, buckets } => {
+                ChildOutcome::Succeeded { metrics_json, trajectory, buckets }
+            }
+            Done::Failed { message, sim_time } => ChildOutcome::Failed { message, sim_time },
+            Done::Cancelled { sim_time } => {
+                tracing::info!(sim_time, "experiment cancelled");
+                let res = self
+                    .retry("record the cancel time", None, &inner.abort, move || store.set_cancel_time(id, sim_time))
+                    .await;
+                inner.registry.finish(id, Status::Cancelled);
+                self.finalize_logged(study_id).await;
+                return res;
+            }
+            Done::Interrupted => {
+                tracing::info!("experiment interrupted by shutdown; back in the queue");
+                inner.registry.forget(id);
+                return store.requeue(id).await.map(|_| ());
+            }
+        };
+        let finished = FinishedChild { id, study_id, outcome };
+        match commits {
+            Some(commits) => {
+                tracing::debug!(elapsed_ms = elapsed.as_millis() as u64, "run ended; result handed to the commit task");
+                if let Err(tokio::sync::mpsc::error::SendError(f)) = commits.send(finished).await {
+                    self.commit_children(vec![f], false).await;
+                }
+            }
+            None => self.commit_children(vec![finished], false).await,
+        }
+        Ok(())
+    }
+
+    /// The commit task: takes finished children's results and commits them together, a batch gathering what
+    /// arrives within [`COMMIT_DELAY`] of its first result (at most [`COMMIT_MAX`] children or
+    /// [`COMMIT_MAX_BYTES`]). Ends once every worker has ended and every result is committed.
+    async fn commit_loop(self, mut results: tokio::sync::mpsc::Receiver<FinishedChild>) {
+        while let Some(first) = results.recv().await {
+            let deadline = tokio::time::Instant::now() + COMMIT_DELAY;
+            let mut bytes = first.bytes();
+            let mut batch = vec![first];
+            while batch.len() < COMMIT_MAX && bytes < COMMIT_MAX_BYTES {
+                match tokio::time::timeout_at(deadline, results.recv()).await {
+                    Ok(Some(next)) => {
+                        bytes += next.bytes();
+                        batch.push(next);
+                    }
+                    Ok(None) | Err(_) => break,
+                }
+            }
+            self.commit_children(batch, true).await;
+        }
+        tracing::debug!("commit task stopped");
+    }
+
+    /// Commits finished children in one transaction ([`Store::finish_children`]), retried like a single result
+    /// (until [`RESULT_RETRY`], after which each is marked `failed` with the reason); then tells watchers and
+    /// finalises the studies the commit completed (in the background when `background`).
+    async fn commit_children(&self, batch: Vec<FinishedChild>, background: bool) {
+        let inner = &self.inner;
+        let store = &inner.store;
+        let abort = &inner.abort;
+        let deadline = Some(Instant::now() + RESULT_RETRY);
+        let now = db::now();
+        let res = self.retry("store the results", deadline, abort, || store.finish_children(&batch, now)).await;
+        let mut finalize = Vec::new();
+        match res {
+            Ok(out) => {
+                inner.batch_commits.fetch_add(1, Ordering::Relaxed);
+                inner.batch_children.fetch_add(batch.len() as u64, Ordering::Relaxed);
+                inner.batch_largest.fetch_max(batch.len() as u64, Ordering::Relaxed);
+                for (c, applied) in batch.iter().zip(out.applied) {
+                    let status = match (applied, &c.outcome) {
+                        (true, ChildOutcome::Succeeded { .. }) => {
+                            tracing::info!(experiment_id = %c.id, "experiment succeeded");
+                            Ok(Some(Status::Succeeded))
+                        }
+                        (true, ChildOutcome::Failed { message, .. }) => {
+                            tracing::info!(experiment_id = %c.id, %message, "experiment failed");
+                            Ok(Some(Status::Failed))
+                        }
+                        // No longer running: cancelled between the last progress callback and the commit.
+                        (false, _) => self.status_after_lost_race(c.id).await,
+                    };
+                    self.settle(c.id, status);
+                }
+                for study in out.finalizing {
+                    if background {
+                        let jobs = self.clone();
+                        inner.workers.spawn(async move { jobs.complete_logged(study).await });
+                    } else {
+                        self.complete_logged(study).await;
+                    }
+                }
+            }
+            Err(e) if abort.is_cancelled() => {
+                // The grace period of a shutdown is over: the rows stay `running`, and start-up recovery re-queues
+                // them.
+                tracing::error!(error = %e, children = batch.len(), "storing results failed at shutdown; they run again after the restart");
+                for c in &batch {
+                    inner.registry.forget(c.id);
+                }
+            }
+            Err(e) => {
+                let message = format!("internal error: the result could not be stored: {}", reason(&e));
+                tracing::error!(error = %e, children = batch.len(), "storing results failed; marking them failed");
+                for c in &batch {
+                    let status = self.fail(c.id, &message, None).await;
+                    self.settle(c.id, status);
+                    finalize.push(c.study_id);
+                }
+                finalize.sort();
+                finalize.dedup();
+                for study in finalize {
+                    self.finalize_logged(study).await;
+                }
+            }
+        }
+    }
+
+    /// Finishes a study that a commit moved to `finalizing`, logging a failure (redone at the next start).
+    async fn complete_logged(&self, study: Uuid) {
+        if let Err(e) = self.complete_finalize(study).await {
+            tracing::warn!(study_id = %study, error = %e, "finalising the study failed; redone at the next start");
+        }
+    }
+
+    /// Tells watchers how an experiment ended (or forgets it: back in the queue, or its row is gone).
+    fn settle(&self, id: Uuid, status: Result<Option<Status>, StoreError>) {
+        match status {
+            Ok(Some(status)) => self.inner.registry.finish(id, status),
+            Ok(None) => self.inner.registry.forget(id),
+            Err(e) => {
+                tracing::error!(experiment_id = %id, error = %e, "the final status could not be stored; the restart re-queues it");
+                self.inner.registry.forget(id);
+            }
+        }
+    }
+
+    /// Batched commits of study children so far (the test and the benchmark read them).
+    pub fn batch_stats(&self) -> BatchStats {
+        BatchStats {
+            commits: self.inner.batch_commits.load(Ordering::Relaxed),
+            children: self.inner.batch_children.load(Ordering::Relaxed),
+            largest: self.inner.batch_largest.load(Ordering::Relaxed),
+        }
     }
 
     /// Wakes the workers: study children were inserted.
@@ -308,27 +628,25 @@ impl Jobs {
                 return Err(e);
             }
         };
-        self.run_claimed(id, entry, spec_text, None).await
+        self.run_claimed(id, entry, spec_text).await
     }
 
-    /// Runs and stores an experiment this worker has claimed (`running` on disk).
-    async fn run_claimed(
+    /// Runs a claimed experiment's simulation on the blocking pool; how it ended and its wall time.
+    async fn simulate(
         &self,
         id: Uuid,
-        entry: Arc<Entry>,
+        entry: &Arc<Entry>,
         spec_text: String,
         child: Option<ChildInfo>,
-    ) -> Result<(), StoreError> {
+    ) -> (Done, Duration) {
         let inner = &self.inner;
-        let store = &inner.store;
         // A cancel that won the race between claim and now is still seen: the flag is checked first thing.
         entry.publish(Live { status: Status::Running, progress: 0.0, sim_time: 0.0 });
         tracing::info!("experiment started");
         let started = Instant::now();
-
         let observer = JobObserver {
             id,
-            entry: Arc::clone(&entry),
+            entry: Arc::clone(entry),
             abort: inner.abort.clone(),
             interrupted: false,
             store: inner.store.clone(),
@@ -342,8 +660,14 @@ impl Jobs {
         let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, observer, child))
             .await
             .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
+        (done, started.elapsed())
+    }
 
-        let elapsed = started.elapsed();
+    /// Runs and stores a single experiment this worker has claimed (`running` on disk).
+    async fn run_claimed(&self, id: Uuid, entry: Arc<Entry>, spec_text: String) -> Result<(), StoreError> {
+        let inner = &self.inner;
+        let store = &inner.store;
+        let (done, elapsed) = self.simulate(id, &entry, spec_text, None).await;
         let abort = &inner.abort;
         let stored = match done {
             Done::Succeeded { metrics_json, trajectory, buckets } => {
@@ -487,7 +811,8 @@ impl Jobs {
         self.inner.stopping.clone()
     }
 
-    /// Waits up to `grace` for running simulations, then stops the rest and puts them back in the queue.
+    /// Waits up to `grace` for running simulations, then stops the rest and puts them back in the queue, with the
+    /// study children claimed and not started.
     pub async fn shutdown(&self, grace: Duration) {
         self.begin_shutdown();
         // Closed, the tracker's wait ends once every worker has returned; workers started later would still be
@@ -497,6 +822,16 @@ impl Jobs {
             tracing::warn!(grace_s = grace.as_secs_f64(), "grace period over; putting running experiments back");
             self.inner.abort.cancel();
             self.inner.workers.wait().await;
+        }
+        let held: Vec<Uuid> = lock(&self.inner.held).drain(..).map(|h| h.child.id).collect();
+        for id in &held {
+            self.inner.registry.forget(*id);
+        }
+        match self.inner.store.requeue_children(&held).await {
+            Ok(n) if n > 0 => tracing::info!(children = n, "claimed study children put back in the queue"),
+            Ok(_) => {}
+            // Start-up recovery re-queues them.
+            Err(e) => tracing::warn!(error = %e, "putting claimed study children back failed; the restart does it"),
         }
     }
 }

@@ -109,6 +109,11 @@ impl Jobs {
         if !self.inner.store.begin_finalize(id).await? {
             return Ok(());
         }
+        self.complete_finalize(id).await
+    }
+
+    /// Finalises a study this caller moved to `finalizing`: representatives, summary, final status.
+    pub(crate) async fn complete_finalize(&self, id: Uuid) -> Result<(), StoreError> {
         let store = &self.inner.store;
         let Some(row) = store.get_study(id).await? else { return Ok(()) };
         let plan = plan_of(&row, self.limits())?;

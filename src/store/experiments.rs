@@ -252,6 +252,7 @@ impl Store {
     /// Records the progress of a running experiment.
     pub async fn set_progress(&self, id: Uuid, progress: f64) -> Result<(), StoreError> {
         self.check_file()?;
+        self.writes.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         sqlx::query("UPDATE experiments SET progress = ? WHERE id = ? AND status = 'running'")
             .bind(progress.clamp(0.0, 1.0))
             .bind(id.to_string())
@@ -282,23 +283,9 @@ impl Store {
         now: chrono::DateTime<chrono::Utc>,
     ) -> Result<bool, StoreError> {
         let mut tx = self.begin_write().await?;
-        let done = sqlx::query(
-            "UPDATE experiments SET status = 'succeeded', progress = 1, metrics = ?, finished_at = ?, \
-             error_message = NULL, error_sim_time = NULL, buckets = ? WHERE id = ? AND status = 'running'",
-        )
-        .bind(metrics_json)
-        .bind(fmt_time(now))
-        .bind(buckets)
-        .bind(id.to_string())
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        if done == 0 {
+        if !succeed_in(&mut tx, id, metrics_json, trajectory, buckets, now).await? {
             tx.rollback().await?;
             return Ok(false);
-        }
-        if let Some(trajectory) = trajectory {
-            insert_trajectory(&mut tx, id, trajectory).await?;
         }
         tx.commit().await?;
         Ok(true)
@@ -313,19 +300,9 @@ impl Store {
         now: chrono::DateTime<chrono::Utc>,
     ) -> Result<bool, StoreError> {
         let mut tx = self.begin_write().await?;
-        let done = sqlx::query(
-            "UPDATE experiments SET status = 'failed', error_message = ?, error_sim_time = ?, finished_at = ? \
-             WHERE id = ? AND status = 'running'",
-        )
-        .bind(message)
-        .bind(sim_time.filter(|t| t.is_finite()))
-        .bind(fmt_time(now))
-        .bind(id.to_string())
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
+        let done = fail_in(&mut tx, id, message, sim_time, now).await?;
         tx.commit().await?;
-        Ok(done == 1)
+        Ok(done)
     }
 
     /// Cancels a queued or running experiment.
@@ -371,16 +348,9 @@ impl Store {
     /// counted: it was not the experiment's fault.
     pub async fn requeue(&self, id: Uuid) -> Result<bool, StoreError> {
         let mut tx = self.begin_write().await?;
-        let done = sqlx::query(
-            "UPDATE experiments SET status = 'queued', progress = 0, started_at = NULL, \
-             attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END WHERE id = ? AND status = 'running'",
-        )
-        .bind(id.to_string())
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
+        let done = requeue_in(&mut tx, id).await?;
         tx.commit().await?;
-        Ok(done == 1)
+        Ok(done)
     }
 
     /// Start-up recovery after a stop of any kind: every experiment found `running` was interrupted. It is put
@@ -437,6 +407,74 @@ impl Store {
         tx.commit().await?;
         Ok(DeleteOutcome::Deleted)
     }
+}
+
+/// In `tx`: stores the result of a running experiment and marks it `succeeded`; `false` (nothing written) if it
+/// was no longer running.
+pub(super) async fn succeed_in(
+    tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>,
+    id: Uuid,
+    metrics_json: &str,
+    trajectory: Option<&EncodedTrajectory>,
+    buckets: Option<&[u8]>,
+    now: chrono::DateTime<chrono::Utc>,
+) -> Result<bool, StoreError> {
+    let done = sqlx::query(
+        "UPDATE experiments SET status = 'succeeded', progress = 1, metrics = ?, finished_at = ?, \
+         error_message = NULL, error_sim_time = NULL, buckets = ? WHERE id = ? AND status = 'running'",
+    )
+    .bind(metrics_json)
+    .bind(fmt_time(now))
+    .bind(buckets)
+    .bind(id.to_string())
+    .execute(&mut **tx)
+    .await?
+    .rows_affected();
+    if done == 0 {
+        return Ok(false);
+    }
+    if let Some(trajectory) = trajectory {
+        insert_trajectory(tx, id, trajectory).await?;
+    }
+    Ok(true)
+}
+
+/// In `tx`: marks a running experiment `failed`; `false` if it was no longer running.
+pub(super) async fn fail_in(
+    tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>,
+    id: Uuid,
+    message: &str,
+    sim_time: Option<f64>,
+    now: chrono::DateTime<chrono::Utc>,
+) -> Result<bool, StoreError> {
+    let done = sqlx::query(
+        "UPDATE experiments SET status = 'failed', error_message = ?, error_sim_time = ?, finished_at = ? \
+         WHERE id = ? AND status = 'running'",
+    )
+    .bind(message)
+    .bind(sim_time.filter(|t| t.is_finite()))
+    .bind(fmt_time(now))
+    .bind(id.to_string())
+    .execute(&mut **tx)
+    .await?
+    .rows_affected();
+    Ok(done == 1)
+}
+
+/// In `tx`: puts a running experiment back to `queued` without counting the attempt; `false` if it was not running.
+pub(super) async fn requeue_in(
+    tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>,
+    id: Uuid,
+) -> Result<bool, StoreError> {
+    let done = sqlx::query(
+        "UPDATE experiments SET status = 'queued', progress = 0, started_at = NULL, \
+         attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END WHERE id = ? AND status = 'running'",
+    )
+    .bind(id.to_string())
+    .execute(&mut **tx)
+    .await?
+    .rows_affected();
+    Ok(done == 1)
 }
 
 /// Inserts a result's trajectory (its shape row and its blocks) in `tx`.

@@ -154,6 +154,8 @@ pub struct Store {
     /// Turns for full-resolution trajectory reads, which each hold a connection and a blocking thread while they
     /// stream (see [`Store::with_max_full_reads`]).
     full_reads: Arc<tokio::sync::Semaphore>,
+    /// Write transactions begun (and autocommit writes), for the benchmarks' transactions per child.
+    writes: Arc<std::sync::atomic::AtomicU64>,
 }
 
 /// Full-resolution trajectory reads at once, unless configured (`--max-full-reads`).
@@ -221,7 +223,12 @@ impl Store {
             pool.set_connect_options(options.create_if_missing(false));
             Some(Arc::new(DbFile { path, dev: meta.dev(), ino: meta.ino() }))
         };
-        Ok(Self { pool, file, full_reads: Arc::new(tokio::sync::Semaphore::new(usize::from(DEFAULT_MAX_FULL_READS))) })
+        Ok(Self {
+            pool,
+            file,
+            full_reads: Arc::new(tokio::sync::Semaphore::new(usize::from(DEFAULT_MAX_FULL_READS))),
+            writes: Arc::default(),
+        })
     }
 
     /// Allows `n` (at least 1) full-resolution trajectory reads at once; call before cloning the store.
@@ -317,9 +324,15 @@ impl Store {
         self.pool.close().await;
     }
 
+    /// Write transactions begun so far by this store and its clones (each autocommit write counts as one).
+    pub fn write_transactions(&self) -> u64 {
+        self.writes.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
     /// A write transaction that holds the write lock from its start, on the file opened at start-up.
     async fn begin_write(&self) -> Result<Transaction<'static, Sqlite>, StoreError> {
         self.check_file()?;
+        self.writes.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.db_error(e))
     }
 

@@ -1,15 +1,21 @@
 //! The `studies` table and the study columns of `experiments` (see `migrations/0004_studies.sql`).
 //!
 //! A study's children are inserted in batches, one transaction per batch that also advances `studies.expanded`,
-//! so a restart resumes the expansion where it stopped. Workers take queued children straight from the database
-//! ([`Store::claim_next_child`]: one conditional update of the oldest queued child), so the in-memory queue,
-//! bounded for single submissions, never holds or refuses a study's 10⁵ children.
+//! so a restart resumes the expansion where it stopped. Workers take queued children straight from the database,
+//! several at a time ([`Store::claim_children`]: one conditional update of the oldest queued children), so the
+//! in-memory queue, bounded for single submissions, never holds or refuses a study's 10⁵ children; their results
+//! are committed several at a time too ([`Store::finish_children`]), with the `active → finalizing` step of each
+//! study whose last child that was, in the same transaction.
+//!
+//! The batch methods take and return plain vectors and each is one transaction of conditional updates (no
+//! SQLite-only SQL), so another backend implements them as they are (PostgreSQL: the claim's subquery with
+//! `FOR UPDATE SKIP LOCKED`).
 
 use uuid::Uuid;
 use uuid::fmt::Hyphenated;
 
 use super::codec::EncodedTrajectory;
-use super::experiments::insert_trajectory;
+use super::experiments::{fail_in, insert_trajectory, requeue_in, succeed_in};
 use super::{Status, Store, StoreError, fmt_time};
 
 /// Where a study is in its life, as stored.
@@ -90,6 +96,54 @@ pub struct ClaimedChild {
     pub study_id: Uuid,
     pub spec: String,
     pub keep_trajectory: bool,
+}
+
+/// How a child's run ended, to commit with [`Store::finish_children`].
+#[derive(Debug, Clone)]
+pub enum ChildOutcome {
+    Succeeded {
+        metrics_json: String,
+        /// Kept only when the study asks for it.
+        trajectory: Option<EncodedTrajectory>,
+        buckets: Option<Vec<u8>>,
+    },
+    Failed {
+        message: String,
+        sim_time: Option<f64>,
+    },
+}
+
+/// A finished child, to commit.
+#[derive(Debug, Clone)]
+pub struct FinishedChild {
+    pub id: Uuid,
+    pub study_id: Uuid,
+    pub outcome: ChildOutcome,
+}
+
+impl FinishedChild {
+    /// About how many bytes its commit writes (to bound a batch).
+    pub fn bytes(&self) -> usize {
+        match &self.outcome {
+            ChildOutcome::Succeeded { metrics_json, trajectory, buckets } => {
+                metrics_json.len()
+                    + buckets.as_ref().map_or(0, Vec::len)
+                    + trajectory.as_ref().map_or(0, |t| t.data.len() + t.chunks.iter().map(Vec::len).sum::<usize>())
+            }
+            ChildOutcome::Failed { message, .. } => message.len(),
+        }
+    }
+}
+
+/// What [`Store::finish_children`] committed.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FinishedBatch {
+    /// Per child, in the order given: whether it was still `running` and now is final (`false`: a cancel won, or
+    /// the row is gone; nothing was written for it).
+    pub applied: Vec<bool>,
+    /// The studies that this commit moved `active → finalizing` (their last open child was in it): the caller
+    /// finalises them.
+    pub finalizing: Vec<Uuid>,
 }
 
 /// One child as the runs table and the summary read it.
@@ -206,22 +260,87 @@ impl Store {
         &self,
         now: chrono::DateTime<chrono::Utc>,
     ) -> Result<Option<ClaimedChild>, StoreError> {
+        Ok(self.claim_children(1, now).await?.into_iter().next())
+    }
+
+    /// Claims the `limit` oldest queued study children (`queued → running`, one start counted each) in one
+    /// transaction, committed before it returns; oldest first, fewer (or none) when fewer are queued.
+    pub async fn claim_children(
+        &self,
+        limit: u32,
+        now: chrono::DateTime<chrono::Utc>,
+    ) -> Result<Vec<ClaimedChild>, StoreError> {
         let mut tx = self.begin_write().await?;
-        let row: Option<(Hyphenated, Hyphenated, String, bool)> = sqlx::query_as(
+        let rows: Vec<(Hyphenated, Hyphenated, String, bool)> = sqlx::query_as(
             "UPDATE experiments SET status = 'running', progress = 0, started_at = ?, attempts = attempts + 1 \
-             WHERE id = (SELECT id FROM experiments WHERE status = 'queued' AND study_id IS NOT NULL ORDER BY id LIMIT 1) \
-             AND status = 'queued' RETURNING id, study_id, spec, keep_trajectory",
+             WHERE id IN (SELECT id FROM experiments WHERE status = 'queued' AND study_id IS NOT NULL \
+             ORDER BY id LIMIT ?) AND status = 'queued' RETURNING id, study_id, spec, keep_trajectory",
         )
         .bind(fmt_time(now))
-        .fetch_optional(&mut *tx)
+        .bind(i64::from(limit.max(1)))
+        .fetch_all(&mut *tx)
         .await?;
         tx.commit().await?;
-        Ok(row.map(|(id, study, spec, keep)| ClaimedChild {
-            id: id.into_uuid(),
-            study_id: study.into_uuid(),
-            spec,
-            keep_trajectory: keep,
-        }))
+        let mut claimed: Vec<ClaimedChild> = rows
+            .into_iter()
+            .map(|(id, study, spec, keep)| ClaimedChild {
+                id: id.into_uuid(),
+                study_id: study.into_uuid(),
+                spec,
+                keep_trajectory: keep,
+            })
+            .collect();
+        // `RETURNING` promises no order; ids are UUIDv7, so this is the order of insertion.
+        claimed.sort_by_key(|c| c.id);
+        Ok(claimed)
+    }
+
+    /// Commits the results of running children in one transaction: each is a conditional update (`running →
+    /// succeeded | failed`, with its metrics, buckets and kept trajectory), then every study that has no open
+    /// child left moves `active → finalizing` in the same transaction. See [`FinishedBatch`].
+    pub async fn finish_children(
+        &self,
+        children: &[FinishedChild],
+        now: chrono::DateTime<chrono::Utc>,
+    ) -> Result<FinishedBatch, StoreError> {
+        let mut tx = self.begin_write().await?;
+        let mut applied = Vec::with_capacity(children.len());
+        for c in children {
+            let done = match &c.outcome {
+                ChildOutcome::Succeeded { metrics_json, trajectory, buckets } => {
+                    succeed_in(&mut tx, c.id, metrics_json, trajectory.as_ref(), buckets.as_deref(), now).await?
+                }
+                ChildOutcome::Failed { message, sim_time } => fail_in(&mut tx, c.id, message, *sim_time, now).await?,
+            };
+            applied.push(done);
+        }
+        let mut studies: Vec<Uuid> =
+            children.iter().zip(&applied).filter(|(_, done)| **done).map(|(c, _)| c.study_id).collect();
+        studies.sort();
+        studies.dedup();
+        let mut finalizing = Vec::new();
+        for study in studies {
+            if begin_finalize_in(&mut tx, study).await? {
+                finalizing.push(study);
+            }
+        }
+        tx.commit().await?;
+        Ok(FinishedBatch { applied, finalizing })
+    }
+
+    /// Puts claimed children that never started back to `queued` (their start not counted), in one transaction;
+    /// how many were still `running`.
+    pub async fn requeue_children(&self, ids: &[Uuid]) -> Result<u64, StoreError> {
+        if ids.is_empty() {
+            return Ok(0);
+        }
+        let mut tx = self.begin_write().await?;
+        let mut n = 0;
+        for id in ids {
+            n += u64::from(requeue_in(&mut tx, *id).await?);
+        }
+        tx.commit().await?;
+        Ok(n)
     }
 
     /// The study an experiment belongs to, if any.
@@ -290,16 +409,9 @@ impl Store {
     /// `active → finalizing` once every child is inserted and final; `true` for the one caller that wins.
     pub async fn begin_finalize(&self, id: Uuid) -> Result<bool, StoreError> {
         let mut tx = self.begin_write().await?;
-        let n = sqlx::query(
-            "UPDATE studies SET status = 'finalizing' WHERE id = ? AND status = 'active' AND expanded = total \
-             AND NOT EXISTS (SELECT 1 FROM experiments WHERE study_id = studies.id AND status IN ('queued', 'running'))",
-        )
-        .bind(id.to_string())
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
+        let done = begin_finalize_in(&mut tx, id).await?;
         tx.commit().await?;
-        Ok(n == 1)
+        Ok(done)
     }
 
     /// `finalizing → status` with the summary. `false` if it was no longer finalizing (cancelled, deleted).
@@ -506,4 +618,17 @@ async fn study_status(
         .bind(id.to_string())
         .fetch_optional(&mut **tx)
         .await?)
+}
+
+/// In `tx`: `active → finalizing` once every child is inserted and final; `true` if this update made it.
+async fn begin_finalize_in(tx: &mut sqlx::Transaction<'static, sqlx::Sqlite>, id: Uuid) -> Result<bool, StoreError> {
+    let n = sqlx::query(
+        "UPDATE studies SET status = 'finalizing' WHERE id = ? AND status = 'active' AND expanded = total \
+         AND NOT EXISTS (SELECT 1 FROM experiments WHERE study_id = studies.id AND status IN ('queued', 'running'))",
+    )
+    .bind(id.to_string())
+    .execute(&mut **tx)
+    .await?
+    .rows_affected();
+    Ok(n == 1)
 }

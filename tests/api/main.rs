@@ -6,6 +6,7 @@
 mod helpers;
 
 mod auth;
+mod batches;
 mod cancel;
 mod contract;
 mod defence;
