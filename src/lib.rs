@@ -12,6 +12,8 @@ pub mod config;
 pub mod dynamics;
 /// The job system: bounded queue, workers on blocking threads, progress, cancellation, recovery.
 pub mod jobs;
+/// Models a spec can name (built-in, registry, file): the resolver interface.
+pub mod models;
 /// Wire types of results (metrics, trajectory) and CSV output.
 pub mod result;
 /// One call from a spec to a result, used by the CLI and the service workers.
