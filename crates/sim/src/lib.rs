@@ -4,6 +4,7 @@
 pub mod control;
 pub mod fractional;
 pub mod metrics;
+pub mod ndof;
 pub mod plant;
 pub mod rigid;
 pub mod run;
