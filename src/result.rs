@@ -53,6 +53,55 @@ pub struct Metrics {
     pub fixed_time_bounds: Option<FixedTimeBounds>,
     /// Number of time steps simulated.
     pub steps: u64,
+    /// The joint names in q order (runs on a `model` only; absent for the paper's arm).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joints: Option<Vec<String>>,
+    /// The fixed-time bounds of each joint with its own gains (FoFtNTSM runs on a `model`); `fixed_time_bounds`
+    /// is then the largest over the joints.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fixed_time_bounds_per_joint: Option<Vec<FixedTimeBounds>>,
+    /// The first time a joint left its URDF position limits (runs on a `model`: `null` when none did; absent for
+    /// the paper's arm). Continuous joints have no limits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint_limit_violation: Option<Option<JointLimitViolation>>,
+}
+
+/// Where and when a joint first left its position limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct JointLimitViolation {
+    /// Grid time in s of the first sample outside the limits.
+    pub time: f64,
+    /// The joint's number, 1-based in q order (as in the trajectory's columns).
+    pub joint: u32,
+    /// The joint's name.
+    pub name: String,
+    /// Its position there, rad or m.
+    pub position: f64,
+    pub lower: f64,
+    pub upper: f64,
+}
+
+fn wire_bounds(b: sim::metrics::FixedTimeBounds) -> FixedTimeBounds {
+    FixedTimeBounds { t1: finite(b.t1), t2: finite(b.t2), t3: finite(b.t3), total: finite(b.total()) }
+}
+
+impl Metrics {
+    /// The metrics of an n-joint run, with its joint names.
+    pub fn from_ndof(out: &sim::ndof::NRunOutput, joints: Vec<String>) -> Self {
+        let mut m = Self::from(&out.metrics);
+        m.fixed_time_bounds_per_joint =
+            out.bounds_per_joint.as_ref().map(|b| b.iter().copied().map(wire_bounds).collect());
+        m.joint_limit_violation = Some(out.joint_limit_violation.map(|v| JointLimitViolation {
+            time: v.time,
+            joint: v.joint as u32 + 1,
+            name: joints.get(v.joint).cloned().unwrap_or_default(),
+            position: v.position,
+            lower: v.lower,
+            upper: v.upper,
+        }));
+        m.joints = Some(joints);
+        m
+    }
 }
 
 impl From<&sim::metrics::Metrics> for Metrics {
@@ -71,13 +120,11 @@ impl From<&sim::metrics::Metrics> for Metrics {
             max_abs_torque: m.max_abs_torque.clone(),
             // JSON has no infinity: a bound that overflows (K₁ = 1e-310 is an allowed gain) is null, as documented,
             // rather than a `null` where the schema promises a number.
-            fixed_time_bounds: m.fixed_time_bounds.map(|b| FixedTimeBounds {
-                t1: finite(b.t1),
-                t2: finite(b.t2),
-                t3: finite(b.t3),
-                total: finite(b.total()),
-            }),
+            fixed_time_bounds: m.fixed_time_bounds.map(wire_bounds),
             steps: m.steps,
+            joints: None,
+            fixed_time_bounds_per_joint: None,
+            joint_limit_violation: None,
         }
     }
 }

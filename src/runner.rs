@@ -1,5 +1,6 @@
 //! From a spec to a result in one call: validate, convert, run the core, convert the output to wire types.
 
+use crate::models::{Builtins, ModelSource};
 use crate::result::Metrics;
 use crate::sim::{self, Observer, SimError};
 use crate::spec::{ExperimentSpec, FieldError, Limits};
@@ -22,7 +23,31 @@ pub enum RunError {
 }
 
 /// Validates `spec` against `limits`, runs it, and reports progress and polls for cancellation through `observer`.
+/// A `model` is resolved among the built-in models.
 pub fn run_spec(spec: &ExperimentSpec, limits: &Limits, observer: &mut dyn Observer) -> Result<RunOutcome, RunError> {
+    run_spec_with(spec, limits, &Builtins, observer)
+}
+
+/// [`run_spec`] with the models of `models`: a spec without a `model` runs the paper's arm (the 2-joint path,
+/// unchanged), one with a `model` the n-joint path on its URDF.
+pub fn run_spec_with(
+    spec: &ExperimentSpec,
+    limits: &Limits,
+    models: &dyn ModelSource,
+    observer: &mut dyn Observer,
+) -> Result<RunOutcome, RunError> {
+    if spec.model.is_some() {
+        let scenario = spec.to_ndof_scenario(limits, models).map_err(RunError::Invalid)?;
+        let joints = spec.joint_names(models).unwrap_or_default();
+        let out = sim::ndof::run_model(&scenario, observer).map_err(|e| match e {
+            sim::ndof::NdofError::Sim(e) => RunError::Sim(e),
+            sim::ndof::NdofError::Setup(message) => {
+                RunError::Invalid(vec![FieldError { pointer: "/model".into(), message }])
+            }
+        })?;
+        let metrics = Metrics::from_ndof(&out, joints);
+        return Ok(RunOutcome { metrics, columns: out.trajectory.into_columns() });
+    }
     let scenario = spec.to_scenario(limits).map_err(RunError::Invalid)?;
     let out = sim::run(&scenario, observer)?;
     Ok(RunOutcome { metrics: Metrics::from(&out.metrics), columns: out.trajectory.into_columns() })

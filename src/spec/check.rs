@@ -28,6 +28,11 @@ pub(crate) struct Problems {
 }
 
 impl Problems {
+    /// A problem of the document's shape (a field that must not be there): the value is not read into the spec.
+    pub fn fail_shape(&mut self, pointer: impl Into<String>, message: impl Into<String>) {
+        self.push(true, || pointer.into(), || message.into());
+    }
+
     /// A problem of a value (its range, its length) at `pointer`.
     pub fn fail(&mut self, pointer: impl Into<String>, message: impl Into<String>) {
         self.push(false, || pointer.into(), || message.into());
@@ -40,6 +45,11 @@ impl Problems {
         } else {
             self.more += 1;
         }
+    }
+
+    /// Whether a problem was reported at `prefix` or below it.
+    pub fn has_prefix(&self, prefix: &str) -> bool {
+        self.errors.iter().any(|e| e.pointer.starts_with(prefix))
     }
 
     /// Whether a problem is already reported at `pointer`; rules between fields skip fields that have one.
@@ -130,6 +140,9 @@ enum OneOf {
     Tagged { property: String, variants: Vec<(String, usize)> },
     /// `oneOf: [X, {type: null}]` where X does not accept null.
     Nullable(usize),
+    /// `oneOf` of items that each accept one JSON type, all different (a per-joint gain: a number or an array):
+    /// dispatched on the value's type.
+    ByKind(Vec<(u8, usize)>),
 }
 
 #[derive(Debug)]
@@ -318,7 +331,29 @@ impl Compiler<'_> {
                 }
                 Ok(OneOf::Nullable(other))
             }
-            _ => Err("only tagged (with a discriminator) and nullable `oneOf` are supported".into()),
+            _ => {
+                // Each item accepts exactly one JSON type, and no two the same one.
+                let mut by_kind = Vec::new();
+                for item in items {
+                    let n = self.add(item)?;
+                    let mut at = n;
+                    while let Some(r) = self.nodes[at].reference {
+                        at = r;
+                    }
+                    match self.nodes[at].types {
+                        Some(t) if t.count_ones() == 1 && !by_kind.iter().any(|(k, _)| k & t != 0) => {
+                            by_kind.push((t, n))
+                        }
+                        _ => {
+                            return Err(
+                                "only tagged (with a discriminator), nullable and one-type-per-item `oneOf` are supported"
+                                    .into(),
+                            );
+                        }
+                    }
+                }
+                Ok(OneOf::ByKind(by_kind))
+            }
         }
     }
 }
@@ -481,6 +516,16 @@ impl<'a> Walker<'a, '_> {
         }
         match &node.one_of {
             Some(OneOf::Nullable(x)) if !v.is_null() => self.walk(*x, v),
+            Some(OneOf::ByKind(items)) => {
+                let k = kind(v);
+                match items.iter().find(|(t, _)| t & k != 0) {
+                    Some((_, target)) => self.walk(*target, v),
+                    None => {
+                        let all = items.iter().fold(0, |a, (t, _)| a | t);
+                        return self.shape(None, || format!("must be {}, got {}", expected(all, false), describe(v)));
+                    }
+                }
+            }
             Some(OneOf::Tagged { property, variants }) => {
                 let Some(obj) = v.as_object() else {
                     return self.shape(None, || format!("must be an object, got {}", describe(v)));

@@ -80,6 +80,16 @@ pub fn parse(text: &[u8]) -> Result<ExperimentSpec, SpecError> {
     let value = parse_value(text)?;
     let mut problems = Problems::default();
     check_value(&value, &mut problems);
+    // With a `model`, the paper arm's sections must be absent (not merely equal to their defaults).
+    if let Some(obj) = value.as_object()
+        && obj.get("model").is_some_and(|m| !m.is_null())
+    {
+        for section in super::PAPER_SECTIONS {
+            if obj.contains_key(section) {
+                problems.fail_shape(format!("/{section}"), super::with_model(section));
+            }
+        }
+    }
     if problems.has_shape_errors() {
         return Err(SpecError::Invalid(problems.into_errors()));
     }

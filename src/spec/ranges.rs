@@ -75,7 +75,23 @@ pub enum Rule {
     Lists { len: usize, max_each: usize },
     /// A string of at most this many characters (Unicode scalar values, as JSON Schema counts them).
     MaxChars(usize),
+    /// An array of exactly `len` numbers, each in the range (not one per joint: e.g. a gravity vector).
+    Exactly { range: Range, len: usize },
+    /// An array of one number per joint of the spec's `model` (1 to [`MAX_JOINTS`] entries in the schema; the
+    /// model's count is a rule between fields), each in the range.
+    Joints(Range),
+    /// One number for every joint, or an array of one per joint, each in the range (published as a `oneOf` of a
+    /// number and an array).
+    PerJoint(Range),
+    /// `"urdf"` (the URDF's effort limits), one number for every joint, or one per joint, each in the range.
+    UrdfOrPerJoint(Range),
+    /// An array of one list per joint of the spec's `model`, each of at most `max_each` items.
+    JointLists { max_each: usize },
 }
+
+/// The most joints an n-joint run may have (the schema's array bound; the model's count is checked against the
+/// spec).
+pub const MAX_JOINTS: usize = crate::sim::ndof::MAX_JOINTS;
 
 /// One row of the table: the field `field` of the schema component `schema` (as named in the OpenAPI document).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -91,6 +107,14 @@ const fn num(schema: &'static str, field: &'static str, range: Range) -> Field {
 
 const fn each(schema: &'static str, field: &'static str, range: Range) -> Field {
     Field { schema, field, rule: Rule::Each { range, len: DOF } }
+}
+
+const fn joints(schema: &'static str, field: &'static str, range: Range) -> Field {
+    Field { schema, field, rule: Rule::Joints(range) }
+}
+
+const fn per_joint(schema: &'static str, field: &'static str, range: Range) -> Field {
+    Field { schema, field, rule: Rule::PerJoint(range) }
 }
 
 /// Gains: positive, and bounded so that a typo (1e60) is caught rather than run.
@@ -185,7 +209,32 @@ pub const FIELDS: &[Field] = &[
     num("MetricsSpec", "transient_time", Range::closed(0.0, 3600.0)),
     num("MetricsSpec", "settling_tolerance", Range::open(0.0, f64::INFINITY)),
     num("MetricsSpec", "hf_window", Range::left_open(0.0, 10.0)),
+    // n-joint runs (`model` and `robot`).
+    Field { schema: "ExperimentSpec", field: "model", rule: Rule::MaxChars(200) },
+    Field { schema: "RobotSpec", field: "gravity", rule: Rule::Exactly { range: GRAVITY_COMPONENT, len: 3 } },
+    Field { schema: "RobotSpec", field: "torque_limit", rule: Rule::UrdfOrPerJoint(TORQUE_LIMIT) },
+    num("LockedJoint", "value", Range::closed(-100.0, 100.0)),
+    per_joint("JointGains", "k1", GAIN),
+    per_joint("JointGains", "k2", GAIN),
+    per_joint("JointGains", "kbar1", GAIN),
+    per_joint("JointGains", "kbar2", GAIN),
+    per_joint("JointGains", "big_k1", GAIN),
+    per_joint("JointGains", "big_k2", GAIN),
+    per_joint("JointGains", "zeta", BOUND),
+    per_joint("JointGains", "a", GAIN),
+    per_joint("JointGains", "b", GAIN),
+    per_joint("JointGains", "eta", BOUND),
+    joints("RobotInitialState", "q", Range::closed(-100.0, 100.0)),
+    joints("RobotInitialState", "dq", Range::closed(-1000.0, 1000.0)),
+    Field { schema: "RobotReferenceSinusoids", field: "joints", rule: Rule::JointLists { max_each: 64 } },
+    Field { schema: "RobotDisturbanceSinusoids", field: "joints", rule: Rule::JointLists { max_each: 64 } },
+    per_joint("RobotNoise", "position_std", Range::closed(0.0, 10.0)),
+    per_joint("RobotNoise", "velocity_std", Range::closed(0.0, 100.0)),
+    num("RobotNoise", "seed", SEED),
 ];
+
+/// Each component of a gravity vector in m/s².
+pub const GRAVITY_COMPONENT: Range = Range::closed(-1e3, 1e3);
 
 /// The numeric range of `schema.field`, if the table has one.
 pub fn number(schema: &str, field: &str) -> Option<Range> {

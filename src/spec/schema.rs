@@ -23,7 +23,7 @@ use serde_json::{Map, Value, json};
 use utoipa::{PartialSchema, ToSchema};
 
 use super::ExperimentSpec;
-use super::ranges::{FIELDS, Range, Rule};
+use super::ranges::{FIELDS, MAX_JOINTS, Range, Rule};
 
 /// The component name of the whole spec.
 pub const ROOT: &str = "ExperimentSpec";
@@ -124,6 +124,59 @@ fn apply(p: &mut Value, rule: Rule) {
         Rule::MaxChars(n) => {
             p["maxLength"] = json!(n);
             format!("Allowed: at most {n} characters.")
+        }
+        Rule::Exactly { range, len } => {
+            p["minItems"] = json!(len);
+            p["maxItems"] = json!(len);
+            if let Some(items) = p.get_mut("items") {
+                set_range(items, range);
+            }
+            format!("Allowed: {len} entries, each in {range}.")
+        }
+        Rule::Joints(range) => {
+            p["minItems"] = json!(1);
+            p["maxItems"] = json!(MAX_JOINTS);
+            if let Some(items) = p.get_mut("items") {
+                set_range(items, range);
+            }
+            format!("Allowed: one entry per joint of the model, each in {range}.")
+        }
+        Rule::PerJoint(range) | Rule::UrdfOrPerJoint(range) => {
+            // The derived schema (a reference, possibly nullable) is replaced by the inline `oneOf` with the
+            // ranges: one shared component could not carry each field's own range.
+            let mut number = json!({"type": "number", "format": "double"});
+            set_range(&mut number, range);
+            let array = json!({"type": "array", "items": number.clone(), "minItems": 1, "maxItems": MAX_JOINTS});
+            let mut items = vec![number, array];
+            let urdf = matches!(rule, Rule::UrdfOrPerJoint(_));
+            if urdf {
+                items.insert(0, json!({"type": "string", "enum": ["urdf"]}));
+            }
+            // An `Option` field (derived as a nullable `oneOf`) stays nullable.
+            let nullable =
+                p.get("oneOf").and_then(Value::as_array).is_some_and(|o| o.iter().any(|i| i["type"] == "null"))
+                    || p.get("type").and_then(Value::as_array).is_some_and(|t| t.iter().any(|x| x == "null"));
+            if nullable {
+                items.push(json!({"type": "null"}));
+            }
+            let description = p.get("description").or_else(|| p.pointer("/oneOf/0/description")).cloned();
+            *p = json!({ "oneOf": items });
+            if let Some(d) = description {
+                p["description"] = d;
+            }
+            if urdf {
+                format!("Allowed: `urdf`, one number for all joints, or one per joint, each in {range}.")
+            } else {
+                format!("Allowed: one number for all joints, or one per joint, each in {range}.")
+            }
+        }
+        Rule::JointLists { max_each } => {
+            p["minItems"] = json!(1);
+            p["maxItems"] = json!(MAX_JOINTS);
+            if let Some(items) = p.get_mut("items") {
+                items["maxItems"] = json!(max_each);
+            }
+            format!("Allowed: one list per joint of the model, of at most {max_each} terms each.")
         }
     };
     let default = p.get("default").filter(|d| !d.is_null()).map(|d| format!(" Default: {}.", prose(d)));

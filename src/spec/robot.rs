@@ -1,0 +1,463 @@
+//! The n-joint part of a spec: the `model` a run simulates (a built-in URDF or a registered one) and the `robot`
+//! section of per-joint settings, their rules against the model (vector lengths name the joint count and the
+//! joints), and the conversion into the core's [`sim::ndof::NScenario`]. Ranges are in [`super::ranges`].
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::check::Problems;
+use super::controllers::ControllerSpec;
+use super::signals::Sinusoid;
+use crate::models::{JointSummary, ModelSource};
+use crate::sim;
+use crate::sim::ndof::{NControllerConfig, NFoftntsmParams, NFtsmcParams};
+use crate::sim::rigid::{JointKind, Model};
+
+/// One number for every joint, or one per joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub enum PerJoint {
+    All(f64),
+    Each(Vec<f64>),
+}
+
+impl PerJoint {
+    /// The values for n joints (a checked spec: an array has n entries).
+    pub fn values(&self, n: usize) -> Vec<f64> {
+        match self {
+            Self::All(v) => vec![*v; n],
+            Self::Each(v) => v.clone(),
+        }
+    }
+
+    fn len(&self) -> Option<usize> {
+        match self {
+            Self::All(_) => None,
+            Self::Each(v) => Some(v.len()),
+        }
+    }
+}
+
+/// `"urdf"`: the URDF's effort limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FromUrdf {
+    Urdf,
+}
+
+/// An actuator limit: the URDF's `<limit effort>` of each joint, one number for all joints, or one per joint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(untagged)]
+pub enum TorqueLimit {
+    Urdf(FromUrdf),
+    All(f64),
+    Each(Vec<f64>),
+}
+
+/// A joint held at a value: removed from q and merged into its parent body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LockedJoint {
+    /// The joint's name in the URDF (revolute, continuous or prismatic).
+    pub joint: String,
+    /// Its position in rad or m.
+    pub value: f64,
+}
+
+/// Per-joint values of the controller's linear gains; each overrides the controller's number for that gain.
+/// FoFtNTSM: `k1`, `k2`, `kbar1`, `kbar2`, `big_k1`, `big_k2`, `zeta`; FTSMC: `a`, `b`, `eta`, `zeta`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct JointGains {
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub k1: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub k2: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kbar1: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub kbar2: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub big_k1: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub big_k2: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub zeta: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub a: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub b: Option<PerJoint>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eta: Option<PerJoint>,
+}
+
+impl JointGains {
+    fn entries(&self) -> [(&'static str, &Option<PerJoint>); 10] {
+        [
+            ("k1", &self.k1),
+            ("k2", &self.k2),
+            ("kbar1", &self.kbar1),
+            ("kbar2", &self.kbar2),
+            ("big_k1", &self.big_k1),
+            ("big_k2", &self.big_k2),
+            ("zeta", &self.zeta),
+            ("a", &self.a),
+            ("b", &self.b),
+            ("eta", &self.eta),
+        ]
+    }
+}
+
+/// q_d(t) per joint of the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RobotReference {
+    /// Per joint i (1-based): c + a sin(ωt) with c the middle of the joint's range, a = ¼ of the half range (at most
+    /// 0.5 rad, or 0.05 m for a prismatic joint), ω = 0.5 + 0.1(i − 1) rad/s; a joint without limits: c = 0,
+    /// a = 0.5 rad. Inside the limits by construction.
+    #[default]
+    Default,
+    /// Per joint, a sum of sinusoids: `joints[i]` is the list of terms of joint i.
+    Sinusoids { joints: Vec<Vec<Sinusoid>> },
+}
+
+/// d(t) per joint of the model, N·m (revolute) or N (prismatic).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum RobotDisturbance {
+    #[default]
+    None,
+    /// Per joint, a sum of sinusoids.
+    Sinusoids { joints: Vec<Vec<Sinusoid>> },
+}
+
+/// q(0) and q̇(0) per joint of the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotInitialState {
+    /// q(0) in rad or m; `null`: the reference at t = 0 plus 0.1 rad (0.01 m for a prismatic joint), kept inside
+    /// the joint's limits, as the paper starts 0.1 rad off.
+    pub q: Option<Vec<f64>>,
+    /// q̇(0); `null`: zero.
+    pub dq: Option<Vec<f64>>,
+}
+
+/// Additive Gaussian measurement noise on q and q̇, per joint (a seeded ChaCha20 stream, as the paper arm's).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotNoise {
+    /// Standard deviation on measured q.
+    pub position_std: PerJoint,
+    /// Standard deviation on measured q̇.
+    pub velocity_std: PerJoint,
+    /// Seed of the noise stream.
+    pub seed: u64,
+}
+
+impl Default for RobotNoise {
+    fn default() -> Self {
+        Self { position_std: PerJoint::All(1e-3), velocity_std: PerJoint::All(1e-2), seed: 1 }
+    }
+}
+
+/// Per-joint settings of a run on a `model`. Every field optional.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotSpec {
+    /// Gravity in the world frame in m/s² (URDF convention: z up).
+    pub gravity: Vec<f64>,
+    /// Joints held at a value. `null`: the model's default (the Panda's fingers at 0.02 m; none otherwise).
+    pub locked: Option<Vec<LockedJoint>>,
+    /// Per-joint values of the controller's gains.
+    pub gains: JointGains,
+    pub reference: RobotReference,
+    pub initial_state: RobotInitialState,
+    pub disturbance: RobotDisturbance,
+    /// `null` (default): no measurement noise.
+    pub noise: Option<RobotNoise>,
+    /// Actuator limits: τᵢ is clipped to [−limitᵢ, limitᵢ]. `urdf`: each joint's `<limit effort>`, where an effort
+    /// of 0 or none means no limit (URDF tools read 0 as "not given": the double pendulum says `effort="0"`).
+    /// `null`: no limit.
+    pub torque_limit: Option<TorqueLimit>,
+}
+
+impl Default for RobotSpec {
+    fn default() -> Self {
+        Self {
+            gravity: vec![0.0, 0.0, -9.81],
+            locked: None,
+            gains: JointGains::default(),
+            reference: RobotReference::Default,
+            initial_state: RobotInitialState::default(),
+            disturbance: RobotDisturbance::None,
+            noise: None,
+            torque_limit: None,
+        }
+    }
+}
+
+/// The model and its joints as a checked spec uses them.
+pub(super) struct Resolved {
+    pub joints: Vec<JointSummary>,
+    pub nominal: Model,
+}
+
+/// "6 joints of model `ur5`: shoulder_pan_joint, …"
+fn joint_list(name: &str, joints: &[JointSummary]) -> String {
+    let names: Vec<&str> = joints.iter().map(|j| j.name.as_str()).collect();
+    format!("{} joints of model `{name}`: {}", joints.len(), names.join(", "))
+}
+
+fn length(c: &mut Problems, pointer: &str, len: usize, name: &str, joints: &[JointSummary]) {
+    if len != joints.len() {
+        c.fail(
+            pointer,
+            format!(
+                "must have exactly {} entries, one per joint ({}), got {len}",
+                joints.len(),
+                joint_list(name, joints)
+            ),
+        );
+    }
+}
+
+/// Whether a joint is a slider (lengths in m) rather than a hinge.
+fn prismatic(j: &JointSummary) -> bool {
+    j.kind == JointKind::Prismatic
+}
+
+/// Finite (lower, upper) of a joint with both limits, for revolute and prismatic joints.
+fn range_of(j: &JointSummary) -> Option<(f64, f64)> {
+    match (j.kind, j.limits.lower, j.limits.upper) {
+        (JointKind::Continuous, _, _) => None,
+        (_, Some(lo), Some(hi)) if lo.is_finite() && hi.is_finite() => Some((lo, hi)),
+        _ => None,
+    }
+}
+
+/// The default reference of joint i (0-based).
+fn default_reference(i: usize, j: &JointSummary) -> Vec<sim::signals::Sinusoid> {
+    let cap = if prismatic(j) { 0.05 } else { 0.5 };
+    let (offset, amplitude) = match range_of(j) {
+        Some((lo, hi)) => (0.5 * (lo + hi), (0.25 * 0.5 * (hi - lo)).min(cap)),
+        None => (0.0, cap),
+    };
+    vec![sim::signals::Sinusoid { amplitude, omega: 0.5 + 0.1 * i as f64, phase: 0.0, offset }]
+}
+
+fn sinusoids(joints: &[Vec<Sinusoid>]) -> Vec<Vec<sim::signals::Sinusoid>> {
+    joints
+        .iter()
+        .map(|terms| {
+            terms
+                .iter()
+                .map(|s| sim::signals::Sinusoid {
+                    amplitude: s.amplitude,
+                    omega: s.omega,
+                    phase: s.phase,
+                    offset: s.offset,
+                })
+                .collect()
+        })
+        .collect()
+}
+
+impl RobotSpec {
+    /// Resolves the model and checks every per-joint setting against it; `None` when the model is unusable (the
+    /// problem is reported at `/model` or `/robot/locked`).
+    pub(super) fn check(
+        &self,
+        name: &str,
+        controller: &ControllerSpec,
+        models: &dyn ModelSource,
+        c: &mut Problems,
+    ) -> Option<Resolved> {
+        let model = match models.resolve(name) {
+            Ok(m) => m,
+            Err(e) => {
+                c.fail("/model", e.to_string());
+                return None;
+            }
+        };
+        let locked: Vec<(String, f64)> = match &self.locked {
+            None => model.default_locked.clone(),
+            Some(l) => l.iter().map(|j| (j.joint.clone(), j.value)).collect(),
+        };
+        if let Some(list) = &self.locked {
+            let movable = model.movable_joints();
+            for (k, j) in list.iter().enumerate() {
+                if !movable.iter().any(|m| m.name == j.joint) {
+                    let names: Vec<&str> = movable.iter().map(|m| m.name.as_str()).collect();
+                    c.fail(
+                        format!("/robot/locked/{k}/joint"),
+                        format!(
+                            "must name a movable joint of model `{name}` ({}), got `{}`",
+                            names.join(", "),
+                            j.joint
+                        ),
+                    );
+                }
+            }
+            if c.has_prefix("/robot/locked") {
+                return None;
+            }
+        }
+        let gravity = Vector3::new(
+            self.gravity.first().copied().unwrap_or(0.0),
+            self.gravity.get(1).copied().unwrap_or(0.0),
+            self.gravity.get(2).copied().unwrap_or(0.0),
+        );
+        let nominal = match model.model(&locked, gravity) {
+            Ok(m) => m,
+            Err(e) => {
+                c.fail("/robot/locked", e.to_string());
+                return None;
+            }
+        };
+        let joints: Vec<JointSummary> = nominal
+            .bodies
+            .iter()
+            .map(|b| JointSummary { name: b.name.clone(), kind: b.kind, limits: b.limits })
+            .collect();
+        if joints.len() > sim::ndof::MAX_JOINTS {
+            c.fail(
+                "/model",
+                format!(
+                    "model `{name}` has {} joints; at most {} are supported (lock some in /robot/locked)",
+                    joints.len(),
+                    sim::ndof::MAX_JOINTS
+                ),
+            );
+            return None;
+        }
+        let j = &joints;
+        let foftntsm = matches!(controller, ControllerSpec::Foftntsm(_));
+        for (gain, value) in self.gains.entries() {
+            let Some(value) = value else { continue };
+            let pointer = format!("/robot/gains/{gain}");
+            let own = if foftntsm {
+                ["k1", "k2", "kbar1", "kbar2", "big_k1", "big_k2", "zeta"].contains(&gain)
+            } else {
+                ["a", "b", "eta", "zeta"].contains(&gain)
+            };
+            if !own {
+                let (ctl, list) = if foftntsm {
+                    ("foftntsm", "k1, k2, kbar1, kbar2, big_k1, big_k2, zeta")
+                } else {
+                    ("ftsmc", "a, b, eta, zeta")
+                };
+                c.fail(pointer, format!("is not a gain of the `{ctl}` controller (its per-joint gains: {list})"));
+                continue;
+            }
+            if let Some(len) = value.len() {
+                length(c, &pointer, len, name, j);
+            }
+        }
+        if let RobotReference::Sinusoids { joints: lists } = &self.reference {
+            length(c, "/robot/reference/joints", lists.len(), name, j);
+        }
+        if let RobotDisturbance::Sinusoids { joints: lists } = &self.disturbance {
+            length(c, "/robot/disturbance/joints", lists.len(), name, j);
+        }
+        if let Some(q) = &self.initial_state.q {
+            length(c, "/robot/initial_state/q", q.len(), name, j);
+        }
+        if let Some(dq) = &self.initial_state.dq {
+            length(c, "/robot/initial_state/dq", dq.len(), name, j);
+        }
+        if let Some(noise) = &self.noise {
+            for (field, v) in [("position_std", &noise.position_std), ("velocity_std", &noise.velocity_std)] {
+                if let Some(len) = v.len() {
+                    length(c, &format!("/robot/noise/{field}"), len, name, j);
+                }
+            }
+        }
+        match &self.torque_limit {
+            Some(TorqueLimit::Each(v)) => length(c, "/robot/torque_limit", v.len(), name, j),
+            Some(TorqueLimit::All(_) | TorqueLimit::Urdf(_)) | None => {}
+        }
+        Some(Resolved { joints, nominal })
+    }
+
+    /// The core's scenario parts for a checked spec: (controller, q0, dq0, reference, disturbance, noise, torque
+    /// limit, position limits).
+    pub(super) fn to_core(&self, r: &Resolved, controller: &ControllerSpec) -> RobotCore {
+        let n = r.joints.len();
+        let gain = |g: &Option<PerJoint>, scalar: f64| g.as_ref().map_or_else(|| vec![scalar; n], |v| v.values(n));
+        let g = &self.gains;
+        let controller = match controller.to_config() {
+            sim::control::ControllerConfig::Foftntsm(p) => {
+                let mut np = NFoftntsmParams::uniform(&p, n);
+                np.k1 = gain(&g.k1, p.k1);
+                np.k2 = gain(&g.k2, p.k2);
+                np.kbar1 = gain(&g.kbar1, p.kbar1);
+                np.kbar2 = gain(&g.kbar2, p.kbar2);
+                np.big_k1 = gain(&g.big_k1, p.big_k1);
+                np.big_k2 = gain(&g.big_k2, p.big_k2);
+                np.zeta = gain(&g.zeta, p.zeta);
+                NControllerConfig::Foftntsm(np)
+            }
+            sim::control::ControllerConfig::Ftsmc(p) => {
+                let mut np = NFtsmcParams::uniform(&p, n);
+                np.a = gain(&g.a, p.a);
+                np.b = gain(&g.b, p.b);
+                np.eta = gain(&g.eta, p.eta);
+                np.zeta = gain(&g.zeta, p.zeta);
+                NControllerConfig::Ftsmc(np)
+            }
+        };
+        let reference = match &self.reference {
+            RobotReference::Default => r.joints.iter().enumerate().map(|(i, j)| default_reference(i, j)).collect(),
+            RobotReference::Sinusoids { joints } => sinusoids(joints),
+        };
+        let q0 = match &self.initial_state.q {
+            Some(q) => q.clone(),
+            None => r
+                .joints
+                .iter()
+                .zip(&reference)
+                .map(|(j, terms)| {
+                    let q_d0: f64 = terms.iter().map(|s| s.offset + s.amplitude * s.phase.sin()).sum();
+                    let q = q_d0 + if prismatic(j) { 0.01 } else { 0.1 };
+                    match range_of(j) {
+                        Some((lo, hi)) => q.clamp(lo, hi),
+                        None => q,
+                    }
+                })
+                .collect(),
+        };
+        let dq0 = self.initial_state.dq.clone().unwrap_or_else(|| vec![0.0; n]);
+        let disturbance = match &self.disturbance {
+            RobotDisturbance::None => vec![Vec::new(); n],
+            RobotDisturbance::Sinusoids { joints } => sinusoids(joints),
+        };
+        let noise = self.noise.as_ref().map(|s| sim::ndof::NNoise {
+            seed: s.seed,
+            position_std: s.position_std.values(n),
+            velocity_std: s.velocity_std.values(n),
+        });
+        let torque_limit = self.torque_limit.as_ref().map(|t| match t {
+            TorqueLimit::Urdf(_) => {
+                r.joints.iter().map(|j| j.limits.effort.filter(|e| *e > 0.0).unwrap_or(f64::INFINITY)).collect()
+            }
+            TorqueLimit::All(v) => vec![*v; n],
+            TorqueLimit::Each(v) => v.clone(),
+        });
+        let position_limits =
+            r.joints.iter().map(|j| range_of(j).unwrap_or((f64::NEG_INFINITY, f64::INFINITY))).collect();
+        RobotCore { controller, q0, dq0, reference, disturbance, noise, torque_limit, position_limits }
+    }
+}
+
+/// The per-joint parts of an n-joint scenario.
+pub(super) struct RobotCore {
+    pub controller: NControllerConfig,
+    pub q0: Vec<f64>,
+    pub dq0: Vec<f64>,
+    pub reference: Vec<Vec<sim::signals::Sinusoid>>,
+    pub disturbance: Vec<Vec<sim::signals::Sinusoid>>,
+    pub noise: Option<sim::ndof::NNoise>,
+    pub torque_limit: Option<Vec<f64>>,
+    pub position_limits: Vec<(f64, f64)>,
+}
