@@ -318,3 +318,162 @@ fn simulate_exits_quietly_when_its_output_pipe_closes_early() {
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(String::from_utf8_lossy(&out.stderr), "");
 }
+
+// ---------------------------------------------------------------------------------------------------------------
+// n-joint runs on a URDF `model` (issue 8).
+
+/// `foftsim simulate` on the built-in UR5: six joints in the metrics and the trajectory, the columns in the
+/// documented order, the default reference inside each joint's limits, q(0) = q_d(0) + 0.1 rad, tracking.
+#[test]
+fn simulate_runs_the_ur5() {
+    let spec =
+        r#"{"model": "ur5", "solver": {"duration": 4}, "output": {"every": 10}, "metrics": {"transient_time": 3}}"#;
+    let out = simulate(spec, &[]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let m = &v["metrics"];
+    let joints: Vec<&str> = m["joints"].as_array().expect("joints").iter().filter_map(|j| j.as_str()).collect();
+    assert_eq!(joints[0], "shoulder_pan_joint");
+    assert_eq!(joints.len(), 6);
+    assert_eq!(m["iae"].as_array().map(Vec::len), Some(6));
+    assert!(m["joint_limit_violation"].is_null(), "the key is there, null: {m}");
+    assert_eq!(m["fixed_time_bounds_per_joint"].as_array().map(Vec::len), Some(6));
+    for e in m["max_abs_error_after_transient"].as_array().expect("array") {
+        assert!(e.as_f64().expect("steady window") < 2e-3, "{m}");
+    }
+    let t = &v["trajectory"];
+    assert_eq!(t["q"].as_array().map(Vec::len), Some(6));
+    assert_eq!(t["t"].as_array().map(Vec::len), Some(401));
+    // q(0) − q_d(0) = 0.1 on every joint.
+    for j in 0..6 {
+        let (q0, qd0) = (t["q"][j][0].as_f64().expect("q"), t["q_d"][j][0].as_f64().expect("q_d"));
+        assert!((q0 - qd0 - 0.1).abs() < 1e-12, "joint {j}: {q0} vs {qd0}");
+    }
+    // The normalised spec has `model` and `robot`, and none of the paper arm's sections.
+    assert_eq!(v["spec"]["model"], "ur5");
+    assert_eq!(v["spec"]["robot"]["gravity"], serde_json::json!([0.0, 0.0, -9.81]));
+    assert!(v["spec"].get("plant").is_none() && v["spec"].get("initial_state").is_none(), "{}", v["spec"]);
+    let csv = simulate(spec, &["--format", "csv"]);
+    let text = String::from_utf8(csv.stdout).expect("utf8");
+    let header = text.lines().next().expect("header");
+    let mut expect = vec!["t".to_string()];
+    for base in ["q", "dq", "q_d", "q_err", "tau", "s", "d"] {
+        expect.extend((1..=6).map(|j| format!("{base}{j}")));
+    }
+    assert_eq!(header, expect.join(","));
+}
+
+/// A spec without `model` serialises exactly as before n-joint runs existed (no `model`, no `robot` key).
+#[test]
+fn a_paper_spec_has_no_model_keys() {
+    let v = serde_json::to_value(ExperimentSpec::default()).expect("json");
+    let keys: Vec<&str> = v.as_object().expect("object").keys().map(String::as_str).collect();
+    assert_eq!(
+        keys,
+        [
+            "name",
+            "controller",
+            "plant",
+            "initial_state",
+            "reference",
+            "disturbance",
+            "noise",
+            "solver",
+            "output",
+            "metrics"
+        ]
+    );
+}
+
+/// `torque_limit: "urdf"` clips each joint at its URDF effort (the UR5: 150 N·m on the first three joints, 28 on
+/// the wrists); per-joint gains change only what they name.
+#[test]
+fn urdf_torque_limits_clip_at_the_effort() {
+    let spec = |extra: &str| {
+        let text = format!(r#"{{"model": "ur5", "solver": {{"duration": 0.5}}, "robot": {{{extra}}}}}"#);
+        let s = spec::parse_checked(text.as_bytes(), &Limits::default()).expect("valid");
+        run_spec(&s, &Limits::default(), &mut NoObserver).expect("runs")
+    };
+    let free = spec("");
+    let max = |o: &foftsim::runner::RunOutcome| o.metrics.max_abs_torque.clone();
+    assert!(max(&free)[1] > 150.0, "the unlimited shoulder lift exceeds its effort: {:?}", max(&free));
+    let limited = spec(r#""torque_limit": "urdf""#);
+    let effort = [150.0, 150.0, 150.0, 28.0, 28.0, 28.0];
+    for (j, (m, e)) in max(&limited).iter().zip(effort).enumerate() {
+        assert!(*m <= e, "joint {j}: {m} > {e}");
+    }
+    assert_eq!(max(&limited)[1], 150.0, "clipped exactly at the effort");
+    let one = spec(r#""torque_limit": 20"#);
+    assert!(max(&one).iter().all(|m| *m <= 20.0));
+    let gains = spec(r#""gains": {"kbar1": [5, 5, 5, 5, 5, 9]}"#);
+    let iae = |o: &foftsim::runner::RunOutcome| o.metrics.iae.clone();
+    // Computed torque decouples the joints (exact model, no noise): joint 1 moves only by round-off through M, C, G.
+    let rel = |a: f64, b: f64| (a - b).abs() / a.abs();
+    assert!(rel(iae(&free)[0], iae(&gains)[0]) < 1e-6, "joint 1: {} vs {}", iae(&free)[0], iae(&gains)[0]);
+    assert!(rel(iae(&free)[5], iae(&gains)[5]) > 1e-2, "joint 6: {} vs {}", iae(&free)[5], iae(&gains)[5]);
+}
+
+/// A joint that leaves its URDF limits is reported: the UR5's elbow locked nowhere, but its range made tiny by an
+/// initial state beyond it.
+#[test]
+fn the_first_joint_limit_violation_is_in_the_metrics() {
+    // The elbow's range is [−π, π]; starting at 3.2 rad is outside at t = 0.
+    let text = r#"{"model": "ur5", "solver": {"duration": 0.1},
+                   "robot": {"initial_state": {"q": [0, -1.5, 3.2, 0, 0, 0]}}}"#;
+    let s = spec::parse_checked(text.as_bytes(), &Limits::default()).expect("valid");
+    let out = run_spec(&s, &Limits::default(), &mut NoObserver).expect("runs");
+    let v = out.metrics.joint_limit_violation.clone().expect("model run").expect("a violation");
+    assert_eq!((v.joint, v.name.as_str(), v.time), (3, "elbow_joint", 0.0));
+    assert_eq!(v.position, 3.2);
+    assert!((v.upper - std::f64::consts::PI).abs() < 1e-9);
+}
+
+/// Every n-joint rule names its pointer, the allowed values and, for a length, the model's joint count and names.
+#[test]
+fn n_joint_specs_are_checked_against_the_model() {
+    let cases: &[(&str, &str, &str)] = &[
+        (r#"{"model": "ur9"}"#, "/model", "no model `ur9`: expected a built-in model (double_pendulum, ur5, panda"),
+        (r#"{"robot": {}}"#, "/robot", "applies to a `model` run only"),
+        (r#"{"model": "ur5", "plant": {}}"#, "/plant", "must be absent with a `model`"),
+        (r#"{"model": "ur5", "initial_state": {}}"#, "/initial_state", "set it per joint in /robot/initial_state"),
+        (
+            r#"{"model": "ur5", "robot": {"initial_state": {"q": [0, 0]}}}"#,
+            "/robot/initial_state/q",
+            "must have exactly 6 entries, one per joint (6 joints of model `ur5`: shoulder_pan_joint, shoulder_lift_joint, elbow_joint, wrist_1_joint, wrist_2_joint, wrist_3_joint), got 2",
+        ),
+        (r#"{"model": "ur5", "robot": {"gains": {"k1": [1, 2]}}}"#, "/robot/gains/k1", "must have exactly 6 entries"),
+        (r#"{"model": "ur5", "robot": {"gains": {"k1": 0}}}"#, "/robot/gains/k1", "must be in (0, 1000000]"),
+        (r#"{"model": "ur5", "robot": {"gains": {"k1": [1, 1, 1, 1, 1, -1]}}}"#, "/robot/gains/k1/5", "(0, 1000000]"),
+        (r#"{"model": "ur5", "robot": {"gains": {"k1": "x"}}}"#, "/robot/gains/k1", "must be a number or an array"),
+        (r#"{"model": "ur5", "robot": {"gains": {"a": 1}}}"#, "/robot/gains/a", "is not a gain of the `foftntsm`"),
+        (r#"{"model": "ur5", "robot": {"torque_limit": "max"}}"#, "/robot/torque_limit", "must be one of `urdf`"),
+        (r#"{"model": "ur5", "robot": {"torque_limit": 0}}"#, "/robot/torque_limit", "(0, inf)"),
+        (r#"{"model": "ur5", "robot": {"torque_limit": [1, 2, 3]}}"#, "/robot/torque_limit", "exactly 6 entries"),
+        (r#"{"model": "ur5", "robot": {"gravity": [0, 0]}}"#, "/robot/gravity", "exactly 3 entries"),
+        (
+            r#"{"model": "ur5", "robot": {"locked": [{"joint": "elbow", "value": 0}]}}"#,
+            "/robot/locked/0/joint",
+            "must name a movable joint of model `ur5` (shoulder_pan_joint",
+        ),
+        (
+            r#"{"model": "panda", "robot": {"reference": {"type": "sinusoids", "joints": [[], []]}}}"#,
+            "/robot/reference/joints",
+            "7 joints of model `panda`: panda_joint1",
+        ),
+        (r#"{"model": "ur5", "robot": {"noise": {"position_std": [0.1]}}}"#, "/robot/noise/position_std", "6 entries"),
+    ];
+    for (text, pointer, fragment) in cases {
+        let errors = match spec::parse_checked(text.as_bytes(), &Limits::default()) {
+            Err(spec::SpecError::Invalid(e)) => e,
+            other => panic!("{text}: expected a validation error, got {other:?}"),
+        };
+        assert!(
+            errors.iter().any(|e| e.pointer == *pointer && e.message.contains(fragment)),
+            "{text}: expected {pointer} with {fragment:?}, got {errors:?}"
+        );
+    }
+    // The Panda's fingers are locked by default (7 joints); unlocking them gives 9.
+    let panda = r#"{"model": "panda", "solver": {"duration": 0.01}, "robot": {"locked": []}}"#;
+    let s = spec::parse_checked(panda.as_bytes(), &Limits::default()).expect("valid");
+    assert_eq!(run_spec(&s, &Limits::default(), &mut NoObserver).expect("runs").metrics.iae.len(), 9);
+}

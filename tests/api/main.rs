@@ -16,6 +16,7 @@ mod flags;
 mod health;
 mod idempotency;
 mod list;
+mod ndof;
 mod races;
 mod restart;
 mod storage;

@@ -1,0 +1,114 @@
+//! FoFtNTSM on URDF arms (the n-joint path, `sim::ndof`): µs per step of a 20 s run at h = 1 ms on the UR5 (6
+//! joints) and the Panda (7 joints, fingers locked), and in the same run the paper's 2-joint arm through its own
+//! path (`sim::run`) and through the n-joint path on its URDF (`models/paper_arm.urdf`), with the ratio of each
+//! model's cost per joint to the paper arm's. What bounds it is printed beside: the rigid-body dynamics per step
+//! (controller: CRBA + 2 RNEA; RK4: one Cholesky solve + 3 ABA) measured alone.
+//!
+//! `cargo bench -p foftsim-urdf --bench ndof`. Best of 3 runs each (a loaded machine disturbs some); panics if a
+//! run fails. FOFTSIM_BENCH_SECONDS shortens the runs (default 20).
+
+use std::time::Instant;
+
+use foftsim_sim::control::FoftntsmParams;
+use foftsim_sim::fractional::Method;
+use foftsim_sim::metrics::MetricsConfig;
+use foftsim_sim::ndof::{NControllerConfig, NFoftntsmParams, NScenario, run_model};
+use foftsim_sim::plant::Plant;
+use foftsim_sim::rigid::{Model, RigidPlant};
+use foftsim_sim::run::{NoObserver, Scenario};
+use foftsim_sim::signals::Sinusoid;
+use foftsim_urdf::{builtin, parse};
+use nalgebra::{SVector, Vector3};
+
+fn scenario(model: Model, seconds: f64) -> NScenario {
+    let n = model.dof();
+    let reference = (0..n)
+        .map(|i| vec![Sinusoid { amplitude: 0.3, omega: 0.5 + 0.1 * i as f64, phase: 0.0, offset: 0.1 }])
+        .collect();
+    let disturbance = (0..n).map(|_| vec![Sinusoid::sin(0.5, 10.0)]).collect();
+    NScenario {
+        nominal: model.clone(),
+        actual: model,
+        controller: NControllerConfig::Foftntsm(NFoftntsmParams::uniform(&FoftntsmParams::default(), n)),
+        q0: vec![0.2; n],
+        dq0: vec![0.0; n],
+        reference,
+        disturbance,
+        noise: None,
+        torque_limit: None,
+        position_limits: vec![(f64::NEG_INFINITY, f64::INFINITY); n],
+        dt: 1e-3,
+        steps: (seconds / 1e-3).round() as usize,
+        method: Method::Fast,
+        output_every: 1,
+        metrics: MetricsConfig::default(),
+    }
+}
+
+/// µs per step, best of 3.
+fn best(steps: usize, mut f: impl FnMut()) -> f64 {
+    (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64() * 1e6 / steps as f64
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// µs of the dynamics one step evaluates: CRBA + gravity + nonlinear effects (the controller's terms), one Cholesky
+/// solve (RK4 stage 1 from those terms) and 3 ABA.
+fn dynamics_per_step<const N: usize>(model: &Model) -> f64 {
+    let plant = RigidPlant::<N>::new(model.clone()).expect("joints");
+    let q = SVector::<f64, N>::repeat(0.3);
+    let dq = SVector::<f64, N>::repeat(0.1);
+    let f = SVector::<f64, N>::repeat(1.0);
+    let calls = 20_000;
+    best(calls, || {
+        let mut acc = 0.0;
+        for k in 0..calls {
+            let qk = q.add_scalar(k as f64 * 1e-6);
+            let terms = plant.terms(&qk, &dq);
+            acc += plant.acceleration_from(&terms, &f)[0];
+            for _ in 0..3 {
+                acc += plant.acceleration(&qk, &dq, &f)[0];
+            }
+        }
+        assert!(acc.is_finite());
+    })
+}
+
+fn main() {
+    let seconds: f64 = std::env::var("FOFTSIM_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20.0);
+    let steps = (seconds / 1e-3).round() as usize;
+    let paper = Scenario { steps, ..Scenario::paper() };
+    let paper_us = best(steps, || {
+        foftsim_sim::run(&paper, &mut NoObserver).expect("paper arm");
+    });
+    let load = |name: &str, locked: &[(&str, f64)]| {
+        let urdf = parse(builtin(name).expect("built in")).expect("valid");
+        urdf.model_locked(locked).expect("locked")
+    };
+    let paper_urdf = load("paper_arm", &[]).with_gravity(Vector3::new(0.0, 0.0, -9.8));
+    let ur5 = load("ur5", &[]);
+    let panda = load("panda", &[("panda_finger_joint1", 0.02), ("panda_finger_joint2", 0.02)]);
+    println!("FoFtNTSM, {seconds} s at h = 1 ms ({steps} steps), fast operators; µs per step (best of 3)");
+    println!("paper arm, 2-joint path (sim::run):     {paper_us:8.3} µs/step  {:7.3} µs/joint", paper_us / 2.0);
+    for (name, model, dyn_us) in [
+        ("paper_arm.urdf, n-joint path", paper_urdf.clone(), dynamics_per_step::<2>(&paper_urdf)),
+        ("ur5 (6 joints)", ur5.clone(), dynamics_per_step::<6>(&ur5)),
+        ("panda (7 joints, fingers locked)", panda.clone(), dynamics_per_step::<7>(&panda)),
+    ] {
+        let n = model.dof();
+        let sc = scenario(model, seconds);
+        let us = best(steps, || {
+            run_model(&sc, &mut NoObserver).expect("n-joint run");
+        });
+        println!(
+            "{name:<38} {us:8.3} µs/step  {:7.3} µs/joint  ratio per joint to the paper arm {:5.2}×  (its rigid-body dynamics alone: {dyn_us:.3} µs/step, {:.0} %)",
+            us / n as f64,
+            (us / n as f64) / (paper_us / 2.0),
+            100.0 * dyn_us / us
+        );
+    }
+}
