@@ -153,13 +153,16 @@ pub fn builtin_names() -> Vec<String> {
     BUILTIN.iter().map(|(n, _)| n.to_string()).collect()
 }
 
+/// A built-in model once parsed (a built-in that does not parse is an error each time it is named).
+type Parsed = Result<Arc<ResolvedModel>, ModelError>;
+
 /// The models compiled in from `models/`, each parsed once per process.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Builtins;
 
 impl ModelSource for Builtins {
     fn resolve(&self, name: &str) -> Result<Arc<ResolvedModel>, ModelError> {
-        static PARSED: OnceLock<Vec<(&'static str, Result<Arc<ResolvedModel>, ModelError>)>> = OnceLock::new();
+        static PARSED: OnceLock<Vec<(&'static str, Parsed)>> = OnceLock::new();
         let all = PARSED.get_or_init(|| {
             BUILTIN
                 .iter()

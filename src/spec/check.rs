@@ -644,8 +644,21 @@ mod tests {
         let schemas = json!({"A": {"type": "string", "pattern": "^a"}});
         let err = compile(schemas.as_object().expect("object"), "A").expect_err("pattern is not supported");
         assert!(err.contains("pattern"), "{err}");
-        let schemas = json!({"A": {"oneOf": [{"type": "string"}, {"type": "number"}]}});
-        assert!(compile(schemas.as_object().expect("object"), "A").is_err(), "an untagged oneOf");
+        // An untagged oneOf is understood only when each item takes one JSON type of its own (dispatched on it).
+        let schemas = json!({"A": {"oneOf": [{"type": "string"}, {"type": "string", "maxLength": 2}]}});
+        assert!(compile(schemas.as_object().expect("object"), "A").is_err(), "two items of one type");
+        let schemas = json!({"A": {"oneOf": [{"type": "string", "maxLength": 2}, {"type": "number", "minimum": 0}]}});
+        let c = compile(schemas.as_object().expect("object"), "A").expect("one type per item");
+        let problems = |v: Value| {
+            let mut out = Problems::default();
+            Walker { nodes: &c.nodes, path: Vec::new(), out: &mut out }.walk(c.root, &v);
+            out.into_errors()
+        };
+        assert_eq!(problems(json!("ab")), vec![]);
+        assert_eq!(problems(json!(3)), vec![]);
+        assert!(problems(json!("abc"))[0].message.contains("at most 2 characters"));
+        assert!(problems(json!(-1))[0].message.contains("[0, inf)"));
+        assert!(problems(json!([1]))[0].message.contains("must be a number or a string, got an array"));
     }
 
     #[test]

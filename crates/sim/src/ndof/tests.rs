@@ -20,7 +20,7 @@ fn sines() -> (Vec<Vec<Sinusoid>>, Vec<Vec<Sinusoid>>) {
 /// The 2-joint scenario and its n-joint twin (the models are placeholders: `run_plant` takes the plants).
 fn pair(controller: ControllerConfig, method: Method, noise: bool, limit: Option<[f64; 2]>) -> (Scenario, NScenario) {
     let (reference, disturbance) = sines();
-    let noise_cfg = noise.then(|| NoiseConfig { seed: 11, position_std: [1e-3, 2e-3], velocity_std: [1e-2, 3e-2] });
+    let noise_cfg = noise.then_some(NoiseConfig { seed: 11, position_std: [1e-3, 2e-3], velocity_std: [1e-2, 3e-2] });
     let paper = Scenario {
         controller: controller.clone(),
         steps: 2500,
