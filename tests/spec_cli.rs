@@ -366,23 +366,23 @@ fn simulate_runs_the_ur5() {
 /// A spec without `model` serialises exactly as before n-joint runs existed (no `model`, no `robot` key).
 #[test]
 fn a_paper_spec_has_no_model_keys() {
-    let v = serde_json::to_value(ExperimentSpec::default()).expect("json");
-    let keys: Vec<&str> = v.as_object().expect("object").keys().map(String::as_str).collect();
-    assert_eq!(
-        keys,
-        [
-            "name",
-            "controller",
-            "plant",
-            "initial_state",
-            "reference",
-            "disturbance",
-            "noise",
-            "solver",
-            "output",
-            "metrics"
-        ]
-    );
+    let text = serde_json::to_string(&ExperimentSpec::default()).expect("json");
+    let at = |key: &str| text.find(&format!("\"{key}\":")).unwrap_or_else(|| panic!("{key} in {text}"));
+    let order = [
+        "name",
+        "controller",
+        "plant",
+        "initial_state",
+        "reference",
+        "disturbance",
+        "noise",
+        "solver",
+        "output",
+        "metrics",
+    ];
+    assert!(order.windows(2).all(|w| at(w[0]) < at(w[1])), "{text}");
+    assert!(text.starts_with(r#"{"name":null,"controller":{"type":"foftntsm","#), "{text}");
+    assert!(!text.contains("\"model\"") && !text.contains("\"robot\""), "{text}");
 }
 
 /// `torque_limit: "urdf"` clips each joint at its URDF effort (the UR5: 150 N·m on the first three joints, 28 on
