@@ -13,8 +13,10 @@
 //! first checks that the path still names the file opened at start-up (device and inode), so a deleted or
 //! replaced database is reported ([`StoreError::Vanished`]) instead of being written to unseen or recreated empty.
 
+pub mod backend;
 pub mod codec;
 pub mod experiments;
+pub mod pg;
 pub mod studies;
 pub mod trajectories;
 

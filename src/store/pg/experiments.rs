@@ -1,0 +1,450 @@
+//! The `experiments` table on PostgreSQL: submission, reads, the queue (batched claims, leases, heartbeats,
+//! rescue), fenced completion, cancel and delete. Every status change is a conditional update, as on SQLite.
+
+use std::time::Duration;
+
+use uuid::Uuid;
+
+use super::PgStore;
+use crate::store::backend::{Claim, Rescued};
+use crate::store::codec::{self, EncodedTrajectory};
+use crate::store::experiments::{CancelOutcome, DeleteOutcome};
+use crate::store::trajectories::Columns;
+use crate::store::{ExperimentRow, ListFilter, NewExperiment, Status, StoreError};
+
+type Time = chrono::DateTime<chrono::Utc>;
+
+/// An `experiments` row as PostgreSQL types it (UUID, INTEGER, TIMESTAMPTZ).
+#[derive(sqlx::FromRow)]
+struct PgRow {
+    id: Uuid,
+    name: Option<String>,
+    controller: String,
+    status: Status,
+    progress: f64,
+    spec: String,
+    metrics: Option<String>,
+    error_message: Option<String>,
+    error_sim_time: Option<f64>,
+    attempts: i32,
+    created_at: Time,
+    started_at: Option<Time>,
+    finished_at: Option<Time>,
+}
+
+impl From<PgRow> for ExperimentRow {
+    fn from(r: PgRow) -> Self {
+        Self {
+            id: r.id,
+            name: r.name,
+            controller: r.controller,
+            status: r.status,
+            progress: r.progress,
+            spec: r.spec,
+            metrics: r.metrics,
+            error_message: r.error_message,
+            error_sim_time: r.error_sim_time,
+            attempts: i64::from(r.attempts),
+            created_at: r.created_at,
+            started_at: r.started_at,
+            finished_at: r.finished_at,
+        }
+    }
+}
+
+const COLUMNS: &str = "id, name, controller, status, progress, spec, metrics, error_message, error_sim_time, \
+                       attempts, created_at, started_at, finished_at";
+
+/// A lease length as seconds for `make_interval`.
+fn secs(lease: Duration) -> f64 {
+    lease.as_secs_f64()
+}
+
+fn is_unique_violation(err: &sqlx::Error) -> bool {
+    matches!(err, sqlx::Error::Database(db) if db.is_unique_violation())
+}
+
+fn attempt_i32(attempt: i64) -> i32 {
+    i32::try_from(attempt).unwrap_or(i32::MAX)
+}
+
+impl PgStore {
+    /// Inserts a new `queued` experiment and commits it. [`StoreError::Duplicate`] if its idempotency key is taken.
+    pub async fn insert_experiment(&self, new: &NewExperiment) -> Result<ExperimentRow, StoreError> {
+        let sql = format!(
+            "INSERT INTO experiments (id, name, controller, status, progress, spec, idempotency_key, request_hash, \
+             attempts, created_at) VALUES ($1, $2, $3, 'queued', 0, $4, $5, $6, 0, $7) RETURNING {COLUMNS}"
+        );
+        let mut tx = self.begin().await?;
+        let res = sqlx::query_as::<_, PgRow>(sqlx::AssertSqlSafe(sql))
+            .bind(new.id)
+            .bind(&new.name)
+            .bind(&new.controller)
+            .bind(&new.spec)
+            .bind(&new.idempotency_key)
+            .bind(&new.request_hash)
+            .bind(new.created_at)
+            .fetch_one(&mut *tx)
+            .await;
+        let row = match res {
+            Ok(row) => row,
+            Err(e) if is_unique_violation(&e) => return Err(StoreError::Duplicate),
+            Err(e) => return Err(e.into()),
+        };
+        tx.commit().await?;
+        Ok(row.into())
+    }
+
+    /// One experiment by id.
+    pub async fn get_experiment(&self, id: Uuid) -> Result<Option<ExperimentRow>, StoreError> {
+        let sql = format!("SELECT {COLUMNS} FROM experiments WHERE id = $1");
+        let row: Option<PgRow> = sqlx::query_as(sqlx::AssertSqlSafe(sql)).bind(id).fetch_optional(&self.pool).await?;
+        Ok(row.map(Into::into))
+    }
+
+    /// The experiment submitted with this idempotency key, with the hash of its request.
+    pub async fn find_by_idempotency_key(
+        &self,
+        key: &str,
+    ) -> Result<Option<(ExperimentRow, Option<String>)>, StoreError> {
+        #[derive(sqlx::FromRow)]
+        struct WithHash {
+            #[sqlx(flatten)]
+            row: PgRow,
+            request_hash: Option<String>,
+        }
+        let sql = format!("SELECT {COLUMNS}, request_hash FROM experiments WHERE idempotency_key = $1");
+        let found: Option<WithHash> =
+            sqlx::query_as(sqlx::AssertSqlSafe(sql)).bind(key).fetch_optional(&self.pool).await?;
+        Ok(found.map(|f| (f.row.into(), f.request_hash)))
+    }
+
+    /// Newest first, at most `filter.limit` rows, below the cursor `filter.before`.
+    pub async fn list_experiments(&self, filter: &ListFilter) -> Result<Vec<ExperimentRow>, StoreError> {
+        let sql = format!(
+            "SELECT {COLUMNS} FROM experiments \
+             WHERE ($1::text IS NULL OR status = $1) AND ($2::text IS NULL OR controller = $2) \
+             AND ($3::uuid IS NULL OR study_id = $3) AND ($4::uuid IS NULL OR id < $4) \
+             ORDER BY id DESC LIMIT $5"
+        );
+        let rows: Vec<PgRow> = sqlx::query_as(sqlx::AssertSqlSafe(sql))
+            .bind(filter.status)
+            .bind(&filter.controller)
+            .bind(filter.study)
+            .bind(filter.before)
+            .bind(i64::from(filter.limit))
+            .fetch_all(&self.pool)
+            .await?;
+        Ok(rows.into_iter().map(Into::into).collect())
+    }
+
+    /// The status of an experiment, `None` if there is no such row.
+    pub async fn status(&self, id: Uuid) -> Result<Option<Status>, StoreError> {
+        Ok(sqlx::query_scalar("SELECT status FROM experiments WHERE id = $1")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?)
+    }
+
+    /// Claims up to `n` queued experiments for `worker`, single submissions before study children, oldest first:
+    /// each becomes `running`, its attempt is counted, and it is leased to `worker` until `lease` from now (the
+    /// database's clock). Rows another claimer has locked are skipped, not waited for, so concurrent claimers get
+    /// disjoint batches. Committed before it returns; sorted by id.
+    pub async fn claim_batch(
+        &self,
+        worker: &str,
+        n: u32,
+        lease: Duration,
+        now: Time,
+    ) -> Result<Vec<Claim>, StoreError> {
+        #[derive(sqlx::FromRow)]
+        struct Claimed {
+            id: Uuid,
+            spec: String,
+            attempts: i32,
+        }
+        let mut tx = self.begin().await?;
+        let mut claimed: Vec<Claimed> = sqlx::query_as(
+            "WITH next AS (SELECT id FROM experiments WHERE status = 'queued' \
+                           ORDER BY (study_id IS NOT NULL), id LIMIT $1 FOR UPDATE SKIP LOCKED) \
+             UPDATE experiments e SET status = 'running', progress = 0, started_at = $2, attempts = e.attempts + 1, \
+                    worker = $3, lease_expires_at = now() + make_interval(secs => $4) \
+             FROM next WHERE e.id = next.id RETURNING e.id, e.spec, e.attempts",
+        )
+        .bind(i64::from(n))
+        .bind(now)
+        .bind(worker)
+        .bind(secs(lease))
+        .fetch_all(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        claimed.sort_by_key(|c| c.id);
+        Ok(claimed.into_iter().map(|c| Claim { id: c.id, spec: c.spec, attempt: i64::from(c.attempts) }).collect())
+    }
+
+    /// Extends the lease of `claim` held by `worker` to `lease` from now. `false` if the claim is lost (the row was
+    /// cancelled, rescued, re-claimed or deleted): the worker should stop, since its result would not be stored.
+    pub async fn heartbeat(&self, claim: &Claim, worker: &str, lease: Duration) -> Result<bool, StoreError> {
+        let done = sqlx::query(
+            "UPDATE experiments SET lease_expires_at = now() + make_interval(secs => $1) \
+             WHERE id = $2 AND status = 'running' AND attempts = $3 AND worker = $4",
+        )
+        .bind(secs(lease))
+        .bind(claim.id)
+        .bind(attempt_i32(claim.attempt))
+        .bind(worker)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(done == 1)
+    }
+
+    /// Rescues every running experiment whose lease has expired: back to `queued`, or `failed` (`interrupted: …`)
+    /// once it has been claimed `max_attempts` times. One transaction; safe to run from any number of processes
+    /// at once (a row being completed meanwhile is re-checked after its commit and left alone).
+    pub async fn rescue(&self, max_attempts: u32, now: Time) -> Result<Rescued, StoreError> {
+        let mut tx = self.begin().await?;
+        let failed = sqlx::query(
+            "UPDATE experiments SET status = 'failed', finished_at = $1, error_sim_time = NULL, \
+             lease_expires_at = NULL, \
+             error_message = 'interrupted: the lease of worker ' || COALESCE(worker, '?') || \
+             ' expired while this experiment was running, ' || attempts || ' times' \
+             WHERE status = 'running' AND lease_expires_at < now() AND attempts >= $2",
+        )
+        .bind(now)
+        .bind(i64::from(max_attempts))
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        let requeued = sqlx::query(
+            "UPDATE experiments SET status = 'queued', progress = 0, started_at = NULL, worker = NULL, \
+             lease_expires_at = NULL WHERE status = 'running' AND lease_expires_at < now()",
+        )
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        Ok(Rescued { requeued, failed })
+    }
+
+    /// Records the progress of a running experiment under `claim`.
+    pub async fn set_progress(&self, claim: &Claim, progress: f64) -> Result<bool, StoreError> {
+        let done =
+            sqlx::query("UPDATE experiments SET progress = $1 WHERE id = $2 AND status = 'running' AND attempts = $3")
+                .bind(progress.clamp(0.0, 1.0))
+                .bind(claim.id)
+                .bind(attempt_i32(claim.attempt))
+                .execute(&self.pool)
+                .await?
+                .rows_affected();
+        Ok(done == 1)
+    }
+
+    /// Stores the result of `claim` and marks it `succeeded`, in one transaction, only if the row is still
+    /// `running` under the claim's attempt (fenced): `false`, and nothing written, otherwise.
+    pub async fn finish_succeeded(
+        &self,
+        claim: &Claim,
+        metrics_json: &str,
+        trajectory: Option<&EncodedTrajectory>,
+        buckets: Option<&[u8]>,
+        now: Time,
+    ) -> Result<bool, StoreError> {
+        let mut tx = self.begin().await?;
+        let done = sqlx::query(
+            "UPDATE experiments SET status = 'succeeded', progress = 1, metrics = $1, finished_at = $2, \
+             error_message = NULL, error_sim_time = NULL, buckets = $3, lease_expires_at = NULL \
+             WHERE id = $4 AND status = 'running' AND attempts = $5",
+        )
+        .bind(metrics_json)
+        .bind(now)
+        .bind(buckets)
+        .bind(claim.id)
+        .bind(attempt_i32(claim.attempt))
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if done == 0 {
+            tx.rollback().await?;
+            return Ok(false);
+        }
+        if let Some(trajectory) = trajectory {
+            insert_trajectory(&mut tx, claim.id, trajectory).await?;
+        }
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Marks `claim` `failed`, fenced like [`PgStore::finish_succeeded`].
+    pub async fn finish_failed(
+        &self,
+        claim: &Claim,
+        message: &str,
+        sim_time: Option<f64>,
+        now: Time,
+    ) -> Result<bool, StoreError> {
+        let done = sqlx::query(
+            "UPDATE experiments SET status = 'failed', error_message = $1, error_sim_time = $2, finished_at = $3, \
+             lease_expires_at = NULL WHERE id = $4 AND status = 'running' AND attempts = $5",
+        )
+        .bind(message)
+        .bind(sim_time.filter(|t| t.is_finite()))
+        .bind(now)
+        .bind(claim.id)
+        .bind(attempt_i32(claim.attempt))
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(done == 1)
+    }
+
+    /// Cancels a queued or running experiment (the row is locked while its status is read, so a finishing
+    /// worker and the cancel cannot both win).
+    pub async fn cancel(&self, id: Uuid, now: Time) -> Result<CancelOutcome, StoreError> {
+        let mut tx = self.begin().await?;
+        let status: Option<Status> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = $1 FOR UPDATE")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let Some(status) = status else {
+            tx.rollback().await?;
+            return Ok(CancelOutcome::NotFound);
+        };
+        if status.is_final() {
+            tx.rollback().await?;
+            return Ok(CancelOutcome::AlreadyFinal(status));
+        }
+        sqlx::query(
+            "UPDATE experiments SET status = 'cancelled', error_message = 'cancelled by request', \
+             finished_at = $1, lease_expires_at = NULL WHERE id = $2",
+        )
+        .bind(now)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(CancelOutcome::Cancelled { was: status })
+    }
+
+    /// Records the simulated time at which a cancelled run actually stopped.
+    pub async fn set_cancel_time(&self, id: Uuid, sim_time: f64) -> Result<(), StoreError> {
+        sqlx::query("UPDATE experiments SET error_sim_time = $1 WHERE id = $2 AND status = 'cancelled'")
+            .bind(Some(sim_time).filter(|t| t.is_finite()))
+            .bind(id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Deletes a finished experiment and its trajectory (by the foreign keys' cascade).
+    pub async fn delete_experiment(&self, id: Uuid) -> Result<DeleteOutcome, StoreError> {
+        let mut tx = self.begin().await?;
+        let status: Option<Status> = sqlx::query_scalar("SELECT status FROM experiments WHERE id = $1 FOR UPDATE")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
+        let Some(status) = status else {
+            tx.rollback().await?;
+            return Ok(DeleteOutcome::NotFound);
+        };
+        if !status.is_final() {
+            tx.rollback().await?;
+            return Ok(DeleteOutcome::NotFinal(status));
+        }
+        sqlx::query("DELETE FROM experiments WHERE id = $1").bind(id).execute(&mut *tx).await?;
+        tx.commit().await?;
+        Ok(DeleteOutcome::Deleted)
+    }
+
+    /// The stored trajectory of an experiment, decoded (one read transaction: shape and blocks of one snapshot).
+    pub async fn trajectory_columns(&self, id: Uuid) -> Result<Option<Columns>, StoreError> {
+        #[derive(sqlx::FromRow)]
+        struct Shape {
+            encoding: String,
+            row_count: i64,
+            column_names: String,
+            data: Vec<u8>,
+            chunk_rows: Option<i64>,
+        }
+        let mut tx = self.pool.begin_with("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY").await?;
+        let shape: Option<Shape> = sqlx::query_as(
+            "SELECT encoding, row_count, column_names, data, chunk_rows FROM trajectories WHERE experiment_id = $1",
+        )
+        .bind(id)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(shape) = shape else { return Ok(None) };
+        let corrupt = |e: String| StoreError::Corrupt(e);
+        let names: Vec<String> = serde_json::from_str(&shape.column_names).map_err(|e| corrupt(e.to_string()))?;
+        let rows = usize::try_from(shape.row_count).map_err(|e| corrupt(e.to_string()))?;
+        let Some(chunk_rows) = shape.chunk_rows.and_then(|n| usize::try_from(n).ok()).filter(|&n| n > 0) else {
+            return codec::decode(&shape.encoding, rows, names, &shape.data)
+                .map(Some)
+                .map_err(|e| corrupt(e.to_string()));
+        };
+        let blocks: Vec<(i32, i32, Vec<u8>)> = sqlx::query_as(
+            "SELECT col, chunk, data FROM trajectory_chunks WHERE experiment_id = $1 ORDER BY col, chunk",
+        )
+        .bind(id)
+        .fetch_all(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        let per_column = codec::chunk_count(rows, chunk_rows);
+        let mut columns: Columns = names.into_iter().map(|n| (n, Vec::with_capacity(rows))).collect();
+        if blocks.len() != columns.len() * per_column {
+            return Err(corrupt(format!(
+                "trajectory of {id}: {} blocks stored, {} expected",
+                blocks.len(),
+                columns.len() * per_column
+            )));
+        }
+        for (col, chunk, data) in blocks {
+            let (col, chunk) = (col as usize, chunk as usize);
+            let block_rows = chunk_rows.min(rows - chunk * chunk_rows);
+            let values = codec::decode_chunk(&data, block_rows).map_err(|e| corrupt(e.to_string()))?;
+            columns.get_mut(col).ok_or_else(|| corrupt(format!("block of column {col}")))?.1.extend(values);
+        }
+        Ok(Some(columns))
+    }
+}
+
+/// Inserts a result's trajectory (its shape row and its blocks) in `tx`.
+async fn insert_trajectory(
+    tx: &mut sqlx::Transaction<'static, sqlx_postgres::Postgres>,
+    id: Uuid,
+    trajectory: &EncodedTrajectory,
+) -> Result<(), StoreError> {
+    let big = |n: usize| i64::try_from(n).unwrap_or(i64::MAX);
+    sqlx::query(
+        "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data, chunk_rows) \
+         VALUES ($1, $2, $3, $4, $5, $6, $7)",
+    )
+    .bind(id)
+    .bind(&trajectory.encoding)
+    .bind(big(trajectory.row_count))
+    .bind(serde_json::to_string(&trajectory.column_names).map_err(|e| StoreError::Corrupt(e.to_string()))?)
+    .bind(big(trajectory.raw_bytes))
+    .bind(&trajectory.data)
+    .bind(trajectory.chunk_rows.map(big))
+    .execute(&mut **tx)
+    .await?;
+    if let Some(chunk_rows) = trajectory.chunk_rows {
+        let per_column = codec::chunk_count(trajectory.row_count, chunk_rows).max(1);
+        // One statement for all the blocks (arrays unnested), not one round trip per block.
+        let cols: Vec<i32> =
+            (0..trajectory.chunks.len()).map(|k| i32::try_from(k / per_column).unwrap_or(i32::MAX)).collect();
+        let chunks: Vec<i32> =
+            (0..trajectory.chunks.len()).map(|k| i32::try_from(k % per_column).unwrap_or(i32::MAX)).collect();
+        sqlx::query(
+            "INSERT INTO trajectory_chunks (experiment_id, col, chunk, data) \
+             SELECT $1, * FROM UNNEST($2::integer[], $3::integer[], $4::bytea[])",
+        )
+        .bind(id)
+        .bind(&cols)
+        .bind(&chunks)
+        .bind(&trajectory.chunks)
+        .execute(&mut **tx)
+        .await?;
+    }
+    Ok(())
+}
