@@ -44,7 +44,7 @@ CREATE TABLE experiments (
     study_id         UUID REFERENCES studies (id) ON DELETE CASCADE,
     study_cell       BIGINT,
     study_variant    INTEGER,
-    study_replicate  INTEGER,
+    study_replicate  BIGINT,
     study_roles      TEXT,
     keep_trajectory  BOOLEAN NOT NULL DEFAULT TRUE,
     buckets          BYTEA

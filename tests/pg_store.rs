@@ -12,6 +12,7 @@ use foftsim::store::backend::{Backend, Claim};
 use foftsim::store::codec;
 use foftsim::store::experiments::{CancelOutcome, DeleteOutcome};
 use foftsim::store::pg::PgStore;
+use foftsim::store::studies::{CancelStudy, DeleteStudy, NewChild, StudyState};
 use foftsim::store::{ListFilter, NewExperiment, Status, StoreError};
 use uuid::Uuid;
 
@@ -393,6 +394,76 @@ async fn deletion(kind: Kind) {
     assert_eq!(status(&db, other).await, Some(Status::Queued), "other rows untouched");
 }
 
+async fn studies(kind: Kind) {
+    let Some(db) = Db::open(kind).await else { return };
+    let now = foftsim::store::now();
+    let sid = Uuid::now_v7();
+    db.backend.insert_study(sid, Some("sweep"), r#"{"base":{}}"#, 5, now).await.expect("insert study");
+    let children: Vec<NewChild> = (0..5u64)
+        .map(|k| NewChild {
+            id: Uuid::now_v7(),
+            name: Some(format!("child-{k}")),
+            controller: "foftntsm".into(),
+            spec: format!(r#"{{"k":{k}}}"#),
+            cell: k / 2,
+            variant: u32::try_from(k % 2).expect("small"),
+            replicate: 7,
+            keep_trajectory: k == 0,
+        })
+        .collect();
+    let ids: Vec<Uuid> = children.iter().map(|c| c.id).collect();
+    // Batches advance `expanded` exactly once each: a replayed or skipped batch is refused, nothing written.
+    assert!(db.backend.insert_children(sid, 0, &children[..3], now).await.expect("batch"));
+    assert!(!db.backend.insert_children(sid, 0, &children[..3], now).await.expect("replay"));
+    assert!(!db.backend.insert_children(sid, 4, &children[4..], now).await.expect("gap"));
+    assert!(db.backend.insert_children(sid, 3, &children[3..], now).await.expect("batch"));
+    let study = db.backend.get_study(sid).await.expect("get").expect("study");
+    assert_eq!(
+        (study.status, study.total, study.expanded, study.name.as_deref()),
+        (StudyState::Active, 5, 5, Some("sweep"))
+    );
+    let in_study = ListFilter { study: Some(sid), limit: 10, ..ListFilter::default() };
+    let mut listed: Vec<Uuid> =
+        db.backend.list_experiments(&in_study).await.expect("list").iter().map(|r| r.id).collect();
+    listed.reverse();
+    assert_eq!(listed, ids);
+
+    // A single submission queued after the children is claimed before them; then the children, oldest first.
+    let single = insert(&db, "foftntsm").await;
+    assert_eq!(claim_all(&db, 1).await.iter().map(|c| c.id).collect::<Vec<_>>(), vec![single]);
+    let running = claim_all(&db, 2).await;
+    assert_eq!(running.iter().map(|c| c.id).collect::<Vec<_>>(), ids[..2].to_vec());
+    assert_eq!(running[0].spec, r#"{"k":0}"#);
+    assert_eq!(db.backend.study_of(ids[0]).await.expect("study of"), Some(sid));
+    assert_eq!(db.backend.study_of(single).await.expect("study of"), None);
+    let counts = db.backend.study_counts(sid).await.expect("counts");
+    assert_eq!((counts.queued, counts.running, counts.finished()), (3, 2, 0));
+
+    // An active study is not deleted; cancelling it cancels every open child and names the running ones.
+    assert_eq!(db.backend.delete_study(sid).await.expect("delete"), DeleteStudy::NotFinal(StudyState::Active));
+    assert_eq!(
+        db.backend.cancel_study(sid, now).await.expect("cancel"),
+        CancelStudy::Cancelled { running: ids[..2].to_vec() }
+    );
+    assert_eq!(db.backend.study_counts(sid).await.expect("counts").cancelled, 5);
+    assert_eq!(db.backend.get_study(sid).await.expect("get").expect("study").status, StudyState::Cancelled);
+    assert!(!succeed(&db, &running[0], "{}", 0.0).await, "a cancelled child takes no result");
+    assert!(claim_all(&db, 10).await.is_empty());
+    assert_eq!(
+        db.backend.cancel_study(sid, now).await.expect("cancel"),
+        CancelStudy::AlreadyFinal(StudyState::Cancelled)
+    );
+
+    assert_eq!(db.backend.delete_study(sid).await.expect("delete"), DeleteStudy::Deleted);
+    assert_eq!(db.backend.get_study(sid).await.expect("get"), None);
+    for id in ids {
+        assert_eq!(db.backend.get_experiment(id).await.expect("get"), None, "children go with their study");
+    }
+    assert_eq!(status(&db, single).await, Some(Status::Running), "other rows untouched");
+    assert_eq!(db.backend.delete_study(sid).await.expect("delete"), DeleteStudy::NotFound);
+    assert_eq!(db.backend.cancel_study(sid, now).await.expect("cancel"), CancelStudy::NotFound);
+}
+
 macro_rules! conformance {
     ($($test:ident),* $(,)?) => {
         mod sqlite {
@@ -419,6 +490,7 @@ conformance!(
     idempotency_keys,
     listing,
     deletion,
+    studies,
 );
 
 // ---------------------------------------------------------------------------------------------------------------

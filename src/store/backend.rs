@@ -18,6 +18,7 @@ use uuid::Uuid;
 use super::codec::EncodedTrajectory;
 use super::experiments::{CancelOutcome, DeleteOutcome};
 use super::pg::{PgStore, is_postgres_url};
+use super::studies::{CancelStudy, Counts, DeleteStudy, NewChild, StudyRow};
 use super::trajectories::{Columns, ResultRead};
 use super::{ExperimentRow, ListFilter, NewExperiment, Status, Store, StoreError};
 
@@ -268,6 +269,72 @@ impl Backend {
                 }
                 Ok(Some(columns))
             }
+        }
+    }
+
+    /// Inserts a study (`active`, no children yet).
+    pub async fn insert_study(
+        &self,
+        id: Uuid,
+        name: Option<&str>,
+        spec: &str,
+        total: u64,
+        now: Time,
+    ) -> Result<(), StoreError> {
+        match self {
+            Self::Sqlite(s) => s.insert_study(id, name, spec, total, now).await,
+            Self::Postgres(p) => p.insert_study(id, name, spec, total, now).await,
+        }
+    }
+
+    /// Inserts the children `from ..` of an active study and advances `expanded`; `false` if already done.
+    pub async fn insert_children(
+        &self,
+        study: Uuid,
+        from: u64,
+        children: &[NewChild],
+        now: Time,
+    ) -> Result<bool, StoreError> {
+        match self {
+            Self::Sqlite(s) => s.insert_children(study, from, children, now).await,
+            Self::Postgres(p) => p.insert_children(study, from, children, now).await,
+        }
+    }
+
+    pub async fn get_study(&self, id: Uuid) -> Result<Option<StudyRow>, StoreError> {
+        match self {
+            Self::Sqlite(s) => s.get_study(id).await,
+            Self::Postgres(p) => p.get_study(id).await,
+        }
+    }
+
+    pub async fn study_of(&self, experiment: Uuid) -> Result<Option<Uuid>, StoreError> {
+        match self {
+            Self::Sqlite(s) => s.study_of(experiment).await,
+            Self::Postgres(p) => p.study_of(experiment).await,
+        }
+    }
+
+    pub async fn study_counts(&self, id: Uuid) -> Result<Counts, StoreError> {
+        match self {
+            Self::Sqlite(s) => s.study_counts(id).await,
+            Self::Postgres(p) => p.study_counts(id).await,
+        }
+    }
+
+    /// Cancels an active or finalizing study and its open children; names the children that were running.
+    pub async fn cancel_study(&self, id: Uuid, now: Time) -> Result<CancelStudy, StoreError> {
+        match self {
+            Self::Sqlite(s) => s.cancel_study(id, now).await,
+            Self::Postgres(p) => p.cancel_study(id, now).await,
+        }
+    }
+
+    /// Deletes a final study with its children and their results.
+    pub async fn delete_study(&self, id: Uuid) -> Result<DeleteStudy, StoreError> {
+        match self {
+            Self::Sqlite(s) => s.delete_study(id).await,
+            Self::Postgres(p) => p.delete_study(id).await,
         }
     }
 }

@@ -14,6 +14,7 @@
 //! wait for it, then find nothing to do.
 
 mod experiments;
+mod studies;
 
 use std::str::FromStr;
 use std::sync::LazyLock;
