@@ -15,6 +15,7 @@
 
 pub mod codec;
 pub mod experiments;
+pub mod models;
 pub mod studies;
 pub mod trajectories;
 
@@ -183,6 +184,7 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
     (2, "readiness probe", include_str!("../../migrations/0002_readiness_probe.sql")),
     (3, "trajectory chunks", include_str!("../../migrations/0003_trajectory_chunks.sql")),
     (4, "studies", include_str!("../../migrations/0004_studies.sql")),
+    (5, "models", include_str!("../../migrations/0005_models.sql")),
 ];
 
 impl Store {
