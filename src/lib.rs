@@ -14,6 +14,8 @@ pub mod dynamics;
 pub mod jobs;
 /// Models a spec can name (built-in, registry, file): the resolver interface.
 pub mod models;
+/// The model registry: summaries of built-in and uploaded URDF models, and the cached resolver of uploaded ones.
+pub mod registry;
 /// Wire types of results (metrics, trajectory) and CSV output.
 pub mod result;
 /// One call from a spec to a result, used by the CLI and the service workers.

@@ -61,6 +61,14 @@ pub struct Unauthorized(pub Problem);
 #[response(description = "No experiment has this id.", content_type = "application/problem+json")]
 pub struct ExperimentNotFound(pub Problem);
 
+/// `404` of the routes of one model.
+#[derive(ToResponse)]
+#[response(
+    description = "No built-in model has this name and no uploaded model this id.",
+    content_type = "application/problem+json"
+)]
+pub struct ModelNotFound(pub Problem);
+
 /// Every way a request can fail.
 #[derive(Debug, thiserror::Error)]
 pub enum ApiError {
@@ -82,11 +90,17 @@ pub enum ApiError {
     PayloadTooLarge { limit: usize },
     #[error("the request body must be application/json")]
     UnsupportedMediaType,
+    /// A body of a route that takes other media types than JSON; names them.
+    #[error("the request body must be {allowed}")]
+    UnsupportedMedia { allowed: &'static str },
     #[error("{} invalid field(s)", .0.len())]
     InvalidSpec(Vec<FieldError>),
     /// A study spec with invalid fields (its own, or a child's).
     #[error("{} invalid field(s)", .0.len())]
     InvalidStudy(Vec<FieldError>),
+    /// An uploaded model (URDF) that cannot be used: where (`/urdf`, `/name`, or `""` for an XML body) and why.
+    #[error("{} invalid field(s)", .0.len())]
+    InvalidModel(Vec<FieldError>),
     #[error("this Idempotency-Key was used before with a different spec")]
     IdempotencyKeyReused,
     #[error("the queue is full")]
@@ -121,8 +135,8 @@ impl ApiError {
             Self::Conflict { .. } => StatusCode::CONFLICT,
             Self::RequestTimeout { .. } => StatusCode::REQUEST_TIMEOUT,
             Self::PayloadTooLarge { .. } => StatusCode::PAYLOAD_TOO_LARGE,
-            Self::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            Self::InvalidSpec(_) | Self::InvalidStudy(_) | Self::IdempotencyKeyReused => {
+            Self::UnsupportedMediaType | Self::UnsupportedMedia { .. } => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            Self::InvalidSpec(_) | Self::InvalidStudy(_) | Self::InvalidModel(_) | Self::IdempotencyKeyReused => {
                 StatusCode::UNPROCESSABLE_ENTITY
             }
             Self::QueueFull { .. } | Self::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
@@ -149,9 +163,12 @@ impl ApiError {
             Self::Conflict { kind, .. } => (kind, "Conflict with the current state"),
             Self::RequestTimeout { .. } => ("request-timeout", "Request body too slow"),
             Self::PayloadTooLarge { .. } => ("payload-too-large", "Request body too large"),
-            Self::UnsupportedMediaType => ("unsupported-media-type", "Unsupported media type"),
+            Self::UnsupportedMediaType | Self::UnsupportedMedia { .. } => {
+                ("unsupported-media-type", "Unsupported media type")
+            }
             Self::InvalidSpec(_) => ("invalid-spec", "The experiment spec is invalid"),
             Self::InvalidStudy(_) => ("invalid-study", "The study spec is invalid"),
+            Self::InvalidModel(_) => ("invalid-model", "The model is invalid"),
             Self::IdempotencyKeyReused => ("idempotency-key-reused", "Idempotency-Key reused with a different body"),
             Self::QueueFull { .. } => ("queue-full", "The queue is full"),
             Self::Unavailable(_) => ("unavailable", "Service unavailable"),
@@ -163,10 +180,12 @@ impl ApiError {
     pub fn problem(&self) -> Problem {
         let (kind, title) = self.kind_and_title();
         let detail = match self {
-            Self::InvalidSpec(errors) | Self::InvalidStudy(errors) => match errors.as_slice() {
-                [one] => format!("{one}"),
-                many => format!("{} fields are invalid", many.len()),
-            },
+            Self::InvalidSpec(errors) | Self::InvalidStudy(errors) | Self::InvalidModel(errors) => {
+                match errors.as_slice() {
+                    [one] => format!("{one}"),
+                    many => format!("{} fields are invalid", many.len()),
+                }
+            }
             Self::QueueFull { retry_after_secs } => {
                 format!("the queue is full; nothing was accepted; try again in {retry_after_secs} s")
             }
@@ -180,7 +199,9 @@ impl ApiError {
             status: self.status_code().as_u16(),
             detail,
             errors: match self {
-                Self::InvalidSpec(errors) | Self::InvalidStudy(errors) => Some(errors.clone()),
+                Self::InvalidSpec(errors) | Self::InvalidStudy(errors) | Self::InvalidModel(errors) => {
+                    Some(errors.clone())
+                }
                 _ => None,
             },
         }

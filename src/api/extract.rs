@@ -28,20 +28,25 @@ impl<S: Send + Sync> FromRequest<S> for JsonBody {
         if !is_json {
             return Err(ApiError::UnsupportedMediaType);
         }
-        let limit = req.extensions().get::<BodyLimit>().map(|l| l.0).unwrap_or(usize::MAX);
-        let timeout = req.extensions().get::<BodyTimeout>().and_then(|t| t.0);
-        let read = Bytes::from_request(req, state);
-        let read = match timeout {
-            Some(t) => {
-                tokio::time::timeout(t, read).await.map_err(|_| ApiError::RequestTimeout { secs: t.as_secs_f64() })?
-            }
-            None => read.await,
-        };
-        match read {
-            Ok(bytes) => Ok(Self(bytes)),
-            Err(rej) if rej.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(ApiError::PayloadTooLarge { limit }),
-            Err(rej) => Err(ApiError::bad_request("unreadable-body", rej.body_text())),
+        read_body(req, state).await.map(Self)
+    }
+}
+
+/// Reads a request body within the configured body limit (413) and body timeout (408).
+pub(crate) async fn read_body<S: Send + Sync>(req: Request, state: &S) -> Result<Bytes, ApiError> {
+    let limit = req.extensions().get::<BodyLimit>().map(|l| l.0).unwrap_or(usize::MAX);
+    let timeout = req.extensions().get::<BodyTimeout>().and_then(|t| t.0);
+    let read = Bytes::from_request(req, state);
+    let read = match timeout {
+        Some(t) => {
+            tokio::time::timeout(t, read).await.map_err(|_| ApiError::RequestTimeout { secs: t.as_secs_f64() })?
         }
+        None => read.await,
+    };
+    match read {
+        Ok(bytes) => Ok(bytes),
+        Err(rej) if rej.status() == StatusCode::PAYLOAD_TOO_LARGE => Err(ApiError::PayloadTooLarge { limit }),
+        Err(rej) => Err(ApiError::bad_request("unreadable-body", rej.body_text())),
     }
 }
 

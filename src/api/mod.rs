@@ -13,6 +13,7 @@ pub mod events;
 pub mod experiments;
 pub mod extract;
 pub mod health;
+pub mod models;
 pub mod schema;
 pub mod studies;
 pub mod trajectory;
@@ -80,11 +81,13 @@ pub struct Settings {
         (name = "experiments", description = "Submit, list, follow, cancel and delete experiments; read results."),
         (name = "studies", description = "Parameter sweeps and Monte Carlo studies: paired variants, replicate \
             seeds, summaries with confidence intervals, paired comparisons and percentile bands."),
+        (name = "models", description = "The model registry: built-in robot models and uploaded URDFs, with \
+            their joints, limits and masses."),
         (name = "health", description = "Liveness and readiness."),
     ),
     components(
         schemas(types::ControllerType, types::TrajectoryFormat, types::ProgressEvent, studies::StudyProgressEvent, studies::RunsFormat),
-        responses(error::InvalidId, error::Unauthorized, error::ExperimentNotFound),
+        responses(error::InvalidId, error::Unauthorized, error::ExperimentNotFound, error::ModelNotFound),
     ),
     modifiers(&BearerAuth),
 )]
@@ -115,6 +118,7 @@ pub fn openapi_router() -> OpenApiRouter<AppState> {
         .merge(events::router())
         .merge(health::router())
         .merge(studies::router())
+        .merge(models::router())
 }
 
 /// The OpenAPI document (what `GET /openapi.json` serves and `gen-openapi` writes).

@@ -84,6 +84,8 @@ struct Inner {
     cfg: JobsConfig,
     queue: Arc<Queue>,
     registry: Registry,
+    /// Uploaded models, parsed once (`POST /models`): the API's spec checks and the workers resolve through it.
+    models: crate::registry::ModelRegistry,
     /// Cancelled at shutdown: workers take no more jobs and submissions are refused.
     stopping: CancellationToken,
     /// Cancelled when the grace period is over: running simulations stop and go back to the queue.
@@ -120,12 +122,14 @@ enum Done {
 impl Jobs {
     pub fn new(store: Store, cfg: JobsConfig) -> Self {
         let queue = Queue::new(cfg.queue_capacity.max(1));
+        let models = crate::registry::ModelRegistry::new(store.clone());
         Self {
             inner: Arc::new(Inner {
                 store,
                 cfg,
                 queue,
                 registry: Registry::default(),
+                models,
                 stopping: CancellationToken::new(),
                 abort: CancellationToken::new(),
                 avg_run_micros: AtomicU64::new(0),
@@ -134,6 +138,11 @@ impl Jobs {
                 study_work: tokio::sync::Notify::new(),
             }),
         }
+    }
+
+    /// The model registry's resolver (uploaded models, cached).
+    pub fn models(&self) -> &crate::registry::ModelRegistry {
+        &self.inner.models
     }
 
     pub fn limits(&self) -> &Limits {

@@ -16,6 +16,7 @@ mod flags;
 mod health;
 mod idempotency;
 mod list;
+mod models;
 mod races;
 mod restart;
 mod storage;
