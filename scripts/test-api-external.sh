@@ -78,7 +78,13 @@ log "generating a Python client from the committed openapi/openapi.json"
 cat > "$WORK/opc.yaml" <<'YAML'
 project_name_override: foftsim_client
 package_name_override: foftsim_client
-post_hooks: []
+# openapi-python-client 0.29.1 types a request body of two media types (POST /models) as `… | Unset` without
+# importing `Unset`: the hook adds the import.
+post_hooks:
+  - "sed -i 's/^from ...types import Response, UNSET$/from ...types import Response, UNSET, Unset/' api/models/upload_model.py"
+# The URDF routes speak application/xml, which the generator has no type for: it sends and reads raw bytes.
+content_type_overrides:
+  application/xml: application/octet-stream
 YAML
 "$VENV/bin/openapi-python-client" generate --path "$ROOT/openapi/openapi.json" --meta none \
     --config "$WORK/opc.yaml" --output-path "$WORK/client/foftsim_client" --fail-on-warning

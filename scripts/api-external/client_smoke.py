@@ -5,6 +5,7 @@ Run by scripts/test-api-external.sh with the generated package on PYTHONPATH:
     python client_smoke.py BASE_URL TOKEN
 """
 
+import io
 import sys
 import time
 
@@ -15,11 +16,15 @@ from foftsim_client.api.experiments import (
     list_experiments,
     submit_experiment,
 )
+from foftsim_client.api.models import delete_model, get_model, get_model_urdf, list_models, upload_model
 from foftsim_client.api.studies import get_study, study_bands, study_runs, study_summary, submit_study
+from foftsim_client.types import File
 from foftsim_client.models import (
     ControllerSpecFtsmc,
     ControllerSpecFtsmcType,
     ExperimentSpec,
+    JointType,
+    ModelUpload,
     MetricsSpec,
     SolverSpec,
     Status,
@@ -82,12 +87,63 @@ def main() -> int:
     assert any(item.id == exp.id for item in page.items)
 
     study = run_study(client, anonymous)
+    model = run_models(client, anonymous)
 
     print(
-        f"client smoke: study {study} succeeded; experiment {exp.id} succeeded; IAE = {metrics.iae}; "
+        f"client smoke: model {model} uploaded, read and deleted; study {study} succeeded; experiment {exp.id} succeeded; IAE = {metrics.iae}; "
         f"{len(traj.t)} samples, {len(small.t)} after decimation"
     )
     return 0
+
+
+TWO_LINK = """<robot name="smoke_arm">
+  <link name="base"/>
+  <link name="l1"><inertial><mass value="1.5"/><inertia ixx="0.02" ixy="0" ixz="0" iyy="0.02" iyz="0" izz="0.001"/></inertial></link>
+  <link name="l2"><inertial><mass value="0.5"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.001"/></inertial></link>
+  <joint name="shoulder" type="revolute"><parent link="base"/><child link="l1"/><axis xyz="0 1 0"/>
+    <limit lower="-1.5" upper="1.5" effort="40" velocity="3"/></joint>
+  <joint name="elbow" type="continuous"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.4"/><axis xyz="0 1 0"/></joint>
+</robot>
+"""
+
+
+def run_models(client: AuthenticatedClient, anonymous: Client) -> str:
+    """Upload a URDF through the generated `upload_model` and its `ModelUpload`/`Model` types, read it back in the
+    list, by id and as text, then delete it; returns its id."""
+    refused = upload_model.sync_detailed(client=anonymous, body=ModelUpload(urdf=TWO_LINK, name="smoke"))
+    assert refused.status_code == 401, refused.status_code
+    created = upload_model.sync_detailed(client=client, body=ModelUpload(urdf=TWO_LINK, name="smoke"))
+    assert created.status_code == 201, (created.status_code, created.content)
+    model = created.parsed
+    assert created.headers["location"] == f"/models/{model.id}"
+    assert [j.name for j in model.summary.joints] == ["shoulder", "elbow"], model.summary
+    assert model.summary.joints[0].type_ == JointType.REVOLUTE and model.summary.joints[0].effort == 40.0
+    assert model.summary.joints[1].type_ == JointType.CONTINUOUS and model.summary.joints[1].lower is None
+    assert abs(model.summary.total_mass - 2.0) < 1e-12 and model.summary.link_count == 3
+    again = upload_model.sync_detailed(client=client, body=ModelUpload(urdf=TWO_LINK, name="smoke"))
+    assert again.status_code == 200 and again.parsed.id == model.id, again.status_code
+
+    page = list_models.sync(client=anonymous, limit=100)
+    ids = [m.id for m in page.items]
+    assert ids[:4] == ["double_pendulum", "ur5", "panda", "paper_arm"] and model.id in ids, ids
+    assert get_model.sync(client=anonymous, id="ur5").summary.joints[0].name == "shoulder_pan_joint"
+    assert get_model.sync(client=anonymous, id=model.id).name == "smoke"
+    text = get_model_urdf.sync_detailed(client=anonymous, id=model.id)
+    assert text.status_code == 200 and text.content.decode() == TWO_LINK
+
+    # The XML form: the URDF as the body; named by its <robot name>.
+    xml = upload_model.sync_detailed(client=client, body=File(payload=io.BytesIO(TWO_LINK.encode())))
+    assert xml.status_code == 201, (xml.status_code, xml.content)
+    assert xml.parsed.name == "smoke_arm" and xml.parsed.id != model.id and xml.parsed.sha256 == model.sha256
+    assert delete_model.sync_detailed(client=client, id=xml.parsed.id).status_code == 204
+
+    builtin = delete_model.sync_detailed(client=client, id="ur5")
+    assert builtin.status_code == 409, builtin.status_code
+    deleted = delete_model.sync_detailed(client=client, id=model.id)
+    assert deleted.status_code == 204, deleted.status_code
+    gone = get_model.sync_detailed(client=anonymous, id=model.id)
+    assert gone.status_code == 404, gone.status_code
+    return model.id
 
 
 def run_study(client: AuthenticatedClient, anonymous: Client) -> str:

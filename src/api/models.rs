@@ -51,7 +51,7 @@ pub struct ModelLinks {
     "sha256": "9f2c…",
     "created_at": "2026-01-01T00:00:00.000Z",
     "summary": {"robot": "two_link", "joints": [
-        {"name": "j1", "type": "revolute", "lower": -3.14, "upper": 3.14, "effort": 50.0, "velocity": 3.0,
+        {"name": "j1", "type": "revolute", "lower": -1.5, "upper": 1.5, "effort": 50.0, "velocity": 3.0,
          "parent": "base", "child": "l1", "mass": 1.0}],
         "fixed_joints": 0, "link_count": 2, "total_mass": 1.0},
     "links": {"self": "/models/0193b0a4-7c3e-7000-8000-000000000000",
@@ -92,6 +92,11 @@ pub struct ModelListQuery {
     /// The `next_cursor` of the previous page (a model id).
     pub cursor: Option<String>,
 }
+
+/// URDF text (UTF-8 XML), sent or read as raw bytes.
+#[derive(Debug, Clone, ToSchema)]
+#[schema(value_type = String, format = Binary)]
+pub struct UrdfText(pub String);
 
 /// The JSON form of an upload.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
@@ -287,7 +292,7 @@ fn with_location(status: StatusCode, model: Model) -> Response {
     request_body(
         description = "The URDF (at most 512 KiB).",
         content(
-            (String = "application/xml", example = json!("<robot name=\"r\">…</robot>")),
+            (UrdfText = "application/xml", example = json!("<robot name=\"r\">…</robot>")),
             (ModelUpload = "application/json"),
         ),
     ),
@@ -438,7 +443,7 @@ async fn get_model(State(st): State<AppState>, ApiPath(id): ApiPath<String>) -> 
     operation_id = "get_model_urdf",
     params(("id" = String, Path, description = "The id of an uploaded model, or a built-in name.")),
     responses(
-        (status = 200, description = "The URDF.", body = String, content_type = "application/xml"),
+        (status = 200, description = "The URDF.", body = UrdfText, content_type = "application/xml"),
         (status = 404, response = ModelNotFound),
     ),
 )]

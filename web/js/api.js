@@ -102,6 +102,15 @@ export const studies = {
   remove: (id) => request('DELETE', studyUrl(id)),
 };
 
+/** The model registry (issue 8): built-in and uploaded URDF models. */
+export const models = {
+  list: ({ limit = 100, cursor } = {}) => request('GET', `/models${query({ limit, cursor })}`),
+  get: (id) => request('GET', `/models/${enc(id)}`),
+  /** `{name?, urdf}`: the URDF text as a JSON string. */
+  upload: (body) => request('POST', '/models', body),
+  remove: (id) => request('DELETE', `/models/${enc(id)}`),
+};
+
 /**
  * Follows an experiment (or, with `get` and `eventsUrl`, a study) until it ends: `progress` events from the SSE
  * stream, then the final resource. If the stream breaks before the final `status` event, falls back to polling.

@@ -7,6 +7,7 @@ import { comparisonMetricsCsv, comparisonTrajectoryCsv, download, EXPORTS, expor
 import { figureSvg, svgToPng } from './figure.js';
 import { controllerLabel, expName, fmt, fmtTime, h, PALETTE, shortId, slug } from './format.js';
 import { renderMetrics } from './metrics.js';
+import { ModelPicker } from './models.js';
 import { loadSpecSchema } from './schema.js';
 import { leaves, PRESETS, SpecForm } from './spec-form.js';
 import { STUDY_PRESETS, StudyComposer } from './study-form.js';
@@ -30,6 +31,11 @@ const state = {
 // The form's ranges, defaults and descriptions come from the service's OpenAPI document, the one place they are
 // published; without it the page cannot offer a form.
 const form = new SpecForm($('#form-fields'), await loadSpecSchema());
+// The robot model (issue 8): the paper arm by default; another model adds `model` to the submitted spec.
+const modelPicker = new ModelPicker($('#model-picker'));
+modelPicker.load().then(() => modelPicker.choose(modelPicker.value)).catch((err) => {
+  $('#model-status').textContent = `The model list could not be read: ${err.message}`;
+});
 // The service's cap on the runs of one study (GET /healthz `max_study_runs`), shown next to the run count.
 const maxStudyRuns = await fetch('/healthz').then((r) => r.json()).then((b) => b.max_study_runs ?? null, () => null);
 const composer = new StudyComposer(form, $('#study-fields'), { maxRuns: maxStudyRuns });
@@ -104,7 +110,7 @@ async function submit(types, compare) {
   for (const type of types) {
     const r = form.read(type);
     if (r.errors) localErrors.push(...r.errors.map((e) => ({ ...e, ctl: e.ctl ?? type })));
-    else specs.push(r.spec);
+    else specs.push(modelPicker.value ? { ...r.spec, model: modelPicker.value } : r.spec);
   }
   if (localErrors.length) {
     form.showErrors(localErrors, { title: 'Please fix these fields:' });
