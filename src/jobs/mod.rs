@@ -348,7 +348,8 @@ impl Jobs {
             db_write_in_flight: Arc::new(AtomicBool::new(false)),
         };
         let limits = inner.cfg.limits;
-        let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, observer, child))
+        let models = inner.models.clone();
+        let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, &models, observer, child))
             .await
             .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
 
@@ -519,7 +520,13 @@ struct ChildInfo {
 /// Runs the simulation and encodes its result, on a blocking thread. Never panics. A study child runs at full
 /// output resolution (when the limits allow it) for its bucket summary; a kept trajectory is then thinned to the
 /// spec's `output.every` (the core keeps rows n with n % every = 0, so the rows are the same).
-fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver, child: Option<ChildInfo>) -> Done {
+fn run_blocking(
+    spec_text: &str,
+    limits: &Limits,
+    models: &crate::registry::ModelRegistry,
+    mut observer: JobObserver,
+    child: Option<ChildInfo>,
+) -> Done {
     let mut spec = match spec::parse_json(spec_text) {
         Ok(spec) => spec,
         Err(e) => {
@@ -532,7 +539,10 @@ fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver, chi
     if thin {
         spec.output.every = 1;
     }
-    let run = std::panic::catch_unwind(AssertUnwindSafe(|| runner::run_spec(&spec, limits, &mut observer)));
+    let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        let models = crate::models::Chain(models.clone(), crate::models::Builtins);
+        runner::run_spec_with(&spec, limits, &models, &mut observer)
+    }));
     match run {
         Ok(Ok(mut outcome)) => {
             let buckets = child.map(|_| crate::study::buckets::Buckets::from_columns(&outcome.columns).encode());

@@ -132,9 +132,10 @@ impl Jobs {
         for (child, roles) in roles {
             let Some(spec_text) = self.inner.store.experiment_spec(child).await? else { continue };
             let limits = *self.limits();
+            let models = crate::models::Chain(self.models().clone(), crate::models::Builtins);
             let encoded = tokio::task::spawn_blocking(move || {
                 let spec = crate::spec::parse_json(&spec_text).ok()?;
-                let out = runner::run_spec(&spec, &limits, &mut NoObserver).ok()?;
+                let out = runner::run_spec_with(&spec, &limits, &models, &mut NoObserver).ok()?;
                 codec::encode_chunks(&out.columns, codec::CHUNK_ROWS).ok()
             })
             .await

@@ -74,12 +74,33 @@ pub fn parse_checked(text: &[u8], limits: &Limits) -> Result<ExperimentSpec, Spe
     Ok(spec)
 }
 
+/// [`parse_checked`] with the models of `models` (the service's registry, the CLI's files).
+pub fn parse_checked_with(
+    text: &[u8],
+    limits: &Limits,
+    models: &dyn crate::models::ModelSource,
+) -> Result<ExperimentSpec, SpecError> {
+    let spec = parse(text)?;
+    spec.validate_with(limits, models).map_err(SpecError::Invalid)?;
+    Ok(spec)
+}
+
 /// Parses a spec and checks its shape (types, fields, tags); ranges and the rules between fields are
 /// [`ExperimentSpec::validate`]'s.
 pub fn parse(text: &[u8]) -> Result<ExperimentSpec, SpecError> {
     let value = parse_value(text)?;
     let mut problems = Problems::default();
     check_value(&value, &mut problems);
+    // With a `model`, the paper arm's sections must be absent (not merely equal to their defaults).
+    if let Some(obj) = value.as_object()
+        && obj.get("model").is_some_and(|m| !m.is_null())
+    {
+        for section in super::PAPER_SECTIONS {
+            if obj.contains_key(section) {
+                problems.fail_shape(format!("/{section}"), super::with_model(section));
+            }
+        }
+    }
     if problems.has_shape_errors() {
         return Err(SpecError::Invalid(problems.into_errors()));
     }

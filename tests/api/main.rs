@@ -17,6 +17,7 @@ mod health;
 mod idempotency;
 mod list;
 mod models;
+mod ndof;
 mod races;
 mod restart;
 mod storage;

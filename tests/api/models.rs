@@ -339,3 +339,31 @@ async fn a_model_survives_a_restart_and_is_not_deleted_while_a_spec_names_it() {
     .expect("join");
     assert!(matches!(gone, Err(foftsim::models::ModelError::NotFound { .. })), "{gone:?}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_experiment_runs_on_an_uploaded_model_which_then_cannot_be_deleted() {
+    let app = spawn_app().await;
+    let model = created(post_xml(&app, &two_link("arm2")).await, 201).await;
+    let model_id = id(&model);
+    let spec = json!({"name": "on arm2", "model": model_id, "solver": {"duration": 0.3},
+                      "metrics": {"transient_time": 0.1}, "robot": {"torque_limit": "urdf"}});
+    let exp = app.submit_ok(&spec).await;
+    let exp_id = crate::helpers::id_of(&exp);
+    assert_eq!(exp["spec"]["model"], model_id.as_str());
+    assert_eq!(app.drain().await, 1);
+    let done = app.experiment(&exp_id).await;
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["metrics"]["joints"], json!(["shoulder", "elbow"]));
+
+    let url = app.url(&format!("/models/{model_id}"));
+    let p = assert_problem(app.client.delete(&url).send().await.expect("req"), 409).await;
+    assert_eq!(p["type"], "urn:foftsim:problem:model-in-use");
+    assert_eq!(app.client.delete(app.url(&format!("/experiments/{exp_id}"))).send().await.expect("req").status(), 204);
+    assert_eq!(app.client.delete(&url).send().await.expect("req").status(), 204);
+    // Once deleted, a spec cannot name it: the registry forgot the parsed model.
+    let p = assert_problem(app.submit(&spec).await, 422).await;
+    assert_eq!(p["errors"][0]["pointer"], "/model", "{p}");
+    // A well-formed id that names nothing, and a bad URDF stored before a restart cannot exist: 422 at /model.
+    let p = assert_problem(app.submit(&json!({"model": uuid::Uuid::now_v7().to_string()})).await, 422).await;
+    assert_eq!(p["errors"][0]["pointer"], "/model", "{p}");
+}
