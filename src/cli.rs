@@ -73,7 +73,8 @@ fn run(args: &SimulateCmd) -> anyhow::Result<i32> {
     // An empty input is the empty spec, the paper's Scenario 1.
     let text = if text.trim_ascii().is_empty() { b"{}".to_vec() } else { text };
     // The same parse and check as `POST /experiments`, so both accept the same documents.
-    let parsed = match spec::parse_checked(&text, &Limits::default()) {
+    // A spec's `model` may be a built-in name or a URDF file path.
+    let parsed = match spec::parse_checked_with(&text, &Limits::default(), &crate::models::FilesOrBuiltins) {
         Ok(s) => s,
         Err(SpecError::NotJson(e)) => {
             eprintln!("invalid spec: the input is {e}");
@@ -90,7 +91,7 @@ fn run(args: &SimulateCmd) -> anyhow::Result<i32> {
     let mut progress = Progress { shown: false, last: Instant::now() };
     let mut quiet = crate::sim::run::NoObserver;
     let observer: &mut dyn Observer = if std::io::stderr().is_terminal() { &mut progress } else { &mut quiet };
-    let outcome = run_spec(&parsed, &Limits::default(), observer);
+    let outcome = crate::runner::run_spec_with(&parsed, &Limits::default(), &crate::models::FilesOrBuiltins, observer);
     drop(progress);
     let outcome = match outcome {
         Ok(o) => o,

@@ -8,15 +8,30 @@ use crate::spec::{self, ExperimentSpec, SpecError};
 
 /// [`parse_spec`] on tokio's blocking pool: parsing and checking a body near the body limit takes milliseconds of
 /// CPU, which must not hold an async thread (two such bodies on two cores froze every other request).
-pub async fn parse_spec_off_thread(body: Bytes, limits: spec::Limits) -> Result<ExperimentSpec, ApiError> {
-    tokio::task::spawn_blocking(move || parse_spec(&body, &limits))
-        .await
-        .map_err(|e| ApiError::Internal(anyhow::anyhow!("the spec check panicked: {e}")))?
+pub async fn parse_spec_off_thread(
+    body: Bytes,
+    limits: spec::Limits,
+    models: crate::registry::ModelRegistry,
+) -> Result<ExperimentSpec, ApiError> {
+    tokio::task::spawn_blocking(move || {
+        parse_spec_with(&body, &limits, &crate::models::Chain(models, crate::models::Builtins))
+    })
+    .await
+    .map_err(|e| ApiError::Internal(anyhow::anyhow!("the spec check panicked: {e}")))?
 }
 
 /// Parses and validates a spec body: 400 for malformed JSON, 422 listing every invalid field.
 pub fn parse_spec(body: &[u8], limits: &spec::Limits) -> Result<ExperimentSpec, ApiError> {
-    spec::parse_checked(body, limits).map_err(|e| match e {
+    parse_spec_with(body, limits, &crate::models::Builtins)
+}
+
+/// [`parse_spec`] with a spec's `model` resolved by `models` (registry ids, then the built-ins).
+pub fn parse_spec_with(
+    body: &[u8],
+    limits: &spec::Limits,
+    models: &dyn crate::models::ModelSource,
+) -> Result<ExperimentSpec, ApiError> {
+    spec::parse_checked_with(body, limits, models).map_err(|e| match e {
         SpecError::NotJson(e) => ApiError::bad_request("malformed-json", format!("the body is {e}")),
         SpecError::Invalid(errors) => ApiError::InvalidSpec(errors),
     })

@@ -144,6 +144,8 @@ struct Inner {
     cfg: JobsConfig,
     queue: Arc<Queue>,
     registry: Registry,
+    /// Uploaded models, parsed once (`POST /models`): the API's spec checks and the workers resolve through it.
+    models: crate::registry::ModelRegistry,
     /// Cancelled at shutdown: workers take no more jobs and submissions are refused.
     stopping: CancellationToken,
     /// Cancelled when the grace period is over: running simulations stop and go back to the queue.
@@ -186,12 +188,14 @@ enum Done {
 impl Jobs {
     pub fn new(store: Store, cfg: JobsConfig) -> Self {
         let queue = Queue::new(cfg.queue_capacity.max(1));
+        let models = crate::registry::ModelRegistry::new(store.clone());
         Self {
             inner: Arc::new(Inner {
                 store,
                 cfg,
                 queue,
                 registry: Registry::default(),
+                models,
                 stopping: CancellationToken::new(),
                 abort: CancellationToken::new(),
                 avg_run_micros: AtomicU64::new(0),
@@ -205,6 +209,11 @@ impl Jobs {
                 batch_largest: AtomicU64::new(0),
             }),
         }
+    }
+
+    /// The model registry's resolver (uploaded models, cached).
+    pub fn models(&self) -> &crate::registry::ModelRegistry {
+        &self.inner.models
     }
 
     pub fn limits(&self) -> &Limits {
@@ -657,7 +666,8 @@ impl Jobs {
             db_write_in_flight: Arc::new(AtomicBool::new(false)),
         };
         let limits = inner.cfg.limits;
-        let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, observer, child))
+        let models = inner.models.clone();
+        let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, &models, observer, child))
             .await
             .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
         (done, started.elapsed())
@@ -845,7 +855,13 @@ struct ChildInfo {
 /// Runs the simulation and encodes its result, on a blocking thread. Never panics. A study child runs at full
 /// output resolution (when the limits allow it) for its bucket summary; a kept trajectory is then thinned to the
 /// spec's `output.every` (the core keeps rows n with n % every = 0, so the rows are the same).
-fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver, child: Option<ChildInfo>) -> Done {
+fn run_blocking(
+    spec_text: &str,
+    limits: &Limits,
+    models: &crate::registry::ModelRegistry,
+    mut observer: JobObserver,
+    child: Option<ChildInfo>,
+) -> Done {
     let mut spec = match spec::parse_json(spec_text) {
         Ok(spec) => spec,
         Err(e) => {
@@ -858,7 +874,10 @@ fn run_blocking(spec_text: &str, limits: &Limits, mut observer: JobObserver, chi
     if thin {
         spec.output.every = 1;
     }
-    let run = std::panic::catch_unwind(AssertUnwindSafe(|| runner::run_spec(&spec, limits, &mut observer)));
+    let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        let models = crate::models::Chain(models.clone(), crate::models::Builtins);
+        runner::run_spec_with(&spec, limits, &models, &mut observer)
+    }));
     match run {
         Ok(Ok(mut outcome)) => {
             let buckets = child.map(|_| crate::study::buckets::Buckets::from_columns(&outcome.columns).encode());

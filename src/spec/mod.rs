@@ -31,7 +31,7 @@ use crate::models::{Builtins, ModelSource};
 
 pub use check::MAX_REPORTED;
 pub use controllers::{ControllerSpec, FoftntsmSpec, FractionalDefinition, FtsmcSpec, RobustTerm, SingularTerm};
-pub use parse::{JsonError, SpecError, parse, parse_checked, parse_json};
+pub use parse::{JsonError, SpecError, parse, parse_checked, parse_checked_with, parse_json};
 pub use plant::{InertiaModel, PlantFactors, PlantOverrides, PlantParams, PlantSpec};
 pub use robot::{
     FromUrdf, JointGains, LockedJoint, PerJoint, RobotDisturbance, RobotInitialState, RobotNoise, RobotReference,

@@ -74,6 +74,17 @@ pub fn parse_checked(text: &[u8], limits: &Limits) -> Result<ExperimentSpec, Spe
     Ok(spec)
 }
 
+/// [`parse_checked`] with the models of `models` (the service's registry, the CLI's files).
+pub fn parse_checked_with(
+    text: &[u8],
+    limits: &Limits,
+    models: &dyn crate::models::ModelSource,
+) -> Result<ExperimentSpec, SpecError> {
+    let spec = parse(text)?;
+    spec.validate_with(limits, models).map_err(SpecError::Invalid)?;
+    Ok(spec)
+}
+
 /// Parses a spec and checks its shape (types, fields, tags); ranges and the rules between fields are
 /// [`ExperimentSpec::validate`]'s.
 pub fn parse(text: &[u8]) -> Result<ExperimentSpec, SpecError> {

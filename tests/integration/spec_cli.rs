@@ -477,3 +477,26 @@ fn n_joint_specs_are_checked_against_the_model() {
     let s = spec::parse_checked(panda.as_bytes(), &Limits::default()).expect("valid");
     assert_eq!(run_spec(&s, &Limits::default(), &mut NoObserver).expect("runs").metrics.iae.len(), 9);
 }
+
+/// `foftsim simulate` takes a URDF file path as the spec's `model` (as well as a built-in name); a bad file is a
+/// usage error (exit 2) naming the file and the element.
+#[test]
+fn simulate_takes_a_urdf_file_as_the_model() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("dp.urdf");
+    std::fs::write(&path, foftsim_urdf::builtin("double_pendulum").expect("built in")).expect("write");
+    let spec = serde_json::json!({"model": path.to_str().expect("utf-8"), "solver": {"duration": 0.2},
+                                  "metrics": {"transient_time": 0.1}});
+    let out = simulate(&spec.to_string(), &[]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(v["spec"]["model"], path.to_str().expect("utf-8"));
+    assert_eq!(v["metrics"]["iae"].as_array().map(Vec::len), Some(2), "two joints of the double pendulum");
+    // The same file, broken: refused naming the file and the element.
+    std::fs::write(&path, "<robot name=\"x\"><link name=\"a\"/><joint name=\"j\" type=\"ball\"/></robot>")
+        .expect("write");
+    let out = simulate(&spec.to_string(), &[]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("dp.urdf") && err.contains("<joint name=\"j\">"), "{err}");
+}
