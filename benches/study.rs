@@ -125,7 +125,7 @@ fn main() -> anyhow::Result<()> {
         println!("  GET /studies/{{id}}/bands                  {:8.2} ms", ms(band_latency));
         let t = Instant::now();
         let row = store.get_study(id.parse()?).await?.ok_or_else(|| anyhow::anyhow!("gone"))?;
-        let plan = foftsim::jobs::studies::plan_of(&row, &limits)?;
+        let plan = foftsim::jobs::studies::plan_of(&row, &limits, std::sync::Arc::new(foftsim::models::Builtins)).await?;
         let rows = store.study_children(row.id, None, None).await?;
         let runs = foftsim::jobs::studies::run_metrics(&rows)?;
         let _ = foftsim::study::summary::aggregate(&plan.variant_names(), 1, seeds, 2, &runs);

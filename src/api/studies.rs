@@ -279,12 +279,17 @@ async fn load(st: &AppState, id: Uuid, with_summary: bool) -> Result<Study, ApiE
 }
 
 /// Parses and checks a study body: 400 for malformed JSON, 422 naming the study field or the child and its field.
-fn check_study(body: &[u8], limits: &crate::spec::Limits, max_runs: u64) -> Result<Plan, ApiError> {
+fn check_study(
+    body: &[u8],
+    limits: &crate::spec::Limits,
+    max_runs: u64,
+    models: std::sync::Arc<dyn crate::models::ModelSource>,
+) -> Result<Plan, ApiError> {
     let spec = crate::study::parse(body).map_err(|e| match e {
         crate::study::ParseError::NotJson(j) => ApiError::bad_request("malformed-json", format!("the body is {j}")),
         crate::study::ParseError::Invalid(errors) => ApiError::InvalidStudy(errors),
     })?;
-    let plan = Plan::new(spec, limits, max_runs).map_err(ApiError::InvalidStudy)?;
+    let plan = Plan::with_models(spec, limits, max_runs, models).map_err(ApiError::InvalidStudy)?;
     plan.check_children().map_err(ApiError::InvalidStudy)?;
     Ok(plan)
 }
@@ -325,7 +330,8 @@ async fn submit_study(State(st): State<AppState>, JsonBody(body): JsonBody) -> R
     }
     let limits = *st.jobs.limits();
     let max_runs = st.jobs.max_study_runs();
-    let plan = tokio::task::spawn_blocking(move || check_study(&body, &limits, max_runs))
+    let models = st.jobs.model_source();
+    let plan = tokio::task::spawn_blocking(move || check_study(&body, &limits, max_runs, models))
         .await
         .map_err(|e| ApiError::Internal(anyhow::anyhow!("the study check panicked: {e}")))??;
     let id = st.jobs.submit_study(plan).await?;
@@ -437,7 +443,7 @@ async fn cancel_study(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) ->
             }
             // The summary of what had finished.
             if let Some(row) = st.store.get_study(id).await? {
-                let plan = plan_of(&row, st.jobs.limits())?;
+                let plan = plan_of(&row, st.jobs.limits(), st.jobs.model_source()).await?;
                 let s = st.jobs.summary(&row, &plan).await?;
                 let json = serde_json::to_string(&s).map_err(|e| ApiError::Internal(e.into()))?;
                 st.store.set_study_summary(id, &json).await?;
@@ -481,7 +487,7 @@ async fn delete_study(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) ->
 
 async fn plan_for(st: &AppState, id: Uuid) -> Result<(StudyRow, Plan), ApiError> {
     let row = st.store.get_study(id).await?.ok_or_else(|| not_found(id))?;
-    let plan = plan_of(&row, st.jobs.limits())?;
+    let plan = plan_of(&row, st.jobs.limits(), st.jobs.model_source()).await?;
     Ok((row, plan))
 }
 

@@ -216,6 +216,11 @@ impl Jobs {
         &self.inner.models
     }
 
+    /// What a spec's `model` is resolved among: the registry, then the built-ins.
+    pub fn model_source(&self) -> std::sync::Arc<dyn crate::models::ModelSource> {
+        std::sync::Arc::new(crate::models::Chain(self.inner.models.clone(), crate::models::Builtins))
+    }
+
     pub fn limits(&self) -> &Limits {
         &self.inner.cfg.limits
     }

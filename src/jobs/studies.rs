@@ -35,9 +35,18 @@ fn replan_error(e: Vec<FieldError>) -> StoreError {
 }
 
 /// The plan of a stored study (the stored spec was checked at submission; the run cap is not applied again).
-pub fn plan_of(row: &StudyRow, limits: &crate::spec::Limits) -> Result<Plan, StoreError> {
+/// Runs on the blocking pool: a registry model is resolved from the database.
+pub async fn plan_of(
+    row: &StudyRow,
+    limits: &crate::spec::Limits,
+    models: std::sync::Arc<dyn crate::models::ModelSource>,
+) -> Result<Plan, StoreError> {
     let spec: StudySpec = serde_json::from_str(&row.spec).map_err(|e| StoreError::Corrupt(e.to_string()))?;
-    Plan::new(spec, limits, u64::MAX).map_err(replan_error)
+    let limits = *limits;
+    tokio::task::spawn_blocking(move || Plan::with_models(spec, &limits, u64::MAX, models))
+        .await
+        .map_err(|e| StoreError::Corrupt(format!("the study's plan task failed: {e}")))?
+        .map_err(replan_error)
 }
 
 impl Jobs {
@@ -90,7 +99,7 @@ impl Jobs {
         self.inner.store.reopen_finalizing().await?;
         for row in self.inner.store.open_studies().await? {
             if row.expanded < row.total {
-                let plan = plan_of(&row, self.limits())?;
+                let plan = plan_of(&row, self.limits(), self.model_source()).await?;
                 let jobs = self.clone();
                 let from = u64::try_from(row.expanded).unwrap_or(0);
                 self.inner
@@ -116,7 +125,7 @@ impl Jobs {
     pub(crate) async fn complete_finalize(&self, id: Uuid) -> Result<(), StoreError> {
         let store = &self.inner.store;
         let Some(row) = store.get_study(id).await? else { return Ok(()) };
-        let plan = plan_of(&row, self.limits())?;
+        let plan = plan_of(&row, self.limits(), self.model_source()).await?;
         if plan.spec.keep_trajectories == KeepTrajectories::Representatives {
             self.store_representatives(id, &plan).await?;
         }
@@ -137,10 +146,10 @@ impl Jobs {
         for (child, roles) in roles {
             let Some(spec_text) = self.inner.store.experiment_spec(child).await? else { continue };
             let limits = *self.limits();
-            let models = crate::models::Chain(self.models().clone(), crate::models::Builtins);
+            let models = self.model_source();
             let encoded = tokio::task::spawn_blocking(move || {
                 let spec = crate::spec::parse_json(&spec_text).ok()?;
-                let out = runner::run_spec_with(&spec, &limits, &models, &mut NoObserver).ok()?;
+                let out = runner::run_spec_with(&spec, &limits, models.as_ref(), &mut NoObserver).ok()?;
                 codec::encode_chunks(&out.columns, codec::CHUNK_ROWS).ok()
             })
             .await

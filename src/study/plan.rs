@@ -53,6 +53,18 @@ pub struct Plan {
     /// Whether replicates differ only by `/noise/seed`, so that one replicate's validation stands for all.
     seed_fast_path: bool,
     limits: Limits,
+    /// What a child's `model` is resolved among (the service: its registry, then the built-ins).
+    models: Models,
+}
+
+/// The model source a plan checks its children with.
+#[derive(Clone)]
+struct Models(std::sync::Arc<dyn crate::models::ModelSource>);
+
+impl std::fmt::Debug for Models {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Models")
+    }
 }
 
 /// Collects study-level problems.
@@ -103,7 +115,19 @@ fn number(x: f64) -> Value {
 impl Plan {
     /// Checks the study's own fields (each problem at its pointer in the study document) and computes its cells.
     /// The children are checked by [`Plan::check_children`].
-    pub fn new(mut spec: StudySpec, limits: &Limits, max_runs: u64) -> Result<Self, Vec<FieldError>> {
+    /// A child's `model` is resolved among the built-in models ([`Plan::with_models`] for others).
+    pub fn new(spec: StudySpec, limits: &Limits, max_runs: u64) -> Result<Self, Vec<FieldError>> {
+        Self::with_models(spec, limits, max_runs, std::sync::Arc::new(crate::models::Builtins))
+    }
+
+    /// [`Plan::new`] with the models of `models` (e.g. the registry, then the built-ins).
+    pub fn with_models(
+        mut spec: StudySpec,
+        limits: &Limits,
+        max_runs: u64,
+        models: std::sync::Arc<dyn crate::models::ModelSource>,
+    ) -> Result<Self, Vec<FieldError>> {
+        let models = Models(models);
         let mut e = Errors::default();
         if let Some(name) = &spec.name
             && name.chars().count() > 200
@@ -114,7 +138,7 @@ impl Plan {
         // checks, reported under /base. A base must be a valid experiment by itself (it is stored and shown as
         // one), even where every variant or axis later replaces a field.
         let base = match normalise(&spec.base) {
-            Ok((base_spec, v)) => match base_spec.validate(limits) {
+            Ok((base_spec, v)) => match base_spec.validate_with(limits, models.0.as_ref()) {
                 Ok(()) => Some(v),
                 Err(errors) => {
                     for err in errors {
@@ -269,6 +293,7 @@ impl Plan {
             seeds: seed_exists,
             seed_fast_path,
             limits: *limits,
+            models,
         })
     }
 
@@ -351,7 +376,7 @@ impl Plan {
         };
         let (mut spec, _) = normalise(&value).map_err(prefix)?;
         spec.name = Some(self.name_of(key));
-        spec.validate(&self.limits).map_err(prefix)?;
+        spec.validate_with(&self.limits, self.models.0.as_ref()).map_err(prefix)?;
         Ok(Child { index, key, seed, axes, spec })
     }
 

@@ -367,3 +367,34 @@ async fn an_experiment_runs_on_an_uploaded_model_which_then_cannot_be_deleted() 
     let p = assert_problem(app.submit(&json!({"model": uuid::Uuid::now_v7().to_string()})).await, 422).await;
     assert_eq!(p["errors"][0]["pointer"], "/model", "{p}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_study_runs_on_an_uploaded_model_and_its_routes_plan_it_again() {
+    let app = spawn_app().await;
+    let model = created(post_xml(&app, &two_link("arm2")).await, 201).await;
+    let model_id = id(&model);
+    let body = json!({
+        "base": {"model": model_id, "solver": {"duration": 0.3}, "metrics": {"transient_time": 0.1}},
+        "variants": [{"name": "foftntsm", "set": {"/controller": {"type": "foftntsm"}}},
+                     {"name": "ftsmc", "set": {"/controller": {"type": "ftsmc"}}}],
+    });
+    let res = app.client.post(app.url("/studies")).json(&body).send().await.expect("request");
+    assert_eq!(res.status(), 202, "{}", res.text().await.unwrap_or_default());
+    let study: Value = res.json().await.expect("json");
+    let sid = study["id"].as_str().expect("id").to_owned();
+    assert_eq!(app.drain().await, 2);
+    let (code, s) = app.get_json(&format!("/studies/{sid}")).await;
+    assert_eq!(code, 200);
+    assert_eq!(s["status"], "succeeded", "{s}");
+    // The routes that re-plan the stored study resolve the uploaded model too.
+    let (code, runs) = app.get_json(&format!("/studies/{sid}/runs")).await;
+    assert_eq!(code, 200, "{runs}");
+    assert_eq!(runs["items"].as_array().map(Vec::len), Some(2));
+    let (code, bands) = app.get_json(&format!("/studies/{sid}/bands?variant=ftsmc")).await;
+    assert_eq!(code, 200, "{bands}");
+    // A study naming an id that is not a model is refused at its base.
+    let mut bad = body.clone();
+    bad["base"]["model"] = json!(uuid::Uuid::now_v7().to_string());
+    let p = assert_problem(app.client.post(app.url("/studies")).json(&bad).send().await.expect("req"), 422).await;
+    assert_eq!(p["errors"][0]["pointer"], "/base/model", "{p}");
+}
