@@ -105,7 +105,7 @@ pub struct ModelUpload {
     /// 1 to 200 characters. Default: the URDF's `<robot name>`.
     #[schema(min_length = 1, max_length = 200)]
     pub name: Option<String>,
-    /// The URDF text (at most 512 KiB).
+    /// The URDF text (at most 524 288 characters; a JSON body within the service's body limit).
     #[schema(max_length = 524288)]
     pub urdf: String,
 }
@@ -188,8 +188,10 @@ impl<S: Send + Sync> FromRequest<S> for UploadBody {
         if !xml && !json {
             return Err(ApiError::UnsupportedMedia { allowed: UPLOAD_TYPES });
         }
+        // The JSON form is read within the service's body limit and its `urdf` checked for length (422 at /urdf):
+        // the schema's maxLength counts characters, which escapes and UTF-8 make fewer than the body's bytes.
         let body = read_body(req, state).await?;
-        if body.len() > MAX_URDF_BYTES {
+        if xml && body.len() > MAX_URDF_BYTES {
             return Err(ApiError::PayloadTooLarge { limit: MAX_URDF_BYTES });
         }
         Ok(if xml { Self::Xml(body) } else { Self::Json(body) })
@@ -234,6 +236,16 @@ fn read_upload(body: UploadBody) -> Result<(Option<String>, String, &'static str
                 }
             };
             let urdf = match obj.remove("urdf") {
+                Some(serde_json::Value::String(s)) if s.chars().count() > MAX_URDF_BYTES => {
+                    errors.push(FieldError {
+                        pointer: "/urdf".into(),
+                        message: format!(
+                            "must be at most {MAX_URDF_BYTES} characters (512 KiB), got {}",
+                            s.chars().count()
+                        ),
+                    });
+                    None
+                }
                 Some(serde_json::Value::String(s)) => Some(s),
                 Some(_) => {
                     errors.push(FieldError {
@@ -303,7 +315,7 @@ fn with_location(status: StatusCode, model: Model) -> Response {
             body = Model, headers(("Location" = String, description = "Path of the model."))),
         (status = 400, description = "Malformed JSON.", body = Problem, content_type = "application/problem+json"),
         (status = 401, response = Unauthorized),
-        (status = 413, description = "The body is larger than 512 KiB (or the service's body limit).", body = Problem,
+        (status = 413, description = "An XML body larger than 512 KiB, or a body over the service's body limit.", body = Problem,
             content_type = "application/problem+json"),
         (status = 415, description = "The body is neither `application/xml` nor `application/json`.", body = Problem,
             content_type = "application/problem+json"),

@@ -245,6 +245,10 @@ async fn every_refusal_is_a_problem_naming_what_is_wrong() {
     let huge = format!("{}<!--{}-->", two_link("r"), "x".repeat(512 * 1024));
     let p = assert_problem(post_xml(&app, &huge).await, 413).await;
     assert!(p["detail"].as_str().is_some_and(|d| d.contains("524288")), "{p}");
+    // The JSON form: the `urdf` string is checked for its length (characters, as the schema's maxLength), a 422.
+    let p = assert_problem(post_json(&app, &json!({"urdf": "a".repeat(512 * 1024 + 1)})).await, 422).await;
+    assert_eq!(p["errors"][0]["pointer"], "/urdf", "{p}");
+    assert!(p["errors"][0]["message"].as_str().is_some_and(|m| m.contains("at most 524288 characters")), "{p}");
 
     // Reads and deletes of what does not exist; built-ins stay.
     let p = assert_problem(app.client.get(app.url("/models/ur10")).send().await.expect("req"), 404).await;
