@@ -295,6 +295,10 @@ async fn cancel_experiment(
         CancelOutcome::Cancelled { was } => {
             st.jobs.cancelled(id);
             tracing::info!(experiment_id = %id, %was, "experiment cancelled by request");
+            // A study child cancelled before it ran may have been its study's last open child.
+            if let Some(study) = st.store.study_of(id).await? {
+                st.jobs.finalize_logged(study).await;
+            }
             Ok(Json(load(&st, id).await?))
         }
         CancelOutcome::AlreadyFinal(status) => {

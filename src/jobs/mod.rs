@@ -444,7 +444,7 @@ impl Jobs {
     }
 
     /// Finalises a study if its last child is final, logging a failure (retried at the next child or restart).
-    async fn finalize_logged(&self, study: Uuid) {
+    pub(crate) async fn finalize_logged(&self, study: Uuid) {
         if let Err(e) = self.finalize_if_done(study).await {
             tracing::warn!(study_id = %study, error = %e, "finalising the study failed; retried at the next child or restart");
         }

@@ -269,3 +269,24 @@ async fn a_restart_mid_study_loses_nothing_and_resumes() {
         }
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancelling_the_last_queued_child_on_its_own_finalises_the_study() {
+    let app = spawn_app().await;
+    let id = submit_study(&app, &monte_carlo(1, "none")).await["id"].as_str().expect("id").to_owned();
+    app.state.jobs.try_execute_job().await.expect("runs one child");
+    let (_, runs) = app.get_json(&format!("/studies/{id}/runs?status=queued")).await;
+    let queued: Vec<String> = runs["items"]
+        .as_array()
+        .expect("items")
+        .iter()
+        .map(|r| r["experiment_id"].as_str().expect("id").to_owned())
+        .collect();
+    assert_eq!(queued.len(), 1, "{runs}");
+    let res = app.client.post(app.url(&format!("/experiments/{}/cancel", queued[0]))).send().await.expect("request");
+    assert_eq!(res.status(), 200);
+    let (_, s) = app.get_json(&format!("/studies/{id}")).await;
+    assert_eq!(s["status"], "succeeded", "the study ends with its last child: {s}");
+    assert_eq!((s["counts"]["succeeded"].clone(), s["counts"]["cancelled"].clone()), (json!(1), json!(1)));
+    assert_eq!(s["summary"]["counts"]["cancelled"], 1, "{s}");
+}
