@@ -462,7 +462,7 @@ pub fn rk4_step<P: Plant<N>, const N: usize>(
 /// [`rk4_step`] from its first stage's acceleration k1v = q̈(t, q, q̇).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn rk4_stages<P: Plant<N>, const N: usize>(
+pub(crate) fn rk4_stages<P: Plant<N>, const N: usize>(
     plant: &P,
     h: f64,
     q: SVector<f64, N>,

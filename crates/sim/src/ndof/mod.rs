@@ -316,7 +316,7 @@ pub fn run_plant<P: Plant<N> + PartialEq + Send + 'static, const N: usize>(
         } else {
             plant.acceleration(&q, &dq, &(tau + d_now))
         };
-        (q, dq) = rk4_from(plant, h, q, dq, k1v, &tau, &d_mid, &d_end);
+        (q, dq) = crate::run::rk4_stages(plant, h, q, dq, k1v, &tau, &d_mid, &d_end);
         d_now = d_end;
         if !(q.iter().all(|x| x.is_finite()) && dq.iter().all(|x| x.is_finite())) {
             return Err(SimError::NonFinite { time: t + h, quantity: "plant state" }.into());
@@ -338,35 +338,6 @@ pub fn run_plant<P: Plant<N> + PartialEq + Send + 'static, const N: usize>(
         t3: b.iter().map(|x| x.t3).fold(f64::NEG_INFINITY, f64::max),
     });
     Ok(NRunOutput { trajectory: tr, metrics: m, bounds_per_joint, joint_limit_violation: violation })
-}
-
-/// RK4 from its first stage's acceleration, the same operations as `run.rs`'s (private there, and tuned by its own
-/// work): the controller's M, C q̇, G feed the first stage when the model is exact and the measurement noise-free.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn rk4_from<P: Plant<N>, const N: usize>(
-    plant: &P,
-    h: f64,
-    q: SVector<f64, N>,
-    dq: SVector<f64, N>,
-    k1v: SVector<f64, N>,
-    tau: &SVector<f64, N>,
-    d_mid: &SVector<f64, N>,
-    d1: &SVector<f64, N>,
-) -> (SVector<f64, N>, SVector<f64, N>) {
-    let half = 0.5 * h;
-    let f_mid = tau + d_mid;
-    let k1x = dq;
-    let v2 = dq + k1v * half;
-    let k2v = plant.acceleration(&(q + k1x * half), &v2, &f_mid);
-    let k2x = v2;
-    let v3 = dq + k2v * half;
-    let k3v = plant.acceleration(&(q + k2x * half), &v3, &f_mid);
-    let k3x = v3;
-    let v4 = dq + k3v * h;
-    let k4v = plant.acceleration(&(q + k3x * h), &v4, &(tau + d1));
-    let k4x = v4;
-    (q + (k1x + (k2x + k3x) * 2.0 + k4x) * (h / 6.0), dq + (k1v + (k2v + k3v) * 2.0 + k4v) * (h / 6.0))
 }
 
 #[cfg(test)]
