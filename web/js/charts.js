@@ -3,9 +3,8 @@
 // double-click resets. Any number of experiments are overlaid, each in its own colour.
 
 import uPlot from '../vendor/uplot/uPlot.esm.js';
-import { fmt, h } from './format.js';
+import { fmt, h, sub } from './format.js';
 
-const SUB = ['₁', '₂', '₃', '₄', '₅', '₆'];
 const SYNC_KEY = 'foftsim-x';
 const REF_COLOR = '#343a40';
 const REF_DASH = [2, 3];
@@ -13,12 +12,15 @@ const BAND_FILL = 'rgba(0, 158, 115, 0.10)';
 const BAND_STROKE = '#007a59';
 const TRANSIENT_STROKE = '#6c757d';
 const CHART_HEIGHT = 230;
+/** Charts of a run on a URDF model with more than two joints: smaller, three to a row (small multiples). */
+const SMALL_HEIGHT = 190;
+const SMALL_COLS = 3;
 
 export const QUANTITIES = [
-  { key: 'q', title: 'Position', sym: (j) => `q${SUB[j]}`, unit: 'rad', ref: 'q_d' },
-  { key: 'q_err', title: 'Tracking error', sym: (j) => `q̄${SUB[j]}`, unit: 'rad', logable: true },
-  { key: 'tau', title: 'Control torque', sym: (j) => `τ${SUB[j]}`, unit: 'N·m', asinh: true },
-  { key: 's', title: 'Sliding variable', sym: (j) => `s${SUB[j]}`, unit: '', asinh: true },
+  { key: 'q', title: 'Position', sym: (j) => `q${sub(j + 1)}`, unit: 'rad', ref: 'q_d' },
+  { key: 'q_err', title: 'Tracking error', sym: (j) => `q̄${sub(j + 1)}`, unit: 'rad', logable: true },
+  { key: 'tau', title: 'Control torque', sym: (j) => `τ${sub(j + 1)}`, unit: 'N·m', asinh: true },
+  { key: 's', title: 'Sliding variable', sym: (j) => `s${sub(j + 1)}`, unit: '', asinh: true },
 ];
 
 /** Tick labels: short, with exponent form for tiny or huge values. */
@@ -96,6 +98,26 @@ export function alignTables(tables) {
   return uPlot.join(tables);
 }
 
+/**
+ * The joints that several runs can share on one chart: [{key, name, number, cols: Map(run id → column)}] and the
+ * names left out. Runs on the paper arm carry no joint names and share joints by number, as before; runs on URDF
+ * models (`joints`: their names in q order) share the joints they have in common by name, in the first run's order.
+ */
+export function jointSlots(items) {
+  if (!items.some((it) => it.joints?.length)) {
+    const n = Math.max(0, ...items.map((it) => it.traj?.q?.length ?? 0));
+    return { named: false, slots: Array.from({ length: n }, (_, j) => ({ key: String(j), name: null, number: j + 1, cols: new Map(items.map((it) => [it.id, j])) })), left: [] };
+  }
+  const names = items.map((it) => (it.joints?.length ? it.joints : (it.traj?.q ?? []).map((_, j) => `joint ${j + 1} (paper arm)`)));
+  const shared = names[0].filter((n) => names.every((ns) => ns.includes(n)));
+  const left = [...new Set(names.flat())].filter((n) => !shared.includes(n));
+  return {
+    named: true,
+    slots: shared.map((n) => ({ key: n, name: n, number: names[0].indexOf(n) + 1, cols: new Map(items.map((it, i) => [it.id, names[i].indexOf(n)])) })),
+    left,
+  };
+}
+
 export class ChartGrid {
   /**
    * @param {HTMLElement} root where the charts go
@@ -115,6 +137,9 @@ export class ChartGrid {
     this.extent = null;
     /** Ids of runs hidden by a legend click. */
     this.hidden = new Set();
+    /** Joints switched off in the joint selector (by name; runs on URDF models only). */
+    this.hiddenJoints = new Set();
+    this.slotInfo = { named: false, slots: [], left: [] };
     this.resizeObs = new ResizeObserver(() => this.resize());
     this.resizeObs.observe(root);
     this.renderEmpty();
@@ -153,7 +178,9 @@ export class ChartGrid {
     if (!usable.length) { this.structureKey = ''; this.renderEmpty(); return; }
     const ext = [Math.min(...usable.map((it) => it.traj.t[0])), Math.max(...usable.map((it) => it.traj.t[it.traj.t.length - 1]))];
     this.extent = ext;
-    const key = JSON.stringify([usable.map((it) => [it.id, it.color, it.label, it.dash ?? null, it.traj.q.length]), this.logErr, this.asinh]);
+    this.slotInfo = jointSlots(usable);
+    const key = JSON.stringify([usable.map((it) => [it.id, it.color, it.label, it.dash ?? null, it.traj.q.length, it.joints ?? null]),
+      this.logErr, this.asinh, [...this.hiddenJoints]]);
     if (key !== this.structureKey || !this.charts.length) {
       const keep = keepZoom ? this.xRange : null;
       this.structureKey = key;
@@ -169,7 +196,7 @@ export class ChartGrid {
           const u = this.charts[i];
           c.lens = this.lens();
           u.batch(() => {
-            u.setData(this.data(c.q, c.j), true);
+            u.setData(this.data(c.q, c.slot), true);
             if (range) u.setScale('x', { min: range[0], max: range[1] });
           });
         });
@@ -213,17 +240,23 @@ export class ChartGrid {
     return this.drawOrder().map((it) => it.traj.t.length);
   }
 
-  data(q, j) {
+  /** The column of run `it` that holds joint slot `slot`. */
+  col(it, slot) {
+    return slot.cols.get(it.id) ?? -1;
+  }
+
+  data(q, slot) {
     const tables = this.drawOrder().map((it) => {
-      let y = it.traj[q.key]?.[j] ?? [];
+      let y = it.traj[q.key]?.[this.col(it, slot)] ?? [];
       if (q.logable && this.logErr) y = y.map((v) => (v === null || v === 0 ? null : Math.abs(v)));
       return [it.traj.t, y];
     });
-    if (q.ref) for (const it of this.refItems()) tables.push([it.traj.t, it.traj[q.ref]?.[j] ?? []]);
+    if (q.ref) for (const it of this.refItems()) tables.push([it.traj.t, it.traj[q.ref]?.[this.col(it, slot)] ?? []]);
     return alignTables(tables);
   }
 
-  series(q, j) {
+  series(q, slot) {
+    const j = slot.number - 1;
     const sym = q.sym(j);
     const log = q.logable && this.logErr;
     const out = [{ label: 't', value: (u, v) => (v === null || v === undefined ? '—' : `${fmt(v)} s`) }];
@@ -236,7 +269,7 @@ export class ChartGrid {
     if (q.ref) {
       const refs = this.refItems();
       refs.forEach((it) => out.push({
-        label: refs.length > 1 ? `q_d${SUB[j]} (${it.label})` : `reference q_d${SUB[j]}`, stroke: REF_COLOR, width: 1.3,
+        label: refs.length > 1 ? `q_d${sub(j + 1)} (${it.label})` : `reference q_d${sub(j + 1)}`, stroke: REF_COLOR, width: 1.3,
         dash: REF_DASH, spanGaps: true, points: { show: false }, value: (u, v) => fmt(v),
       }));
     }
@@ -260,7 +293,7 @@ export class ChartGrid {
    * is written on the card (`data-marks`) for the browser test and the text alternative.
    */
   drawMarks(u, rec) {
-    const { q, j, card } = rec;
+    const { q, card } = rec;
     const ctx = u.ctx;
     const { left, top, width, height } = u.bbox;
     const log = q.logable && this.logErr;
@@ -286,7 +319,7 @@ export class ChartGrid {
         marks.band.push({ eps, px: [Math.round(y1 / uPlot.pxRatio), Math.round(y0 / uPlot.pxRatio)] });
       }
       for (const it of visible) {
-        const ts = it.settling?.[j];
+        const ts = it.settling?.[this.col(it, rec.slot)];
         if (typeof ts !== 'number' || !inX(ts)) continue;
         const x = xPx(ts);
         ctx.strokeStyle = it.color;
@@ -340,7 +373,7 @@ export class ChartGrid {
       let last = null;
       for (let i = i0; i <= i1; i++) { const v = y[i]; if (v === null || v === undefined) continue; if (v < lo) lo = v; if (v > hi) hi = v; last = v; }
       const it = this.drawOrder()[k];
-      const settle = rec.q.key === 'q_err' && it ? it.settling?.[rec.j] : undefined;
+      const settle = rec.q.key === 'q_err' && it ? it.settling?.[this.col(it, rec.slot)] : undefined;
       return h('tr', {}, h('th', { scope: 'row' }, s.label), h('td', {}, `${fmt(lo)}${unit}`), h('td', {}, `${fmt(hi)}${unit}`),
         h('td', {}, `${fmt(last)}${unit}`), rec.q.key === 'q_err' ? h('td', {}, settle === null || settle === undefined ? 'never' : `${fmt(settle)} s`) : null);
     }).filter(Boolean);
@@ -404,24 +437,66 @@ export class ChartGrid {
     this.opts.onHidden?.(new Set(this.hidden));
   }
 
+  /**
+   * The joint selector of runs on URDF models: a checkbox per joint (all on by default), “All” and “None”; a joint
+   * switched off has no charts (and is left out of the figure export). Also says which joints the runs do not share.
+   */
+  jointPicker() {
+    const { slots, left } = this.slotInfo;
+    const boxes = slots.map((s) => h('label', { class: 'joint-chip' },
+      h('input', { type: 'checkbox', checked: !this.hiddenJoints.has(s.name), dataset: { joint: s.name }, onchange: (ev) => {
+        if (ev.target.checked) this.hiddenJoints.delete(s.name); else this.hiddenJoints.add(s.name);
+        this.setItems(this.items, { keepZoom: true });
+      } }), ` ${s.number} ${s.name}`));
+    const all = (on) => () => {
+      this.hiddenJoints = on ? new Set() : new Set(slots.map((s) => s.name));
+      this.setItems(this.items, { keepZoom: true });
+    };
+    return h('div', { class: 'joint-picker' },
+      h('div', { class: 'joint-chips', role: 'group', 'aria-label': 'Joints on the charts' },
+        h('span', { class: 'joint-picker-title' }, 'Joints:'), boxes,
+        h('button', { type: 'button', class: 'tiny', onclick: all(true) }, 'All'),
+        h('button', { type: 'button', class: 'tiny', onclick: all(false) }, 'None')),
+      left.length ? h('p', { class: 'help joint-left', role: 'status' },
+        `Showing the ${slots.length} joint${slots.length === 1 ? '' : 's'} all runs share by name; not on the charts: ${left.join(', ')}.`) : null);
+  }
+
   build(keepRange) {
     this.destroy();
-    const joints = Math.max(...this.items.map((it) => it.traj.q.length));
-    const grid = h('div', { class: 'chart-grid', style: { '--cols': String(Math.min(joints, 2)) } });
-    this.root.replaceChildren(grid);
+    const { named, slots } = this.slotInfo;
+    if (named && !slots.length) {
+      const models = this.items.map((it) => `${it.label}: ${it.joints?.length ? it.joints.join(', ') : 'the paper arm (joint 1, joint 2)'}`);
+      this.root.replaceChildren(h('div', { class: 'empty-charts joint-mismatch', role: 'status' },
+        h('p', {}, h('strong', {}, 'These runs share no joint by name, so they cannot share a chart.')),
+        h('p', {}, `Remove runs from the overlay until the rest are on models with joints in common. Joints: ${models.join('; ')}.`)));
+      return;
+    }
+    const shown = slots.filter((s) => !named || !this.hiddenJoints.has(s.name));
+    // Up to two joints: the paper arm's layout (a row per quantity). More: small multiples, three to a row.
+    const small = named && slots.length > 2;
+    this.cols = small ? Math.min(SMALL_COLS, Math.max(1, shown.length)) : Math.min(Math.max(1, shown.length), 2);
+    this.height = small ? SMALL_HEIGHT : CHART_HEIGHT;
+    const grid = h('div', { class: 'chart-grid' });
+    // A custom property needs setProperty (an assignment to style['--cols'] is ignored).
+    if (small) grid.style.setProperty('--cols', String(this.cols));
+    this.root.replaceChildren(...(named ? [this.jointPicker()] : []), grid);
+    if (!shown.length) {
+      grid.append(h('p', { class: 'empty', role: 'status' }, 'Every joint is switched off: tick one above to see its charts.'));
+    }
     for (const q of QUANTITIES) {
-      for (let j = 0; j < joints; j++) {
+      for (const slot of shown) {
+        const j = slot.number - 1;
         const log = q.logable && this.logErr;
         const ash = q.asinh && this.asinh;
         const sym = q.sym(j);
-        const data = this.data(q, j);
+        const data = this.data(q, slot);
         const index = this.charts.length;
         const cardId = `chart-${q.key}-${j}`;
-        const title = `${q.title} ${log ? `|${sym}|` : sym}${q.ref ? ` and q_d${SUB[j]}` : ''} · joint ${j + 1}`;
+        const title = `${q.title} ${log ? `|${sym}|` : sym}${q.ref ? ` and q_d${sub(j + 1)}` : ''} · ${slot.name ? `joint ${j + 1} ${slot.name}` : `joint ${j + 1}`}`;
         const body = h('div', { class: 'chart-body' });
         const card = h('figure', {
           class: 'chart-card', role: 'group', 'aria-label': title,
-          dataset: { quantity: q.key, joint: String(j), colors: JSON.stringify(this.items.map((it) => it.color)) },
+          dataset: { quantity: q.key, joint: String(j), jointName: slot.name ?? undefined, colors: JSON.stringify(this.items.map((it) => it.color)) },
         }, h('figcaption', { id: `${cardId}-cap` }, h('span', { class: 'fig-title' }, title),
           h('span', { class: 'fig-actions' },
             h('button', { type: 'button', class: 'tiny', 'aria-label': `Export “${title}” as SVG`, onclick: () => this.opts.onExport?.([index], 'svg') }, 'SVG'),
@@ -432,13 +507,13 @@ export class ChartGrid {
         grid.append(card);
         const unit = q.unit ? ` [${q.unit}]` : '';
         const yLabel = `${log ? `|${sym}|` : sym}${unit}${log ? ' (log)' : ash ? ' (asinh)' : ''}`;
-        const rec = { q, j, card, body, summary, lens: this.lens(), yRange: null, title, yLabel };
+        const rec = { q, j, slot, card, body, summary, lens: this.lens(), yRange: null, title, yLabel };
         const yScale = { range: this.yRangeFn(rec, log ? 'log' : ash ? 'asinh' : 'lin'),
           ...(log ? { distr: 3 } : ash ? { distr: 4, asinh: asinhThreshold(data.slice(1).flat()) } : {}) };
         const axisStyle = { stroke: '#495057', font: '11px system-ui, sans-serif', labelFont: '600 12px system-ui, sans-serif',
           grid: { stroke: '#e9ecef', width: 1 }, ticks: { stroke: '#ced4da', width: 1 } };
         const opts = {
-          width: this.cardWidth(card, body), height: CHART_HEIGHT,
+          width: this.cardWidth(card, body), height: this.height,
           cursor: { y: false, sync: { key: SYNC_KEY, setSeries: false }, drag: { x: true, y: true, uni: 30, setScale: false } },
           select: { show: true },
           scales: { x: { time: false }, y: yScale },
@@ -450,7 +525,7 @@ export class ChartGrid {
                 : ash ? { values: tickValues, splits: asinhSplits, filter: allSplits, grid: { ...axisStyle.grid, filter: allSplits },
                   ticks: { ...axisStyle.ticks, filter: allSplits } } : { values: tickValues }) },
           ],
-          series: this.series(q, j),
+          series: this.series(q, slot),
           legend: { live: true },
           hooks: {
             setScale: [(u, key) => this.onSetScale(u, key)],
@@ -493,7 +568,7 @@ export class ChartGrid {
     this.cards.forEach((c, i) => {
       const w = this.cardWidth(c.card, c.body);
       const u = this.charts[i];
-      if (Math.abs(u.width - w) > 2) u.setSize({ width: w, height: CHART_HEIGHT });
+      if (Math.abs(u.width - w) > 2) u.setSize({ width: w, height: this.height ?? CHART_HEIGHT });
     });
   }
 

@@ -1,5 +1,9 @@
 // Number and text formatting shared by the table, the legend and the history list.
 
+const SUBS = '₀₁₂₃₄₅₆₇₈₉';
+/** A joint number as a subscript: 1 → ₁, 12 → ₁₂. */
+export const sub = (n) => String(n).split('').map((d) => SUBS[Number(d)] ?? d).join('');
+
 /** Formats a number with 4 significant digits: plain notation in [1e-3, 1e5), exponent notation outside. */
 export function fmt(v) {
   if (v === null || v === undefined) return '—';

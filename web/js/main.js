@@ -32,8 +32,9 @@ const state = {
 // published; without it the page cannot offer a form.
 const form = new SpecForm($('#form-fields'), await loadSpecSchema());
 // The robot model (issue 8): the paper arm by default; another model adds `model` to the submitted spec.
-const modelPicker = new ModelPicker($('#model-picker'));
-modelPicker.load().then(() => modelPicker.choose(modelPicker.value)).catch((err) => {
+// With a URDF model the form shows its per-joint `robot` section (ndof-form.js) and the spec names the model.
+const modelPicker = new ModelPicker($('#model-picker'), { onChange: (model) => form.setModel(model) });
+const modelsLoaded = modelPicker.load().then(() => modelPicker.choose(modelPicker.value)).catch((err) => {
   $('#model-status').textContent = `The model list could not be read: ${err.message}`;
 });
 // The service's cap on the runs of one study (GET /healthz `max_study_runs`), shown next to the run count.
@@ -60,6 +61,11 @@ function say(message, kind = 'info') {
   el.hidden = false;
   clearTimeout(say.timer);
   say.timer = setTimeout(() => { el.hidden = true; }, kind === 'error' ? 9000 : 4000);
+}
+
+/** A model's name as the picker lists it (an uploaded model's id is a UUID). */
+function modelName(id) {
+  return modelPicker.items.find((m) => m.id === id)?.name ?? id;
 }
 
 function ctlOf(exp) {
@@ -110,7 +116,7 @@ async function submit(types, compare) {
   for (const type of types) {
     const r = form.read(type);
     if (r.errors) localErrors.push(...r.errors.map((e) => ({ ...e, ctl: e.ctl ?? type })));
-    else specs.push(modelPicker.value ? { ...r.spec, model: modelPicker.value } : r.spec);
+    else specs.push(r.spec);
   }
   if (localErrors.length) {
     form.showErrors(localErrors, { title: 'Please fix these fields:' });
@@ -470,7 +476,7 @@ function renderOverlay({ keepZoom = false } = {}) {
       h('div', { class: 'ov-main' },
         h('a', { href: `#/experiments/${o.id}`, class: 'ov-name' }, expName(e)),
         h('span', { class: 'ov-meta' }, `${controllerLabel(ctlOf(e))} · `, h('span', { class: `badge status-${e.status}` }, e.status),
-          ` · ${e.spec?.noise ? 'noise' : 'no noise'} · T = ${fmt(e.spec?.solver?.duration)} s · h = ${fmt(e.spec?.solver?.dt)} s · id ${shortId(o.id)}`),
+          ` · ${e.spec?.model ? `model ${modelName(e.spec.model)}${e.metrics?.joints ? ` (${e.metrics.joints.length} joints)` : ''} · ` : ''}${(e.spec?.noise ?? e.spec?.robot?.noise) ? 'noise' : 'no noise'} · T = ${fmt(e.spec?.solver?.duration)} s · h = ${fmt(e.spec?.solver?.dt)} s · id ${shortId(o.id)}`),
         diffs.length ? h('span', { class: 'ov-diff', dataset: { role: 'differs' } },
           diffs.map((d) => `${d.sym} = ${d.values[state.overlay.indexOf(o)]}`).join(' · ')) : null,
         e.error ? h('span', { class: 'run-error' }, e.error.message) : null),
@@ -481,7 +487,9 @@ function renderOverlay({ keepZoom = false } = {}) {
   $('#overlay-clear').hidden = state.overlay.length === 0;
   const labels = new Map(shortLabels(state.overlay).map((l, i) => [state.overlay[i].id, l]));
   const chartItems = state.overlay.filter((o) => o.traj && o.exp.status === 'succeeded').map((o) => ({
-    id: o.id, label: labels.get(o.id), color: o.color, dash: o.dash, traj: o.traj, refKey: JSON.stringify(o.exp.spec?.reference ?? null),
+    id: o.id, label: labels.get(o.id), color: o.color, dash: o.dash, traj: o.traj, joints: o.exp.metrics?.joints ?? null,
+    // A run on a URDF model: its reference depends on the model (and the joints locked) too.
+    refKey: JSON.stringify(o.exp.spec?.model ? [o.exp.spec.model, o.exp.spec.robot?.reference, o.exp.spec.robot?.locked] : o.exp.spec?.reference ?? null),
     eps: o.exp.spec?.metrics?.settling_tolerance, settling: o.exp.metrics?.settling_time, transient: o.exp.spec?.metrics?.transient_time,
   }));
   charts.setItems(chartItems, { keepZoom });
@@ -538,7 +546,8 @@ function figureName(indices) {
 async function exportFigure(indices, kind) {
   try {
     const title = state.overlay.filter((o) => o.traj).map((o) => expName(o.exp)).join(' vs ');
-    const fig = figureSvg(charts, indices, { title });
+    // The n-joint grid exports as laid out on screen (three to a row); one chart or the paper arm's grid, two.
+    const fig = figureSvg(charts, indices, { title, cols: indices.length > 1 ? charts.cols ?? 2 : 2 });
     if (kind === 'svg') download(`${figureName(indices)}.svg`, 'image/svg+xml', fig.svg);
     else download(`${figureName(indices)}@2x.png`, 'image/png', await svgToPng(fig, 2));
   } catch (err) {
@@ -706,14 +715,21 @@ async function route() {
   // "Run again with one change" starts from the permalink's spec: the first run's spec, and the gains of a run of the
   // other controller, go into the form.
   if (found.length) {
-    loadIntoForm(found[0]);
+    await loadIntoForm(found[0]);
     const other = found.find((e) => ctlOf(e) !== ctlOf(found[0]));
     if (other) form.applyGains(other.spec.controller);
   }
   $('#results-h').scrollIntoView({ block: 'start' });
 }
 
-function loadIntoForm(exp) {
+async function loadIntoForm(exp) {
+  // The spec's model first: it decides which sections (and how many joints) the form has.
+  const model = exp.spec?.model ?? '';
+  if (model !== modelPicker.value) {
+    await modelsLoaded;
+    if (model && !modelPicker.items.some((m) => m.id === model)) say(`The model “${model}” of this run is no longer in the service.`, 'error');
+    else modelPicker.choose(model);
+  }
   form.apply({ ...(exp.spec ?? {}), name: exp.name ?? exp.spec?.name ?? '' });
 }
 window.addEventListener('hashchange', route);

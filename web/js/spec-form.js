@@ -4,6 +4,7 @@
 // pointer they name.
 
 import { fmt, h } from './format.js';
+import { RobotSection } from './ndof-form.js';
 
 /**
  * A message as a reader of the paper writes it: code names become symbols ("omega2·beta" → "ω₂·β") and numbers with
@@ -67,6 +68,9 @@ const METRICS_FIELDS = [
 const SYMBOLS = Object.fromEntries([...FOFTNTSM, ...FTSMC, ...METRICS_FIELDS]
   .filter((d) => d.kind === 'num' && d.sym !== d.key).map((d) => [d.key, d.sym]));
 const CODE_NAME = new RegExp(`\\b(${Object.keys(SYMBOLS).sort((a, b) => b.length - a.length).join('|')})\\b`, 'g');
+
+/** The sections of the paper arm that a URDF model's `robot` section replaces. */
+const PAPER_GROUPS = ['plant', 'initial', 'reference', 'disturbance', 'noise'];
 
 /** Plant parameters, paper Table 1. */
 const PLANT = [
@@ -146,6 +150,10 @@ export class SpecForm {
       '(the paper cites ref. 48 only): s = q̄ + a⌈q̄⌋^γ₁ + b⌈q̄̇⌋^γ₂ with a (ζ + η)·sign(s) reaching term.', false,
     FTSMC.map((d) => this.descField(this.from('ControllerSpecFtsmc', d), `/controller/${d.key}`, 'ftsmc'))));
 
+    // The robot section of a URDF model (issue 8, ndof-form.js): empty and hidden while the paper arm is picked.
+    this.robotGroup = h('details', { class: 'group group-robot', open: true, hidden: true, dataset: { group: 'robot' } });
+    r.append(this.robotGroup);
+
     r.append(this.plantGroup());
 
     const init = s.prop('ExperimentSpec', 'initial_state').default ?? {};
@@ -182,7 +190,20 @@ export class SpecForm {
 
     const ctl = this.input('/controller/type');
     ctl.addEventListener('change', () => this.syncControllerGroups());
+    this.robot = new RobotSection(this, this.robotGroup);
   }
+
+  /** The model whose `robot` section the form shows (the API's Model), or null for the paper arm's form. */
+  setModel(model) {
+    if ((this.robot.model?.id ?? null) === (model?.id ?? null)) return;
+    for (const g of PAPER_GROUPS) this.root.querySelector(`.group-${g}`).hidden = !!model;
+    this.robot.setModel(model);
+    this.robot.apply({});
+    if (this.base) this.base.specs = { foftntsm: this.read('foftntsm').spec, ftsmc: this.read('ftsmc').spec };
+  }
+
+  /** The picked URDF model (the API's Model), or null. */
+  get model() { return this.robot?.model ?? null; }
 
   group(key, title, note, open, children) {
     return h('details', { class: `group group-${key}`, open, dataset: { group: key } },
@@ -303,7 +324,7 @@ export class SpecForm {
 
   /** Fills the sinusoid editor of `name` with `joints` (an array per joint of terms). */
   setTerms(name, joints) {
-    const { editor, unit } = this[`${name}Editor`];
+    const { editor, unit, labels } = this[`${name}Editor`];
     for (const key of [...this.fields.keys()]) if (key.startsWith(`/${name}/joints/`)) this.fields.delete(key);
     editor.replaceChildren();
     joints.forEach((terms, j) => {
@@ -323,7 +344,8 @@ export class SpecForm {
         list.append(row);
       };
       terms.forEach(addTerm);
-      editor.append(h('fieldset', { class: 'joint-terms' }, h('legend', {}, `Joint ${j + 1}`), list,
+      const named = labels?.[j] ? `Joint ${j + 1} · ${labels[j]}` : `Joint ${j + 1}`;
+      editor.append(h('fieldset', { class: 'joint-terms' }, h('legend', {}, named), list,
         h('button', { type: 'button', class: 'small', onclick: () => {
           const cur = this.readTerms(name); cur[j].push({ amplitude: 0, omega: 1, phase: 0, offset: 0 }); this.setTerms(name, cur);
         } }, `+ Add term to joint ${j + 1}`)));
@@ -428,6 +450,7 @@ export class SpecForm {
     for (const [k, v] of Object.entries(spec.metrics ?? {})) set(`/metrics/${k}`, v);
     this.syncToggles();
     this.syncControllerGroups();
+    this.robot?.apply(spec);
     // What the form was set to: a run whose name the user left alone is named after what changed from this.
     this.base = { name: spec.name ?? '', specs: { foftntsm: this.read('foftntsm').spec, ftsmc: this.read('ftsmc').spec } };
   }
@@ -443,6 +466,8 @@ export class SpecForm {
 
   /** The paper's symbol of the field at `pointer` ("β", "k₁", "T"), for controller `ctl`; the pointer if none. */
   symbolOf(pointer, ctl) {
+    const robotSym = this.robot?.symbolOf(pointer, ctl);
+    if (robotSym) return robotSym;
     const f = this.fields.get(ctl ? `${ctl}:${pointer}` : pointer) ?? this.fields.get(pointer);
     const sym = f?.field.querySelector('.sym')?.textContent;
     if (sym) return sym;
@@ -464,9 +489,23 @@ export class SpecForm {
     const b = leaves(spec);
     const out = [];
     if (!!base.noise !== !!spec.noise) out.push(spec.noise ? 'noise on' : 'no noise');
+    // A per-joint vector of the robot section that changed is one entry: "k₁ = [20, 21, 22]".
+    const vectors = new Map();
     for (const [ptr, v] of b) {
-      if (ptr === '/name' || ptr.startsWith('/noise/') && !base.noise || a.get(ptr) === v) continue;
+      if (ptr === '/name' || ptr.startsWith('/noise/') && !base.noise || ptr.startsWith('/robot/noise/') && !base.robot?.noise) continue;
+      const vec = /^(\/robot\/(?:gains\/\w+|initial_state\/d?q|torque_limit|gravity|noise\/\w+_std))\/\d+$/.exec(ptr)?.[1];
+      if (vec) {
+        if (a.get(ptr) !== v && !vectors.has(vec)) vectors.set(vec, true);
+        continue;
+      }
+      if (a.get(ptr) === v) continue;
       out.push(this.describe(ptr, v, spec.controller.type));
+    }
+    if (spec.robot && !!base.robot?.noise !== !!spec.robot.noise) out.push(spec.robot.noise ? 'noise on' : 'no noise');
+    for (const vec of vectors.keys()) {
+      const path = vec.split('/').slice(1);
+      const value = path.reduce((o, k) => o?.[k], spec);
+      out.push(`${this.symbolOf(vec, spec.controller.type)} = [${(value ?? []).map((x) => fmt(x)).join(', ')}]`);
     }
     return out;
   }
@@ -484,33 +523,28 @@ export class SpecForm {
    */
   read(type = this.input('/controller/type').value) {
     const errors = [];
-    const val = (pointer, ctl) => {
-      const inp = this.input(pointer, ctl);
-      const raw = inp.value.trim();
-      const kind = inp.dataset.kind;
-      if (kind === 'text' || kind === 'select') return raw;
-      if (raw === '' && kind === 'optnum') return undefined;
-      const v = Number(raw);
-      if (/^[-+]?\d*,\d+$/.test(raw)) {
-        errors.push({ pointer, message: `use a decimal point: ${raw.replace(',', '.')}, not ${raw}`, ctl });
-        return undefined;
-      }
-      if (raw === '' || !Number.isFinite(v)) {
-        errors.push({ pointer, message: 'enter a number', ctl });
-        return undefined;
-      }
-      if (kind === 'int' && !Number.isInteger(v)) {
-        errors.push({ pointer, message: 'enter a whole number', ctl });
-        return undefined;
-      }
-      return v;
-    };
+    const val = (pointer, ctl) => this.numberAt(pointer, ctl, errors);
     const spec = {};
     const name = val('/name');
     if (name) spec.name = name;
     const controller = { type };
     for (const d of type === 'foftntsm' ? FOFTNTSM : FTSMC) controller[d.key] = val(`/controller/${d.key}`, type);
+    if (this.model) {
+      // A URDF model: its `robot` section replaces the paper arm's plant, initial state, signals and noise.
+      spec.model = this.model.id;
+      spec.robot = this.robot.read(type, errors);
+    }
     spec.controller = controller;
+    if (this.model) {
+      spec.solver = { dt: val('/solver/dt'), duration: val('/solver/duration'), fractional_method: val('/solver/fractional_method') };
+      spec.output = { every: val('/output/every') };
+      spec.metrics = {
+        transient_time: val('/metrics/transient_time'),
+        settling_tolerance: val('/metrics/settling_tolerance'),
+        hf_window: val('/metrics/hf_window'),
+      };
+      return errors.length ? { errors } : { spec };
+    }
     const plant = { params: {}, inertia_model: val('/plant/inertia_model') };
     for (const [key] of PLANT) plant.params[key] = val(`/plant/params/${key}`);
     for (const part of ['actual', 'actual_scale']) {
@@ -556,13 +590,39 @@ export class SpecForm {
     return errors.length ? { errors } : { spec };
   }
 
+  /**
+   * The value of the field at `pointer` (of controller `ctl`): text, a select's value, or a number; a field that is
+   * not a number adds a problem to `errors` (in the API's shape) and gives undefined, as does a blank optional one.
+   */
+  numberAt(pointer, ctl, errors) {
+    const inp = this.input(pointer, ctl);
+    const raw = inp.value.trim();
+    const kind = inp.dataset.kind;
+    if (kind === 'text' || kind === 'select') return raw;
+    if (raw === '' && kind === 'optnum') return undefined;
+    const v = Number(raw);
+    if (/^[-+]?\d*,\d+$/.test(raw)) {
+      errors.push({ pointer, message: `use a decimal point: ${raw.replace(',', '.')}, not ${raw}`, ctl });
+      return undefined;
+    }
+    if (raw === '' || !Number.isFinite(v)) {
+      errors.push({ pointer, message: 'enter a number', ctl });
+      return undefined;
+    }
+    if (kind === 'int' && !Number.isInteger(v)) {
+      errors.push({ pointer, message: 'enter a whole number', ctl });
+      return undefined;
+    }
+    return v;
+  }
+
   // ---------------------------------------------------------------- errors
 
   /** Finds the field a JSON pointer names, walking up to the nearest enclosing field if needed. */
   resolve(pointer, ctl) {
     let p = pointer;
     while (p) {
-      const f = (ctl && p.startsWith('/controller/') && this.fields.get(`${ctl}:${p}`)) || this.fields.get(p);
+      const f = (ctl && (p.startsWith('/controller/') || p.startsWith('/robot/gains/')) && this.fields.get(`${ctl}:${p}`)) || this.fields.get(p);
       if (f) return f;
       const toggle = this.root.querySelector(`[data-pointer="${CSS.escape(p)}"]`);
       if (toggle && !toggle.classList.contains('field') && !toggle.classList.contains('cell-field')) return { field: toggle, error: null, input: toggle.querySelector('input') };
