@@ -5,7 +5,8 @@
 //
 // It does what a person would do (apply a preset, shorten the run, compare both controllers, wait, look) and checks
 // what they would see: the progress bars at 100 %, drawn charts, the metrics the API reports, a field error next to
-// its field, and a console free of errors. Screenshots go to artifacts/ (and docs/screenshot-comparison.png).
+// its field, and a console free of errors. Screenshots go to artifacts/ (and, with UPDATE_SCREENSHOTS=1,
+// to docs/screenshot-comparison.png).
 
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
@@ -206,8 +207,11 @@ test('comparison preset: both runs reach 100 %, charts draw, metrics match the A
   await page.waitForTimeout(300);
   await shot(page, 'comparison-view.png');
   await page.setViewportSize({ width: 1440, height: 960 });
-  await mkdir(join(ROOT, 'docs'), { recursive: true });
-  await copyFile(join(ARTIFACTS, 'comparison-view.png'), DOCS_SHOT);
+  // The picture in the repository changes only when asked for (UPDATE_SCREENSHOTS=1), not on every run.
+  if (process.env.UPDATE_SCREENSHOTS === '1') {
+    await mkdir(join(ROOT, 'docs'), { recursive: true });
+    await copyFile(join(ARTIFACTS, 'comparison-view.png'), DOCS_SHOT);
+  }
 });
 
 /** Reads a value at a JSON pointer. */

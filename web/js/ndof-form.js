@@ -66,7 +66,6 @@ export class RobotSection {
     const row = this.gainRows.get(`${ctl}:${key}`);
     if (!row) return;
     row.button.setAttribute('aria-pressed', String(on));
-    row.button.textContent = on ? 'one for all' : 'per joint';
     row.box.hidden = !on;
     if (on) {
       const inputs = [...row.box.querySelectorAll('input')];
@@ -317,7 +316,6 @@ export class RobotSection {
       on: () => button.getAttribute('aria-pressed') === 'true',
       setMode: (on) => {
         button.setAttribute('aria-pressed', String(on));
-        button.textContent = on ? 'one for all' : 'per joint';
         each.hidden = !on;
         const scalar = all.querySelector('input').value;
         if (on) each.querySelectorAll('input').forEach((inp) => { if (inp.value.trim() === '') inp.value = scalar; });

@@ -1,0 +1,193 @@
+// The dashboard for n joints (issue 8) in a real browser, against the real service (scripts/test-browser.sh sets
+// FOFTSIM_URL): the repository's UR5 URDF uploaded through the file input (POST /models) and picked; the form's robot
+// section with a field per joint named after the model's joints, ranges and defaults as /openapi.json publishes them;
+// one k₁ per joint; a short FoFtNTSM run; the charts per joint (4 quantities × 6 joints, named), a joint switched off
+// and on again; the metrics per joint with the joint-limit row; the CSV and SVG exports with the per-joint columns
+// and panels; a 422 on a per-joint field shown next to that field; axe-core clean; no console error and no request
+// off the origin. With UPDATE_SCREENSHOTS=1 it writes docs/screenshot-ndof.png (the UR5 charts).
+
+import { after, before, test } from 'node:test';
+import assert from 'node:assert/strict';
+import { copyFile, readFile } from 'node:fs/promises';
+import { join } from 'node:path';
+import { violationText } from '../../web/js/metrics.js';
+import { rangeText } from '../../web/js/schema.js';
+import { ARTIFACTS, axeViolations, launch, ROOT, serviceUrl } from './harness.mjs';
+
+const QUANTITIES = ['q', 'q_err', 'tau', 's'];
+const K1 = [31, 29, 27, 25, 23, 21];
+
+let base;
+let browser;
+let page;
+let expected422 = 0;
+let schemas;
+let model;
+let joints;
+let exp;
+
+before(async () => {
+  base = serviceUrl();
+  schemas = (await (await fetch(`${base}/openapi.json`)).json()).components.schemas;
+  browser = await launch(base, { ignore: (msg) => expected422 > 0 && /status of 422/.test(msg.text()) && expected422-- > 0 });
+  page = browser.page;
+  await page.goto(`${base}/`);
+  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  await page.locator('#model-select option[value="ur5"]').waitFor({ state: 'attached' });
+});
+
+after(async () => {
+  await browser?.close();
+});
+
+const cards = () => page.$$eval('#charts .chart-card', (cs) => cs.map((c) => ({ q: c.dataset.quantity, name: c.dataset.jointName,
+  title: c.querySelector('.fig-title').textContent, series: c.querySelectorAll('.u-legend .u-series').length })));
+
+async function downloadText(click) {
+  const [download] = await Promise.all([page.waitForEvent('download'), click()]);
+  const path = join(ARTIFACTS, download.suggestedFilename());
+  await download.saveAs(path);
+  return (await readFile(path)).toString('utf8');
+}
+
+test('an uploaded UR5 replaces the plant sections by a robot section with a field per joint', async () => {
+  await page.setInputFiles('#model-file', join(ROOT, 'models', 'ur5.urdf'));
+  await page.waitForFunction(() => document.querySelector('#model-status')?.textContent.startsWith('ur5:'));
+  const id = await page.inputValue('#model-select');
+  assert.match(id, /^[0-9a-f-]{36}$/, 'the uploaded model, not the built-in one, is picked');
+  model = await (await fetch(`${base}/models/${id}`)).json();
+  joints = model.summary.joints.map((j) => j.name);
+  assert.equal(joints.length, 6);
+
+  for (const g of ['plant', 'initial', 'reference', 'disturbance', 'noise']) assert.equal(await page.locator(`.group-${g}`).isHidden(), true, g);
+  assert.equal(await page.locator('.group-robot').isVisible(), true);
+  assert.match(await page.textContent('.group-robot > summary'), /ur5 \(6 joints\)/);
+  // One q(0) per joint, named after the model's joints in q order.
+  const names = await page.$$eval('.robot-initial [data-vector="/robot/initial_state/q"]', (is) => is.map((i) => i.dataset.jointName));
+  assert.deepEqual(names, joints);
+  const labels = await page.$$eval('.robot-initial .joint-field label .joint-name', (ls) => ls.map((l) => l.textContent));
+  assert.deepEqual(labels.slice(0, 6), joints);
+  // Defaults and ranges are those of the published schema.
+  const gravity = schemas.RobotSpec.properties.gravity;
+  assert.equal(await page.inputValue('#spec-form input[name="/robot/gravity/2"]'), String(gravity.default[2]));
+  const hint = await page.locator('#spec-form [data-pointer="/robot/gravity/2"] .hint').textContent();
+  assert.ok(hint.includes(rangeText(gravity.items)), hint);
+  const qHint = await page.locator('#spec-form [data-pointer="/robot/initial_state/q/0"] .hint').textContent();
+  assert.ok(qHint.includes(rangeText(schemas.RobotInitialState.properties.q.items)), qHint);
+  // Torque limit per joint starts from the URDF's effort of each joint.
+  await page.selectOption('[data-role="robot-torque-mode"]', 'each');
+  const efforts = await page.$$eval('[data-vector="/robot/torque_limit"]', (is) => is.map((i) => Number(i.value)));
+  assert.deepEqual(efforts, model.summary.joints.map((j) => j.effort));
+  await page.selectOption('[data-role="robot-torque-mode"]', 'none');
+  // A gain stays one value until it is expanded; expanded, each joint starts at that value.
+  const k1 = page.locator('.per-joint[data-pointer="/robot/gains/k1"]').first();
+  assert.equal(await k1.isHidden(), true);
+  await page.getByRole('button', { name: 'k₁ per joint', exact: true }).click();
+  assert.equal(await k1.isVisible(), true);
+  const scalar = await page.inputValue('#spec-form .group-foftntsm input[name="/controller/k1"]');
+  assert.deepEqual(await k1.locator('input').evaluateAll((is) => is.map((i) => i.value)), Array(6).fill(scalar));
+});
+
+test('FoFtNTSM with one k₁ per joint runs on the model and its charts show one panel per joint and quantity', { timeout: 30_000 }, async () => {
+  const k1 = page.locator('.per-joint[data-pointer="/robot/gains/k1"]').first().locator('input');
+  for (let j = 0; j < 6; j++) await k1.nth(j).fill(String(K1[j]));
+  await page.fill('#spec-form input[name="/solver/duration"]', '1.5');
+  await page.locator('.group-output > summary').click();
+  await page.fill('#spec-form input[name="/metrics/transient_time"]', '1');
+  await page.click('#run-btn');
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '1' && document.querySelectorAll('#charts .chart-card').length > 0,
+    null, { timeout: 20_000 });
+  const id = await page.$eval('#overlay-list .overlay-item', (li) => li.dataset.id);
+  exp = await (await fetch(`${base}/experiments/${id}`)).json();
+  assert.equal(exp.status, 'succeeded');
+  assert.equal(exp.spec.model, model.id);
+  assert.deepEqual(exp.spec.robot.gains.k1, K1);
+  assert.equal(exp.spec.controller.type, 'foftntsm');
+  assert.deepEqual(exp.metrics.joints, joints);
+
+  const shown = await cards();
+  assert.equal(shown.length, QUANTITIES.length * joints.length);
+  for (const q of QUANTITIES) assert.deepEqual(shown.filter((c) => c.q === q).map((c) => c.name), joints, q);
+  assert.match(shown[2].title, /^Position q₃ and q_d₃ · joint 3 elbow_joint$/);
+  // One run per chart (plus the reference on the position charts, and t).
+  assert.deepEqual([...new Set(shown.filter((c) => c.q === 'q').map((c) => c.series))], [3]);
+  assert.deepEqual([...new Set(shown.filter((c) => c.q !== 'q').map((c) => c.series))], [2]);
+  const chips = await page.$$eval('.joint-chips input[type=checkbox]', (is) => is.map((i) => [i.dataset.joint, i.checked]));
+  assert.deepEqual(chips, joints.map((n) => [n, true]));
+  // Small multiples: three to a row.
+  const cols = await page.$eval('#charts .chart-grid', (g) => getComputedStyle(g).gridTemplateColumns.split(' ').length);
+  assert.equal(cols, 3);
+  await page.evaluate(() => { document.querySelector('#toast').hidden = true; });
+  await page.locator('.charts-panel').screenshot({ path: join(ARTIFACTS, 'ndof-charts.png') });
+  if (process.env.UPDATE_SCREENSHOTS === '1') await copyFile(join(ARTIFACTS, 'ndof-charts.png'), join(ROOT, 'docs', 'screenshot-ndof.png'));
+});
+
+test('a joint switched off in the selector loses its panels, and comes back', async () => {
+  await page.uncheck('.joint-chips input[data-joint="elbow_joint"]');
+  let shown = await cards();
+  assert.equal(shown.length, QUANTITIES.length * 5);
+  assert.ok(!shown.some((c) => c.name === 'elbow_joint'));
+  assert.ok(!shown.some((c) => /elbow_joint/.test(c.title)));
+  // The figure export is the grid on screen: 20 panels, titled with the joint names.
+  await page.locator('#figure-menu summary').click();
+  const svg = await downloadText(() => page.getByRole('button', { name: 'All charts (SVG, vector)' }).click());
+  assert.equal((svg.match(/<g transform="translate\([^)]*\)" data-chart=/g) ?? []).length, 20);
+  assert.ok(svg.includes('Tracking error q̄₆ · joint 6 wrist_3_joint'));
+  assert.ok(!svg.includes('elbow_joint'));
+  await page.check('.joint-chips input[data-joint="elbow_joint"]');
+  shown = await cards();
+  assert.equal(shown.length, QUANTITIES.length * 6);
+  assert.deepEqual(shown.filter((c) => c.q === 'tau').map((c) => c.name), joints);
+});
+
+test('the metrics table has a row per joint with its name, the joint-limit row, and the CSVs have the per-joint columns', async () => {
+  const iae = await page.$$eval('#metrics tr[data-metric="iae"]', (rs) => rs.map((r) => [r.dataset.jointName, Number(r.querySelector('td[data-value]').dataset.value)]));
+  assert.deepEqual(iae, joints.map((n, j) => [n, exp.metrics.iae[j]]));
+  const bounds = await page.$$eval('#metrics tr[data-metric="bound_total_joint"] td[data-value]', (ts) => ts.map((t) => Number(t.dataset.value)));
+  assert.deepEqual(bounds, exp.metrics.fixed_time_bounds_per_joint.map((b) => b.total));
+  const violation = await page.textContent('#metrics td[data-metric="joint_limit_violation"]');
+  const v = exp.metrics.joint_limit_violation;
+  if (v) assert.equal(violation, violationText(v)); else assert.equal(violation, 'none');
+  assert.ok('joint_limit_violation' in exp.metrics);
+
+  await page.locator('#figure-menu summary').click();
+  const cmp = await downloadText(() => page.getByRole('button', { name: 'Comparison trajectories (CSV, long format)' }).click());
+  const lines = cmp.split('\n');
+  const run = await page.textContent('#overlay-list .ov-name');
+  const want = `# joints of ${run} (${model.id}): ${joints.map((n, j) => `${j + 1} = ${n}`).join(', ')}`;
+  assert.ok(lines.includes(want), lines.slice(0, 3).join('\n'));
+  const header = lines.find((l) => l.startsWith('run,'));
+  for (const k of ['q', 'q_err', 'tau', 's']) for (let j = 1; j <= 6; j++) assert.ok(header.includes(`,${k}${j} [`), `${k}${j}`);
+  assert.ok(!header.includes(',q7 ['));
+
+  await page.locator('#figure-menu summary').click();
+  const metrics = await downloadText(() => page.getByRole('button', { name: 'Comparison metrics (CSV)' }).click());
+  for (const [j, n] of joints.entries()) assert.ok(metrics.includes(`\njoint_name,,${j + 1},${n}\n`), n);
+  assert.ok(metrics.includes(`\nfixed_time_bounds_per_joint.total,s,3,${exp.metrics.fixed_time_bounds_per_joint[2].total}\n`));
+  assert.match(metrics, /\njoint_limit_violation\.time,s,,/);
+});
+
+test('a 422 on a per-joint field is shown next to that field', async () => {
+  const k1 = page.locator('.per-joint[data-pointer="/robot/gains/k1"]').first();
+  await k1.locator('input').nth(3).fill('-1');
+  expected422 = 1;
+  await page.click('#run-btn');
+  const field = page.locator('#spec-form .group-foftntsm div.field[data-pointer="/robot/gains/k1/3"]');
+  await field.locator('.error:not([hidden])').waitFor();
+  assert.match(await field.getAttribute('class'), /invalid/);
+  assert.equal(await field.locator('.error').textContent(), 'must be in (0, 1000000], got -1');
+  assert.equal(await field.locator('input').getAttribute('aria-invalid'), 'true');
+  assert.equal(await page.locator('#spec-form .field.invalid').count(), 1, 'only that field is marked');
+  assert.match(await page.textContent('#form-summary'), /k₁ wrist_1_joint: must be in \(0, 1000000\], got -1/);
+  assert.equal(expected422, 0, 'the service answered 422');
+});
+
+test('the n-joint form and charts are accessible, nothing left the origin, and the paper arm comes back unchanged', async () => {
+  assert.deepEqual(await axeViolations(page), []);
+  await page.selectOption('#model-select', '');
+  for (const g of ['plant', 'initial', 'reference', 'disturbance', 'noise']) assert.equal(await page.locator(`.group-${g}`).isHidden(), false, g);
+  assert.equal(await page.locator('.group-robot').isHidden(), true);
+  assert.equal(await page.locator('.per-joint-toggle:visible').count(), 0, 'no per-joint toggle on the paper arm');
+  assert.deepEqual(browser.consoleErrors, []);
+  assert.deepEqual(browser.foreignRequests, []);
+});
