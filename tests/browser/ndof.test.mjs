@@ -182,6 +182,54 @@ test('a 422 on a per-joint field is shown next to that field', async () => {
   assert.equal(expected422, 0, 'the service answered 422');
 });
 
+/** Starts a short run through the API and waits for it to finish. */
+async function runViaApi(spec) {
+  const res = await fetch(`${base}/experiments`, { method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ solver: { duration: 0.3 }, ...spec }) });
+  assert.equal(res.status, 202, await res.clone().text());
+  const { id } = await res.json();
+  for (let i = 0; i < 200; i++) {
+    const e = await (await fetch(`${base}/experiments/${id}`)).json();
+    if (e.status === 'succeeded') return e;
+    assert.ok(!['failed', 'cancelled'].includes(e.status), JSON.stringify(e.error));
+    await new Promise((r) => setTimeout(r, 50));
+  }
+  throw new Error(`run ${id} did not finish`);
+}
+
+test('runs on different models share the charts of the joints they have in common by name, or say they share none', { timeout: 30_000 }, async () => {
+  // The Panda with its fingers free (9 joints) and with the service's default (fingers locked: 7 joints).
+  const nine = await runViaApi({ name: 'panda 9', model: 'panda', robot: { locked: [] } });
+  const seven = await runViaApi({ name: 'panda 7', model: 'panda' });
+  assert.equal(nine.metrics.joints.length, 9);
+  assert.equal(seven.metrics.joints.length, 7);
+  await page.goto(`${base}/#/compare/${nine.id},${seven.id}`);
+  await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '2' && document.querySelectorAll('#charts .chart-card').length > 0,
+    null, { timeout: 20_000 });
+  const shown = await cards();
+  assert.equal(shown.length, 4 * 7);
+  assert.deepEqual(shown.filter((c) => c.q === 's').map((c) => c.name), seven.metrics.joints);
+  assert.deepEqual([...new Set(shown.filter((c) => c.q === 'tau').map((c) => c.series))], [3], 'both runs on every chart');
+  assert.equal(await page.textContent('.joint-left'),
+    'Showing the 7 joints all runs share by name; not on the charts: panda_finger_joint1, panda_finger_joint2.');
+  // The metrics table lines the joints up by name: the fingers have values for the 9-joint run only.
+  const finger = await page.$$eval('#metrics tr[data-metric="iae"][data-joint-name="panda_finger_joint1"] td.num', (ts) => ts.map((t) => t.dataset.value));
+  assert.deepEqual(finger, [String(nine.metrics.iae[7]), '']);
+  // The permalink loads the first run's spec into the form: its model and its (empty) list of locked joints.
+  assert.equal(await page.inputValue('#model-select'), 'panda');
+  assert.equal(await page.$$eval('.robot-initial [data-vector="/robot/initial_state/q"]', (is) => is.length), 9);
+
+  // The paper arm and the UR5 have no joint in common.
+  const paper = await runViaApi({ name: 'paper arm' });
+  await page.goto(`${base}/#/compare/${paper.id},${exp.id}`);
+  await page.waitForSelector('#charts .joint-mismatch');
+  assert.match(await page.textContent('#charts .joint-mismatch'), /These runs share no joint by name/);
+  assert.match(await page.textContent('#charts .joint-mismatch'), /paper arm: the paper arm \(joint 1, joint 2\)/);
+  assert.equal(await page.locator('#charts .chart-card').count(), 0);
+  await page.goto(`${base}/#/experiments/${exp.id}`);
+  await page.waitForFunction(() => document.querySelectorAll('#charts .chart-card').length === 24, null, { timeout: 20_000 });
+});
+
 test('the n-joint form and charts are accessible, nothing left the origin, and the paper arm comes back unchanged', async () => {
   assert.deepEqual(await axeViolations(page), []);
   await page.selectOption('#model-select', '');
