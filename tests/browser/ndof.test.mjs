@@ -117,8 +117,12 @@ test('FoFtNTSM with one k₁ per joint runs on the model and its charts show one
   // Small multiples: three to a row.
   const cols = await page.$eval('#charts .chart-grid', (g) => getComputedStyle(g).gridTemplateColumns.split(' ').length);
   assert.equal(cols, 3);
-  await page.evaluate(() => { document.querySelector('#toast').hidden = true; });
+  // One run: its name is above the charts, each legend gives the symbol only.
+  assert.deepEqual(await page.$$eval('#charts .chart-card[data-quantity="tau"] .u-legend .u-series:nth-child(2) .u-label', (ls) => ls.map((l) => l.textContent)),
+    ['τ₁', 'τ₂', 'τ₃', 'τ₄', 'τ₅', 'τ₆']);
+  await page.evaluate(() => { document.querySelector('#toast').hidden = true; document.querySelector('.topbar').style.position = 'static'; });
   await page.locator('.charts-panel').screenshot({ path: join(ARTIFACTS, 'ndof-charts.png') });
+  await page.evaluate(() => { document.querySelector('.topbar').style.position = ''; });
   if (process.env.UPDATE_SCREENSHOTS === '1') await copyFile(join(ARTIFACTS, 'ndof-charts.png'), join(ROOT, 'docs', 'screenshot-ndof.png'));
 });
 

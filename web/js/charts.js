@@ -262,7 +262,9 @@ export class ChartGrid {
     const out = [{ label: 't', value: (u, v) => (v === null || v === undefined ? '—' : `${fmt(v)} s`) }];
     for (const it of this.drawOrder()) {
       out.push({
-        label: `${it.label}: ${log ? `|${sym}|` : sym}`, stroke: it.color, width: 1.6, dash: it.dash, spanGaps: true,
+        // Small multiples of one run: the run is named once above the charts, the legend gives the symbol only.
+        label: this.slotInfo.named && this.items.length === 1 ? (log ? `|${sym}|` : sym) : `${it.label}: ${log ? `|${sym}|` : sym}`,
+        stroke: it.color, width: 1.6, dash: it.dash, spanGaps: true,
         show: !this.hidden.has(it.id), points: { show: false }, value: (u, v) => fmt(v),
       });
     }
