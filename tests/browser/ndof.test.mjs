@@ -240,6 +240,13 @@ test('the n-joint form and charts are accessible, nothing left the origin, and t
   for (const g of ['plant', 'initial', 'reference', 'disturbance', 'noise']) assert.equal(await page.locator(`.group-${g}`).isHidden(), false, g);
   assert.equal(await page.locator('.group-robot').isHidden(), true);
   assert.equal(await page.locator('.per-joint-toggle:visible').count(), 0, 'no per-joint toggle on the paper arm');
+  // A paper preset picks the paper arm.
+  await page.selectOption('#model-select', 'ur5');
+  assert.equal(await page.locator('.group-plant').isHidden(), true);
+  await page.click('[data-preset="scenario2"]');
+  assert.equal(await page.inputValue('#model-select'), '');
+  assert.equal(await page.locator('.group-plant').isHidden(), false);
+  assert.equal(await page.locator('.group-noise [data-role="noise-toggle"]').isChecked(), true);
   assert.deepEqual(browser.consoleErrors, []);
   assert.deepEqual(browser.foreignRequests, []);
 });

@@ -96,6 +96,8 @@ function basePoints() {
 
 for (const [key, preset] of Object.entries(PRESETS)) {
   const btn = h('button', { type: 'button', class: 'preset', dataset: { preset: key }, onclick: () => {
+    // The paper's scenarios are on the paper's arm.
+    if (modelPicker.value) modelPicker.choose('');
     form.apply({ ...preset.spec, name: preset.label });
     say(`Preset “${preset.label}” applied.`);
   } }, preset.label);
