@@ -164,6 +164,13 @@ test('the metrics table has a row per joint with its name, the joint-limit row, 
   for (const k of ['q', 'q_err', 'tau', 's']) for (let j = 1; j <= 6; j++) assert.ok(header.includes(`,${k}${j} [`), `${k}${j}`);
   assert.ok(!header.includes(',q7 ['));
 
+  const item = page.locator('#overlay-list .overlay-item').first();
+  await item.locator('summary', { hasText: 'Export' }).click();
+  const one = await downloadText(() => item.getByRole('button', { name: 'Metrics (CSV)' }).click());
+  assert.equal(one.split('\n')[0], `metric,unit,${joints.map((n, j) => `joint_${j + 1} ${n}`).join(',')}`);
+  assert.ok(one.includes(`\niae,rad·s,${exp.metrics.iae.join(',')}\n`));
+  assert.ok(one.includes(`\nfixed_time_bounds_per_joint.t1,s,${exp.metrics.fixed_time_bounds_per_joint.map((b) => b.t1).join(',')}\n`));
+
   await page.locator('#figure-menu summary').click();
   const metrics = await downloadText(() => page.getByRole('button', { name: 'Comparison metrics (CSV)' }).click());
   for (const [j, n] of joints.entries()) assert.ok(metrics.includes(`\njoint_name,,${j + 1},${n}\n`), n);
@@ -184,6 +191,13 @@ test('a 422 on a per-joint field is shown next to that field', async () => {
   assert.equal(await page.locator('#spec-form .field.invalid').count(), 1, 'only that field is marked');
   assert.match(await page.textContent('#form-summary'), /k₁ wrist_1_joint: must be in \(0, 1000000\], got -1/);
   assert.equal(expected422, 0, 'the service answered 422');
+  // q(0) is all or nothing: one given, the others are asked for before anything is sent.
+  await k1.locator('input').nth(3).fill('25');
+  await page.fill('#spec-form input[name="/robot/initial_state/q/0"]', '0.2');
+  await page.click('#run-btn');
+  const asked = await page.$$eval('#spec-form .robot-initial .field.invalid', (fs) => fs.map((f) => [f.dataset.pointer, f.querySelector('.error').textContent]));
+  assert.deepEqual(asked, [1, 2, 3, 4, 5].map((j) => [`/robot/initial_state/q/${j}`, 'give q(0) of every joint, or leave all of them blank (the default)']));
+  await page.fill('#spec-form input[name="/robot/initial_state/q/0"]', '');
 });
 
 /** Starts a short run through the API and waits for it to finish. */
@@ -232,6 +246,11 @@ test('runs on different models share the charts of the joints they have in commo
   assert.equal(await page.locator('#charts .chart-card').count(), 0);
   await page.goto(`${base}/#/experiments/${exp.id}`);
   await page.waitForFunction(() => document.querySelectorAll('#charts .chart-card').length === 24, null, { timeout: 20_000 });
+  // Its permalink loads its spec back: the uploaded model, k₁ expanded with the six values.
+  await page.waitForFunction((id) => document.querySelector('#model-select')?.value === id, model.id);
+  const k1 = page.locator('.per-joint[data-pointer="/robot/gains/k1"]').first();
+  assert.equal(await k1.isVisible(), true);
+  assert.deepEqual(await k1.locator('input').evaluateAll((is) => is.map((i) => Number(i.value))), K1);
 });
 
 test('the n-joint form and charts are accessible, nothing left the origin, and the paper arm comes back unchanged', async () => {
