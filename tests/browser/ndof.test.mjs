@@ -86,6 +86,22 @@ test('an uploaded UR5 replaces the plant sections by a robot section with a fiel
   assert.equal(await k1.isVisible(), true);
   const scalar = await page.inputValue('#spec-form .group-foftntsm input[name="/controller/k1"]');
   assert.deepEqual(await k1.locator('input').evaluateAll((is) => is.map((i) => i.value)), Array(6).fill(scalar));
+
+  // Locking a joint takes it out of every per-joint field; what was typed for the other joints stays.
+  await k1.locator('input').nth(0).fill('40');
+  await page.selectOption('#spec-form select[name="/robot/reference/type"]', 'sinusoids');
+  await page.fill('#spec-form input[name="/robot/reference/joints/0/0/amplitude"]', '0.2');
+  await page.check('input[data-lock-joint="wrist_3_joint"]');
+  assert.match(await page.textContent('.group-robot > summary'), /ur5 \(5 joints\)/);
+  assert.deepEqual(await page.$$eval('.robot-initial [data-vector="/robot/initial_state/q"]', (is) => is.map((i) => i.dataset.jointName)), joints.slice(0, 5));
+  assert.equal(await k1.locator('input').count(), 5);
+  assert.equal(await k1.locator('input').first().inputValue(), '40');
+  assert.equal(await page.locator('.robot-reference .joint-terms').count(), 5);
+  assert.equal(await page.inputValue('#spec-form input[name="/robot/reference/joints/0/0/amplitude"]'), '0.2');
+  await page.uncheck('input[data-lock-joint="wrist_3_joint"]');
+  assert.equal(await k1.locator('input').count(), 6);
+  assert.equal(await page.locator('.robot-reference .joint-terms').count(), 6);
+  await page.selectOption('#spec-form select[name="/robot/reference/type"]', 'default');
 });
 
 test('FoFtNTSM with one k₁ per joint runs on the model and its charts show one panel per joint and quantity', { timeout: 30_000 }, async () => {
@@ -191,6 +207,18 @@ test('a 422 on a per-joint field is shown next to that field', async () => {
   assert.equal(await page.locator('#spec-form .field.invalid').count(), 1, 'only that field is marked');
   assert.match(await page.textContent('#form-summary'), /k₁ wrist_1_joint: must be in \(0, 1000000\], got -1/);
   assert.equal(expected422, 0, 'the service answered 422');
+  // A locked joint's value out of range: the service's message next to that joint's lock.
+  await k1.locator('input').nth(3).fill('25');
+  await page.check('input[data-lock-joint="wrist_3_joint"]');
+  await page.fill('input[data-lock-value="wrist_3_joint"]', '500');
+  expected422 = 1;
+  await page.click('#run-btn');
+  const lock = page.locator('.lock-row[data-joint="wrist_3_joint"]');
+  await lock.locator('.error:not([hidden])').waitFor();
+  assert.equal(await lock.locator('.error').textContent(), 'must be in [-100, 100], got 500');
+  assert.equal(await page.locator('#spec-form .field.invalid, #spec-form .lock-row.invalid').count(), 1);
+  await page.uncheck('input[data-lock-joint="wrist_3_joint"]');
+
   // q(0) is all or nothing: one given, the others are asked for before anything is sent.
   await k1.locator('input').nth(3).fill('25');
   await page.fill('#spec-form input[name="/robot/initial_state/q/0"]', '0.2');

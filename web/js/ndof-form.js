@@ -94,15 +94,53 @@ export class RobotSection {
   /** Every value typed into a per-joint field, by field and joint name, so that a re-render keeps them. */
   snapshot() {
     const out = new Map();
-    for (const inp of this.form.root.querySelectorAll('input[data-joint-name]')) out.set(`${inp.dataset.ctl ?? ''}|${inp.dataset.vector}|${inp.dataset.jointName}`, inp.value);
+    for (const inp of this.form.root.querySelectorAll('input[data-joint-name]')) out.set(this.keyOf(inp), inp.value);
+    // The section's other fields (gravity, seed, one limit for all joints…) by their pointer.
+    for (const inp of this.group.querySelectorAll('input[name]:not([data-joint-name]):not([data-lock-value])')) out.set(this.keyOf(inp), inp.value);
     return out;
   }
 
+  keyOf(inp) {
+    return inp.dataset.jointName ? `j|${inp.dataset.ctl ?? ''}|${inp.dataset.vector}|${inp.dataset.jointName}` : `n|${inp.name}`;
+  }
+
   restore(snap) {
-    for (const inp of this.form.root.querySelectorAll('input[data-joint-name]')) {
-      const v = snap.get(`${inp.dataset.ctl ?? ''}|${inp.dataset.vector}|${inp.dataset.jointName}`);
+    for (const inp of [...this.form.root.querySelectorAll('input[data-joint-name]'), ...this.group.querySelectorAll('input[name]:not([data-joint-name]):not([data-lock-value])')]) {
+      const v = snap.get(this.keyOf(inp));
       if (v !== undefined) inp.value = v;
     }
+  }
+
+  /**
+   * What a re-render for other joints (a joint locked or freed) would lose besides the per-joint numbers (which
+   * `snapshot` keeps): the signals' types and their terms by joint name, the noise switch and modes, the torque mode.
+   */
+  capture() {
+    const names = this.joints().map((j) => j.name);
+    const signal = (name) => {
+      const type = this.form.input(`/robot/${name}/type`)?.value;
+      const terms = type === 'sinusoids' ? this.form.readTerms(`robot/${name}`) : [];
+      return { type, terms: new Map(terms.map((t, j) => [names[j], t])) };
+    };
+    return { reference: signal('reference'), disturbance: signal('disturbance'), noise: this.noiseToggle?.checked,
+      noiseModes: this.noiseParts?.map((p) => p.on()), torque: this.torqueMode?.value };
+  }
+
+  /** Puts back what `capture` kept, for the joints there are now (a joint freed again gets one default term). */
+  release(keep) {
+    for (const name of ['reference', 'disturbance']) {
+      const sig = keep[name];
+      const sel = this.form.input(`/robot/${name}/type`);
+      if (!sel || !sig.type) continue;
+      sel.value = sig.type;
+      if (sig.type === 'sinusoids') this.form.setTerms(`robot/${name}`, this.joints().map((j) => sig.terms.get(j.name) ?? [this.defaultTerm()]));
+    }
+    const snap = this.snapshot();
+    if (keep.noise !== undefined) this.noiseToggle.checked = keep.noise;
+    keep.noiseModes?.forEach((on, i) => this.noiseParts[i].setMode(on));
+    this.restore(snap);
+    if (keep.torque) this.torqueMode.value = keep.torque;
+    this.sync();
   }
 
   /** Forgets the form's fields under `prefix` (they are about to be rebuilt). */
@@ -171,8 +209,11 @@ export class RobotSection {
       const id = `n${++uid}`;
       const on = this.locks.has(joint.name);
       const box = h('input', { type: 'checkbox', id, checked: on, dataset: { lockJoint: joint.name }, onchange: () => {
+        const keep = this.capture();
         if (box.checked) this.locks.set(joint.name, value.value); else this.locks.delete(joint.name);
         this.render();
+        this.release(keep);
+        this.group.querySelector(`input[data-lock-joint="${CSS.escape(joint.name)}"]`)?.focus();
       } });
       const vid = `n${++uid}`;
       const value = h('input', { id: vid, type: 'text', inputmode: 'decimal', autocomplete: 'off', spellcheck: 'false', disabled: !on,
@@ -189,6 +230,7 @@ export class RobotSection {
       return { joint, cell, value, error };
     });
     lockRows.filter((r) => this.locks.has(r.joint.name)).forEach((r, k) => {
+      r.value.name = `/robot/locked/${k}/value`;
       this.form.fields.set(`/robot/locked/${k}/value`, { field: r.cell, input: r.value, error: r.error });
     });
     const lockBox = h('fieldset', { class: 'locks', dataset: { pointer: '/robot/locked' } },
@@ -263,6 +305,7 @@ export class RobotSection {
       h('fieldset', { class: 'robot-gravity', dataset: { pointer: '/robot/gravity' } }, h('legend', {}, 'Gravity'),
         h('p', { class: 'group-note' }, plain(rs('gravity').description)), gravity),
       lockBox, reference, initial, disturbance, noise, torque);
+    for (const inp of g.querySelectorAll('input[name]:not([data-joint-name]):not([data-lock-value])')) inp.value = inp.dataset.default ?? '';
     this.restore(snap);
     this.sync();
   }
