@@ -492,7 +492,8 @@ export class SpecForm {
     // A per-joint vector of the robot section that changed is one entry: "k₁ = [20, 21, 22]".
     const vectors = new Map();
     for (const [ptr, v] of b) {
-      if (ptr === '/name' || ptr.startsWith('/noise/') && !base.noise || ptr.startsWith('/robot/noise/') && !base.robot?.noise) continue;
+      if (ptr === '/name' || ptr.startsWith('/noise/') && !base.noise || ptr.startsWith('/robot/noise/') && !base.robot?.noise
+        || ptr.startsWith('/robot/locked/')) continue;
       const vec = /^(\/robot\/(?:gains\/\w+|initial_state\/d?q|torque_limit|gravity|noise\/\w+_std))\/\d+$/.exec(ptr)?.[1];
       if (vec) {
         if (a.get(ptr) !== v && !vectors.has(vec)) vectors.set(vec, true);
@@ -502,6 +503,9 @@ export class SpecForm {
       out.push(this.describe(ptr, v, spec.controller.type));
     }
     if (spec.robot && !!base.robot?.noise !== !!spec.robot.noise) out.push(spec.robot.noise ? 'noise on' : 'no noise');
+    if (spec.robot && JSON.stringify(spec.robot.locked ?? []) !== JSON.stringify(base.robot?.locked ?? [])) {
+      out.push(spec.robot.locked?.length ? `locked ${spec.robot.locked.map((l) => `${l.joint} = ${fmt(l.value)}`).join(', ')}` : 'no joint locked');
+    }
     for (const vec of vectors.keys()) {
       const path = vec.split('/').slice(1);
       const value = path.reduce((o, k) => o?.[k], spec);
