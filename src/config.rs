@@ -42,6 +42,8 @@ pub enum Command {
     Dynamics(DynamicsCmd),
     /// Run a study (without the service) and print its summary as JSON.
     Study(StudyCmd),
+    /// Run a stateless worker on a PostgreSQL database: claim queued runs, simulate, store the results.
+    Worker(crate::worker::config::WorkerArgs),
 }
 
 /// `foftsim dynamics MODEL --q Q [--dq DQ] [--ddq DDQ] [--tau TAU] [--gravity G]`: the arguments

@@ -32,3 +32,5 @@ pub mod store;
 pub mod study;
 /// Logging setup through `tracing`.
 pub mod telemetry;
+/// The stateless worker on PostgreSQL (`foftsim worker`): claims, leases, heartbeats, rescue, fenced completion.
+pub mod worker;

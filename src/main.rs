@@ -23,6 +23,17 @@ fn main() -> anyhow::Result<ExitCode> {
             let code = foftsim::cli::study(&cmd)?;
             Ok(ExitCode::from(u8::try_from(code).unwrap_or(1)))
         }
+        Command::Worker(args) => {
+            telemetry::init_subscriber(telemetry::DEFAULT_FILTER);
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .thread_name("foftsim-worker")
+                .build()
+                .context("starting the async runtime")?;
+            let stats = runtime.block_on(foftsim::worker::config::run(args))?;
+            println!("{}", serde_json::to_string(&stats).context("the worker's counters")?);
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Serve(args) => {
             telemetry::init_subscriber(telemetry::DEFAULT_FILTER);
             let cfg = Config::from(args);

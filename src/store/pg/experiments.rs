@@ -448,3 +448,132 @@ async fn insert_trajectory(
     }
     Ok(())
 }
+
+/// A claim as a worker process takes it ([`PgStore::claim_runs`]): the [`Claim`] and what a study child needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClaimedRun {
+    pub claim: Claim,
+    /// The study of a study child.
+    pub study: Option<Uuid>,
+    /// Whether the result keeps its trajectory (study children may not).
+    pub keep_trajectory: bool,
+}
+
+/// `(ids, attempts)` of `claims` as the arrays that `UNNEST` takes.
+fn claim_arrays<'a>(claims: impl IntoIterator<Item = &'a Claim>) -> (Vec<Uuid>, Vec<i32>) {
+    claims.into_iter().map(|c| (c.id, attempt_i32(c.attempt))).unzip()
+}
+
+impl PgStore {
+    /// [`PgStore::claim_batch`] with each row's study and whether it keeps its trajectory: one statement, one
+    /// round trip.
+    pub async fn claim_runs(
+        &self,
+        worker: &str,
+        n: u32,
+        lease: Duration,
+        now: Time,
+    ) -> Result<Vec<ClaimedRun>, StoreError> {
+        #[derive(sqlx::FromRow)]
+        struct Claimed {
+            id: Uuid,
+            spec: String,
+            attempts: i32,
+            study_id: Option<Uuid>,
+            keep_trajectory: bool,
+        }
+        // A single statement is its own transaction: no BEGIN/COMMIT round trips.
+        let mut claimed: Vec<Claimed> = sqlx::query_as(
+            "WITH next AS (SELECT id FROM experiments WHERE status = 'queued' \
+                           ORDER BY (study_id IS NOT NULL), id LIMIT $1 FOR UPDATE SKIP LOCKED) \
+             UPDATE experiments e SET status = 'running', progress = 0, started_at = $2, attempts = e.attempts + 1, \
+                    worker = $3, lease_expires_at = now() + make_interval(secs => $4) \
+             FROM next WHERE e.id = next.id RETURNING e.id, e.spec, e.attempts, e.study_id, e.keep_trajectory",
+        )
+        .bind(i64::from(n))
+        .bind(now)
+        .bind(worker)
+        .bind(secs(lease))
+        .fetch_all(&self.pool)
+        .await?;
+        claimed.sort_by_key(|c| c.id);
+        Ok(claimed
+            .into_iter()
+            .map(|c| ClaimedRun {
+                claim: Claim { id: c.id, spec: c.spec, attempt: i64::from(c.attempts) },
+                study: c.study_id,
+                keep_trajectory: c.keep_trajectory,
+            })
+            .collect())
+    }
+
+    /// [`PgStore::heartbeat`] of many claims in one statement: extends the lease of each that `worker` still
+    /// holds and returns their ids; a claim missing from the answer is lost (cancelled, rescued, re-claimed or
+    /// deleted).
+    pub async fn heartbeat_many(
+        &self,
+        claims: &[Claim],
+        worker: &str,
+        lease: Duration,
+    ) -> Result<Vec<Uuid>, StoreError> {
+        if claims.is_empty() {
+            return Ok(Vec::new());
+        }
+        let (ids, attempts) = claim_arrays(claims);
+        Ok(sqlx::query_scalar(
+            "UPDATE experiments e SET lease_expires_at = now() + make_interval(secs => $1) \
+             FROM UNNEST($2::uuid[], $3::integer[]) AS c(id, attempt) \
+             WHERE e.id = c.id AND e.status = 'running' AND e.attempts = c.attempt AND e.worker = $4 \
+             RETURNING e.id",
+        )
+        .bind(secs(lease))
+        .bind(&ids)
+        .bind(&attempts)
+        .bind(worker)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
+    /// The ids of `claims` that are still `running` under their attempt (a read: no lease is extended). A
+    /// worker polls it so that a cancel written by any process stops the run even without a notification.
+    pub async fn held(&self, claims: &[Claim]) -> Result<Vec<Uuid>, StoreError> {
+        if claims.is_empty() {
+            return Ok(Vec::new());
+        }
+        let (ids, attempts) = claim_arrays(claims);
+        Ok(sqlx::query_scalar(
+            "SELECT e.id FROM experiments e JOIN UNNEST($1::uuid[], $2::integer[]) AS c(id, attempt) \
+             ON e.id = c.id WHERE e.status = 'running' AND e.attempts = c.attempt",
+        )
+        .bind(&ids)
+        .bind(&attempts)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
+    /// Puts claims of `worker` back in the queue (fenced: only rows still `running` under the claim's attempt and
+    /// held by `worker`). `uncount`: the runs never started (claimed ahead and not run), so their attempt is
+    /// given back; otherwise (a run stopped by shutdown) the attempt stays counted. Returns how many went back.
+    ///
+    /// Giving the attempt back is safe for the fence: the releasing worker drops the claim and never commits it,
+    /// and the next claim of the row counts the same attempt number again for a run that is its own.
+    pub async fn release(&self, claims: &[Claim], worker: &str, uncount: bool) -> Result<u64, StoreError> {
+        if claims.is_empty() {
+            return Ok(0);
+        }
+        let (ids, attempts) = claim_arrays(claims);
+        Ok(sqlx::query(
+            "UPDATE experiments e SET status = 'queued', progress = 0, started_at = NULL, worker = NULL, \
+             lease_expires_at = NULL, attempts = e.attempts - CASE WHEN $3 THEN 1 ELSE 0 END \
+             FROM UNNEST($1::uuid[], $2::integer[]) AS c(id, attempt) \
+             WHERE e.id = c.id AND e.status = 'running' AND e.attempts = c.attempt AND e.worker = $4",
+        )
+        .bind(&ids)
+        .bind(&attempts)
+        .bind(uncount)
+        .bind(worker)
+        .execute(&self.pool)
+        .await?
+        .rows_affected())
+    }
+}

@@ -14,7 +14,10 @@
 //! wait for it, then find nothing to do.
 
 mod experiments;
+pub mod notify;
 mod studies;
+
+pub use experiments::ClaimedRun;
 
 use std::str::FromStr;
 use std::sync::LazyLock;
@@ -64,7 +67,11 @@ impl PgStore {
         if !is_postgres_url(url) {
             return Err(StoreError::UnsupportedUrl(url.to_owned()));
         }
-        let options = PgConnectOptions::from_str(url)?.application_name("foftsim");
+        let mut options = PgConnectOptions::from_str(url)?;
+        // `foftsim` unless the URL names one (`?application_name=…`: a worker's name, seen in pg_stat_activity).
+        if options.get_application_name().is_none() {
+            options = options.application_name("foftsim");
+        }
         let pool = PgPoolOptions::new()
             .max_connections(max_connections.max(1))
             .min_connections(0)
