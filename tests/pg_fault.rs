@@ -286,8 +286,7 @@ async fn expired_leases_are_rescued_and_fail_after_the_last_attempt() {
 #[tokio::test]
 async fn a_worker_refuses_sqlite() {
     let dir = tempfile::tempdir().expect("temporary directory");
-    let backend =
-        Backend::connect(&format!("sqlite://{}", dir.path().join("w.db").display())).await.expect("connect");
+    let backend = Backend::connect(&format!("sqlite://{}", dir.path().join("w.db").display())).await.expect("connect");
     let e = worker::spawn(&backend, WorkerOptions::new("w", 1), CancellationToken::new()).expect_err("SQLite");
     assert!(e.to_string().contains("PostgreSQL"), "{e}");
 }

@@ -96,7 +96,11 @@ impl WorkerArgs {
         let lease = Duration::from_secs_f64(self.lease);
         let heartbeat = self.heartbeat.map_or(lease / 3, Duration::from_secs_f64);
         if heartbeat >= lease {
-            return Err(format!("--heartbeat ({} s) must be below --lease ({} s)", heartbeat.as_secs_f64(), self.lease));
+            return Err(format!(
+                "--heartbeat ({} s) must be below --lease ({} s)",
+                heartbeat.as_secs_f64(),
+                self.lease
+            ));
         }
         let concurrency = self.concurrency.unwrap_or_else(crate::config::default_workers);
         let mut o = WorkerOptions::new(self.name.clone().unwrap_or_else(super::default_name), concurrency);
@@ -189,8 +193,8 @@ mod tests {
 
     #[test]
     fn worker_flags_and_their_checks() {
-        let w = parse(&["--database", "postgres:///x?host=/tmp", "--concurrency", "3", "--lease", "2"])
-            .expect("parses");
+        let w =
+            parse(&["--database", "postgres:///x?host=/tmp", "--concurrency", "3", "--lease", "2"]).expect("parses");
         let o = w.options().expect("valid");
         assert_eq!((o.concurrency, o.lease, o.max_attempts), (3, Duration::from_secs(2), 3));
         assert_eq!(o.heartbeat, Duration::from_secs(2) / 3, "a third of the lease by default");

@@ -491,7 +491,9 @@ impl Shared {
                              dropped, not written"
                         );
                     }
-                    None => tracing::warn!("the result could not be stored before shutdown; its lease expiry re-runs it"),
+                    None => {
+                        tracing::warn!("the result could not be stored before shutdown; its lease expiry re-runs it")
+                    }
                 }
             }
             Done::Failed { message, sim_time } => {

@@ -19,10 +19,19 @@ use crate::store::pg::PgStore;
 
 /// How a run ended.
 pub(crate) enum Done {
-    Succeeded { metrics_json: String, trajectory: Option<EncodedTrajectory>, buckets: Option<Vec<u8>> },
-    Failed { message: String, sim_time: Option<f64> },
+    Succeeded {
+        metrics_json: String,
+        trajectory: Option<EncodedTrajectory>,
+        buckets: Option<Vec<u8>>,
+    },
+    Failed {
+        message: String,
+        sim_time: Option<f64>,
+    },
     /// Stopped because the claim was lost (cancelled, rescued, re-claimed).
-    Stopped { sim_time: f64 },
+    Stopped {
+        sim_time: f64,
+    },
     /// Stopped by the end of the shutdown grace: goes back to the queue.
     Interrupted,
 }

@@ -75,7 +75,8 @@ impl Listener {
                 // Lost: the next call reconnects (and says so).
                 Ok(None) => {
                     self.inner = None;
-                    let lost = std::io::Error::new(std::io::ErrorKind::ConnectionAborted, "the listening connection was lost");
+                    let lost =
+                        std::io::Error::new(std::io::ErrorKind::ConnectionAborted, "the listening connection was lost");
                     return Err(StoreError::Db(sqlx::Error::Io(lost)));
                 }
                 Err(e) => {
