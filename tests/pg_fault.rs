@@ -412,6 +412,20 @@ async fn three_worker_processes_survive_kill_stop_and_a_database_restart_with_ev
     let Some(cluster) = pg_support::own() else { return };
     let t_start = Instant::now();
     let url = cluster.fresh_database().await;
+    // The test cluster commits asynchronously (`synchronous_commit = off`), so a crash may lose acknowledged
+    // commits, a claim among them, whose attempt would then be counted again for another claim; a deployment
+    // keeps PostgreSQL's default, which this database gets back.
+    {
+        use sqlx::Connection as _;
+        let mut c = sqlx_postgres::PgConnection::connect(&url).await.expect("connect");
+        sqlx::raw_sql(
+            "DO $$ BEGIN EXECUTE format('ALTER DATABASE %I SET synchronous_commit = on', current_database()); END $$",
+        )
+        .execute(&mut c)
+        .await
+        .expect("synchronous_commit = on");
+        c.close().await.ok();
+    }
     // Three processes start on an empty database at once: one migrates under the advisory lock.
     let workers: Vec<Worker> = ["w1", "w2", "w3"].iter().map(|n| Worker::start(&url, n)).collect();
     // TODO(lead): with pgserve's `serve --database postgres://`, submit through an API process here instead.
