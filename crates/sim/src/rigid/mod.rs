@@ -3,6 +3,7 @@
 //! the integrator's [`crate::plant::Plant`]. No I/O: parsing URDF is the `foftsim-urdf` crate's job.
 
 pub mod algorithms;
+pub mod kinematics;
 pub mod model;
 pub mod plant;
 pub mod spatial;
