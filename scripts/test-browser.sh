@@ -58,7 +58,7 @@ if ! node -e 'fetch(process.argv[1]).then(async (r) => process.exit(r.ok && (awa
 fi
 
 status=0
-FOFTSIM_URL="$url" node --test --test-concurrency=1 --test-timeout=170000 tests/browser/dashboard.test.mjs tests/browser/study.test.mjs tests/browser/models.test.mjs || status=$?
+FOFTSIM_URL="$url" node --test --test-concurrency=1 --test-timeout=170000 tests/browser/dashboard.test.mjs tests/browser/study.test.mjs tests/browser/models.test.mjs tests/browser/robot.test.mjs || status=$?
 if [ "$status" -ne 0 ]; then
   echo "test-browser: FAILED; the service log follows" >&2
   tail -n 50 "$log" >&2 || true

@@ -14,6 +14,7 @@ pub mod experiments;
 pub mod extract;
 pub mod health;
 pub mod models;
+pub mod poses;
 pub mod schema;
 pub mod studies;
 pub mod trajectory;
@@ -118,6 +119,7 @@ pub fn openapi_router() -> OpenApiRouter<AppState> {
         .merge(health::router())
         .merge(studies::router())
         .merge(models::router())
+        .merge(poses::router())
 }
 
 /// The OpenAPI document (what `GET /openapi.json` serves and `gen-openapi` writes).

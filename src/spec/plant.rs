@@ -153,7 +153,7 @@ impl PlantParams {
 
 impl PlantSpec {
     /// The simulated plant's parameters: nominal, then `actual_scale` factors, then `actual` values.
-    fn actual_params(&self) -> PlantParams {
+    pub(crate) fn actual_params(&self) -> PlantParams {
         let mut p = self.params.clone();
         let scale = self.actual_scale.clone().unwrap_or_default().values();
         let actual = self.actual.clone().unwrap_or_default().values();

@@ -19,6 +19,7 @@ mod idempotency;
 mod list;
 mod models;
 mod ndof;
+mod poses;
 mod races;
 mod restart;
 mod storage;

@@ -8,6 +8,7 @@ import { figureSvg, svgToPng } from './figure.js';
 import { controllerLabel, expName, fmt, fmtTime, h, PALETTE, shortId, slug } from './format.js';
 import { renderMetrics } from './metrics.js';
 import { ModelPicker } from './models.js';
+import { RobotView } from './robot.js';
 import { loadSpecSchema } from './schema.js';
 import { leaves, PRESETS, SpecForm } from './spec-form.js';
 import { STUDY_PRESETS, StudyComposer } from './study-form.js';
@@ -41,6 +42,7 @@ const maxStudyRuns = await fetch('/healthz').then((r) => r.json()).then((b) => b
 const composer = new StudyComposer(form, $('#study-fields'), { maxRuns: maxStudyRuns });
 const studyView = new StudyView($('#study-panel'), { symbolOf: (p) => form.symbolOf(p), say: (...a) => say(...a) });
 const refetchSoon = debounce(onXRange, 250);
+const robotView = new RobotView($('#robot-view'));
 const charts = new ChartGrid($('#charts'), {
   onXRange: (min, max, ext) => { showRange(min, max); refetchSoon(min, max, ext); },
   onExport: (indices, kind) => exportFigure(indices, kind),
@@ -488,6 +490,7 @@ function renderOverlay({ keepZoom = false } = {}) {
   $('.charts-panel .chart-toolbar').hidden = chartItems.length === 0;
   $('.charts-panel .chart-help').hidden = chartItems.length === 0;
   $('#charts').dataset.ready = String(chartItems.length);
+  robotView.show(state.overlay.find((o) => o.traj && o.exp.status === 'succeeded')?.exp ?? null);
   renderMetrics($('#metrics'), state.overlay.map((o) => ({ id: o.id, label: labels.get(o.id), fullName: expName(o.exp), color: o.color, exp: o.exp })), diffs);
   renderResolution();
   for (const [id, run] of state.runs) {
