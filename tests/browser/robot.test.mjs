@@ -1,5 +1,5 @@
 // The robot view (issue 8) in a real browser, against the real service (scripts/test-browser.sh sets FOFTSIM_URL):
-// the UR5's URDF uploaded through the file input as a person would, FoFtNTSM run on it from the form, its charts
+// the UR5's URDF uploaded through the file input as a person would, FoFtNTSM run on it (POST /experiments) and opened by its permalink, its charts
 // drawn, and the robot view: the canvas drawn (the arm's colour on it), the time slider moving the pose (the image
 // changes and the readout follows), Play advancing time, the orbit buttons turning the view; axe-core clean; no
 // console error and no request off the origin. UPDATE_SCREENSHOTS=1 writes docs/screenshot-robot.png.
@@ -46,16 +46,20 @@ test('a URDF uploaded, FoFtNTSM run on it, its charts and the robot view drawn a
   await page.waitForFunction(() => document.querySelector('#model-status')?.textContent.startsWith('ur5:'));
   const id = await page.inputValue('#model-select');
   assert.match(id, /^[0-9a-f-]{36}$/, 'the uploaded model is selected');
-  await page.getByLabel('T simulated time').fill('2');
-  await page.locator('#run-btn').click();
-  await page.waitForFunction(() => {
-    const run = document.querySelector('#runs-list .run');
-    return run && ['succeeded', 'failed', 'cancelled'].includes(run.dataset.status);
-  }, null, { timeout: 30_000, polling: 100 });
-  const run = await page.$eval('#runs-list .run', (el) => ({ id: el.dataset.id, status: el.dataset.status, controller: el.dataset.controller }));
-  assert.deepEqual([run.status, run.controller], ['succeeded', 'foftntsm'], JSON.stringify(run));
-  const exp = await (await fetch(`${base}/experiments/${run.id}`)).json();
+  // FoFtNTSM on it, submitted as the API's client would (the form's n-joint fields are their own test), then opened
+  // by its permalink, as a person following a link would.
+  const created = await (await fetch(`${base}/experiments`, { method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ name: 'UR5 robot view', model: id, solver: { duration: 2 } }) })).json();
+  let exp = created;
+  for (let i = 0; i < 300 && !['succeeded', 'failed', 'cancelled'].includes(exp.status); i++) {
+    await new Promise((r) => setTimeout(r, 100));
+    exp = await (await fetch(`${base}/experiments/${created.id}`)).json();
+  }
+  assert.equal(exp.status, 'succeeded', JSON.stringify(exp.error));
   assert.equal(exp.spec.model, id, 'the run is on the uploaded model');
+  assert.equal(exp.spec.controller.type, 'foftntsm');
+  const run = { id: exp.id };
+  await page.evaluate((h) => { location.hash = h; }, `#/experiments/${exp.id}`);
 
   // Its charts are drawn.
   await page.waitForFunction(() => document.querySelector('#charts')?.dataset.ready === '1', null, { timeout: 15_000 });

@@ -19,6 +19,7 @@ const STYLE = `
 .robot-view canvas.dragging { cursor: grabbing; }
 .robot-view .robot-controls { display: flex; flex-wrap: wrap; gap: .5rem 1rem; align-items: center; margin: .5rem 0; }
 .robot-view .robot-controls input[type=range] { flex: 1 1 16rem; min-width: 10rem; }
+.robot-view .robot-controls select { width: auto; flex: 0 0 auto; }
 .robot-view .robot-time { font-variant-numeric: tabular-nums; min-width: 9rem; }
 .robot-view .robot-legend { display: flex; flex-wrap: wrap; gap: .25rem 1rem; font-size: .9em; color: #3d434a; margin: 0; }
 .robot-view .robot-legend span::before { content: ''; display: inline-block; width: 1.6em; height: 0; margin-right: .35em;
@@ -182,6 +183,10 @@ export class RobotView {
     this.center = [0, 1, 2].map((k) => (lo[k] + hi[k]) / 2);
     this.radius = Math.max(1e-3, Math.hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / 2);
     this.step = gridStep(2 * this.radius);
+    // The point the text alternative follows: the deepest one in the tree (the tool or the tip), the last of a tie.
+    const depth = new Array(poses.links.length).fill(0);
+    for (const [a, b] of poses.segments) depth[b] = depth[a] + 1;
+    this.tip = depth.reduce((best, d, i) => (d >= depth[best] ? i : best), 0);
     this.slider.max = String(poses.t.length - 1);
     const model = this.exp.spec?.model;
     const name = this.exp.name || this.exp.spec?.name || this.exp.id.slice(0, 8);
@@ -319,8 +324,8 @@ export class RobotView {
       g.strokeStyle = COLORS.jointEdge;
       g.stroke();
     }
-    // The text alternative: where the last point (the tool or tip) is, at which time.
-    const last = this.poses.links.length - 1;
+    // The text alternative: where the tool (or tip) is at this time, and where the reference puts it.
+    const last = this.tip;
     const tip = this.poses.q[this.frame][last].map((v) => fmt(v)).join(', ');
     const ref = this.poses.q_d[this.frame][last].map((v) => fmt(v)).join(', ');
     c.setAttribute('aria-label', `The arm at t = ${fmt(this.time)} s: ${this.poses.links[last]} at (${tip}) m, `
