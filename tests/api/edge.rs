@@ -95,7 +95,7 @@ async fn healthz_answers_promptly_while_hostile_bodies_are_checked() {
     for h in hostile {
         h.await.expect("hostile requests");
     }
-    probes.sort_by(|a, b| b.0.cmp(&a.0));
+    probes.sort_by_key(|p| std::cmp::Reverse(p.0));
     assert!(probes.len() >= 3, "{} probes", probes.len());
     let third = probes[2].0;
     let ratio = third.as_secs_f64() / check.as_secs_f64();
