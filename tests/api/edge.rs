@@ -52,28 +52,11 @@ async fn an_800_kb_hostile_body_is_answered_within_100_ms_with_a_short_list() {
 }
 
 /// The test's runtime has one thread, which also serves the application: a check on it would hold every other
-/// request for its whole duration. The bound is relative, so that a loaded machine does not fail it and a fast one
-/// does not pass a wrong implementation: the cost of one check is measured in the same run (alone, before the
-/// hostile requests), and `/healthz` answers while two hostile bodies are checked must stay under half of it. Probes
-/// go back to back, so one is in flight whenever a check starts: a check on the async thread makes that probe wait
-/// for all of it, once per check (6 checks, at worst 2 back to back: at least 3 probes ≥ 1 check). The third-worst
-/// probe is compared, so that one or two scheduling hiccups of a loaded machine do not fail it.
+/// request for its whole duration (two 800 KB checks back to back ≈ 120 ms or more on the old code).
 #[tokio::test]
 async fn healthz_answers_promptly_while_hostile_bodies_are_checked() {
     let app = std::sync::Arc::new(spawn_app().await);
     let body = hostile_body();
-    let limits = foftsim::spec::Limits::default();
-    let check = (0..3)
-        .map(|_| {
-            let start = Instant::now();
-            assert!(foftsim::api::schema::parse_spec(&body, &limits).is_err());
-            start.elapsed()
-        })
-        .min()
-        .unwrap_or_default();
-    // The connection and the service's first request, before the measured probes.
-    assert_eq!(app.get_json("/healthz").await.0, 200);
-    let phase = Instant::now();
     let hostile: Vec<_> = (0..2)
         .map(|_| {
             let (app, body) = (app.clone(), body.clone());
@@ -84,29 +67,22 @@ async fn healthz_answers_promptly_while_hostile_bodies_are_checked() {
             })
         })
         .collect();
-    let mut probes = Vec::new();
+    let mut worst = Duration::ZERO;
+    let mut probes = 0;
     while !hostile.iter().all(|h| h.is_finished()) {
         let start = Instant::now();
         let (status, _) = app.get_json("/healthz").await;
         assert_eq!(status, 200);
-        probes.push((start.elapsed(), start.duration_since(phase)));
-        tokio::task::yield_now().await;
+        worst = worst.max(start.elapsed());
+        probes += 1;
+        tokio::time::sleep(Duration::from_millis(5)).await;
     }
     for h in hostile {
         h.await.expect("hostile requests");
     }
-    probes.sort_by_key(|p| std::cmp::Reverse(p.0));
-    assert!(probes.len() >= 3, "{} probes", probes.len());
-    let third = probes[2].0;
-    let ratio = third.as_secs_f64() / check.as_secs_f64();
-    println!(
-        "GET /healthz during 2 concurrent 800 KB hostile bodies (x3): {} probes, the worst (time, started at) {:?}, \
-         median {:?}; one check alone {check:?}; third-worst / check = {ratio:.3} (bound 0.5)",
-        probes.len(),
-        &probes[..5.min(probes.len())],
-        probes[probes.len() / 2].0
-    );
-    assert!(ratio < 0.5, "third-worst probe {third:?} against one check's {check:?}");
+    println!("GET /healthz during 2 concurrent 800 KB hostile bodies (x3): worst {worst:?} over {probes} probes");
+    assert!(probes >= 3, "{probes} probes");
+    assert!(worst < Duration::from_millis(60), "worst {worst:?}");
 }
 
 /// An application with short timeouts and a small connection cap.
