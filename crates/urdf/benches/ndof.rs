@@ -45,9 +45,10 @@ fn scenario(model: Model, seconds: f64) -> NScenario {
     }
 }
 
-/// µs per step, best of 3.
+/// µs per step, best of 3 (one run with FOFTSIM_BENCH_FIXED set, for instruction counts under callgrind).
 fn best(steps: usize, mut f: impl FnMut()) -> f64 {
-    (0..3)
+    let runs = if std::env::var_os("FOFTSIM_BENCH_FIXED").is_some() { 1 } else { 3 };
+    (0..runs)
         .map(|_| {
             let t = Instant::now();
             f();
@@ -81,10 +82,18 @@ fn dynamics_per_step<const N: usize>(model: &Model) -> f64 {
 fn main() {
     let seconds: f64 = std::env::var("FOFTSIM_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20.0);
     let steps = (seconds / 1e-3).round() as usize;
+    // FOFTSIM_BENCH_ONLY=paper|paper_arm|ur5|panda: that run alone, without the dynamics-alone figure (for callgrind:
+    // the instructions of two durations, differenced, per step).
+    let only = std::env::var("FOFTSIM_BENCH_ONLY").ok();
+    let wanted = |label: &str| only.as_deref().is_none_or(|o| o == label);
     let paper = Scenario { steps, ..Scenario::paper() };
-    let paper_us = best(steps, || {
-        foftsim_sim::run(&paper, &mut NoObserver).expect("paper arm");
-    });
+    let paper_us = if wanted("paper") {
+        best(steps, || {
+            foftsim_sim::run(&paper, &mut NoObserver).expect("paper arm");
+        })
+    } else {
+        f64::NAN
+    };
     let load = |name: &str, locked: &[(&str, f64)]| {
         let urdf = parse(builtin(name).expect("built in")).expect("valid");
         urdf.model_locked(locked).expect("locked")
@@ -94,21 +103,42 @@ fn main() {
     let panda = load("panda", &[("panda_finger_joint1", 0.02), ("panda_finger_joint2", 0.02)]);
     println!("FoFtNTSM, {seconds} s at h = 1 ms ({steps} steps), fast operators; µs per step (best of 3)");
     println!("paper arm, 2-joint path (sim::run):     {paper_us:8.3} µs/step  {:7.3} µs/joint", paper_us / 2.0);
-    for (name, model, dyn_us) in [
-        ("paper_arm.urdf, n-joint path", paper_urdf.clone(), dynamics_per_step::<2>(&paper_urdf)),
-        ("ur5 (6 joints)", ur5.clone(), dynamics_per_step::<6>(&ur5)),
-        ("panda (7 joints, fingers locked)", panda.clone(), dynamics_per_step::<7>(&panda)),
+    let dynamics_alone = only.is_none();
+    let mut worst_ratio: f64 = 0.0;
+    for (label, name, model) in [
+        ("paper_arm", "paper_arm.urdf, n-joint path", paper_urdf),
+        ("ur5", "ur5 (6 joints)", ur5),
+        ("panda", "panda (7 joints, fingers locked)", panda),
     ] {
+        if !wanted(label) {
+            continue;
+        }
         let n = model.dof();
+        let dyn_us = match (dynamics_alone, n) {
+            (false, _) => f64::NAN,
+            (true, 2) => dynamics_per_step::<2>(&model),
+            (true, 6) => dynamics_per_step::<6>(&model),
+            (true, 7) => dynamics_per_step::<7>(&model),
+            (true, n) => panic!("no bench instance for {n} joints"),
+        };
         let sc = scenario(model, seconds);
         let us = best(steps, || {
             run_model(&sc, &mut NoObserver).expect("n-joint run");
         });
+        let ratio = (us / n as f64) / (paper_us / 2.0);
+        if label != "paper_arm" {
+            worst_ratio = worst_ratio.max(ratio);
+        }
         println!(
-            "{name:<38} {us:8.3} µs/step  {:7.3} µs/joint  ratio per joint to the paper arm {:5.2}×  (its rigid-body dynamics alone: {dyn_us:.3} µs/step, {:.0} %)",
+            "{name:<38} {us:8.3} µs/step  {:7.3} µs/joint  ratio per joint to the paper arm {ratio:5.2}×  (its rigid-body dynamics alone: {dyn_us:.3} µs/step, {:.0} %)",
             us / n as f64,
-            (us / n as f64) / (paper_us / 2.0),
             100.0 * dyn_us / us
+        );
+    }
+    if only.is_none() {
+        let verdict = if worst_ratio <= 2.0 { "met" } else { "not met" };
+        println!(
+            "target: UR5 and Panda ≤ 2× the paper arm's cost per joint: {verdict} (worst {worst_ratio:.2}×, same run)"
         );
     }
 }

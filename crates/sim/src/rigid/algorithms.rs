@@ -1,28 +1,38 @@
 //! Featherstone's recursive algorithms on a [`Model`]: RNEA (inverse dynamics), CRBA (mass matrix), ABA (forward
 //! dynamics), and forward dynamics through a Cholesky factorisation of the CRBA matrix. Every call works in a
 //! [`Workspace`] sized once for the model, so no call allocates.
+//!
+//! The recursions run in world coordinates (as Pinocchio's do): one forward pass places each body in the world
+//! (its joint's motion specialised by axis: a revolute joint about ±x, ±y or ±z, the URDF common case, rotates two
+//! rows of the frame) and expresses its motion subspace Sᵢ and its inertia Yᵢ there. After it no 6-D transform is
+//! applied: a parent's velocity and acceleration are added to its children's, and forces and (articulated)
+//! inertias are summed onto the parent as they are. The derivative of a world-frame subspace is vᵢ ×ₘ Sᵢ, so the
+//! velocity-product term of body i is vᵢ ×ₘ Sᵢq̇ᵢ as in body coordinates.
 
 use nalgebra::{DMatrix, Vector3};
 
-use super::model::{JointKind, Model, joint_transform};
-use super::spatial::{Force, Inertia, Motion, SymInertia6, Transform};
+use super::model::{Body, JointKind, Model, joint_transform};
+use super::spatial::{Force, Inertia, Motion, SymInertia6, Transform, axis_angle};
 
 /// Buffers for one model's calls (one per thread; build it with [`Workspace::new`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Workspace {
     n: usize,
-    x: Vec<Transform>,
+    /// World → body placements.
+    ox: Vec<Transform>,
+    /// Motion subspaces in world coordinates.
+    s: Vec<Motion>,
+    /// Body inertias in world coordinates (composite inertias in CRBA).
+    y: Vec<Inertia>,
     v: Vec<Motion>,
     a: Vec<Motion>,
     f: Vec<Force>,
-    ic: Vec<Inertia>,
     ia: Vec<SymInertia6>,
     pa: Vec<Force>,
     u: Vec<Force>,
     d: Vec<f64>,
     uu: Vec<f64>,
     c: Vec<Motion>,
-    tmp: Vec<f64>,
     m: DMatrix<f64>,
 }
 
@@ -31,29 +41,74 @@ impl Workspace {
         let n = model.dof();
         Self {
             n,
-            x: vec![Transform::IDENTITY; n],
+            ox: vec![Transform::IDENTITY; n],
+            s: vec![Motion::ZERO; n],
+            y: vec![Inertia::ZERO; n],
             v: vec![Motion::ZERO; n],
             a: vec![Motion::ZERO; n],
             f: vec![Force::ZERO; n],
-            ic: vec![Inertia::ZERO; n],
             ia: vec![SymInertia6::ZERO; n],
             pa: vec![Force::ZERO; n],
             u: vec![Force::ZERO; n],
             d: vec![0.0; n],
             uu: vec![0.0; n],
             c: vec![Motion::ZERO; n],
-            tmp: vec![0.0; n],
             m: DMatrix::zeros(n, n),
         }
     }
 }
 
-/// The motion subspace S of a body's joint (a unit motion in the body frame).
-#[inline]
-fn subspace(kind: JointKind, axis: &Vector3<f64>) -> Motion {
-    match kind {
-        JointKind::Prismatic => Motion::new(Vector3::zeros(), *axis),
-        _ => Motion::new(*axis, Vector3::zeros()),
+/// Rows k and l of `e` replaced by c·row k − s·row l and s·row k + c·row l: e ← R e for the rotation R by θ (c, s its
+/// cosine and sine) about the third coordinate axis, (k, l) = (0, 1) for z, (1, 2) for x, (2, 0) for y.
+#[inline(always)]
+fn rotate_rows(e: &mut nalgebra::Matrix3<f64>, k: usize, l: usize, c: f64, s: f64) {
+    for j in 0..3 {
+        let (ek, el) = (e[(k, j)], e[(l, j)]);
+        e[(k, j)] = c * ek - s * el;
+        e[(l, j)] = s * ek + c * el;
+    }
+}
+
+/// The placement world → body of `b` at q, given the placement world → joint frame `t`, and the joint's motion
+/// subspace in world coordinates. The joint frame → body transform is `model::joint_transform`'s: E = R(a, −q) for a
+/// revolute joint, r = a q for a prismatic one.
+#[inline(always)]
+fn joint_motion(b: &Body, q: f64, mut t: Transform) -> (Transform, Motion) {
+    let a = &b.axis;
+    match b.kind {
+        JointKind::Prismatic => {
+            t.r += t.e.tr_mul(&(a * q));
+            let v = t.e.tr_mul(a);
+            (t, Motion::new(Vector3::zeros(), v))
+        }
+        JointKind::Fixed => (t, Motion::ZERO),
+        JointKind::Revolute | JointKind::Continuous => {
+            // A coordinate axis ±e_k: R(±e_k, −q) = R(e_k, ∓q), and Eᵀ(±e_k) = ±(row k of E).
+            let axis = if a.x == 0.0 && a.y == 0.0 && a.z.abs() == 1.0 {
+                Some((0, 1, 2, a.z))
+            } else if a.y == 0.0 && a.z == 0.0 && a.x.abs() == 1.0 {
+                Some((1, 2, 0, a.x))
+            } else if a.x == 0.0 && a.z == 0.0 && a.y.abs() == 1.0 {
+                Some((2, 0, 1, a.y))
+            } else {
+                None
+            };
+            match axis {
+                Some((k, l, row, sign)) => {
+                    let (s, c) = libm::sincos(-sign * q);
+                    rotate_rows(&mut t.e, k, l, c, s);
+                    let w = Vector3::new(t.e[(row, 0)], t.e[(row, 1)], t.e[(row, 2)]) * sign;
+                    let v = t.r.cross(&w);
+                    (t, Motion::new(w, v))
+                }
+                None => {
+                    t.e = axis_angle(a, -q) * t.e;
+                    let w = t.e.tr_mul(a);
+                    let v = t.r.cross(&w);
+                    (t, Motion::new(w, v))
+                }
+            }
+        }
     }
 }
 
@@ -66,11 +121,18 @@ impl Model {
         }
     }
 
-    /// Body transforms parent → body at q, into the workspace.
+    /// World placements, world-frame motion subspaces and inertias at q, into the workspace.
     #[inline]
     fn kinematics(&self, ws: &mut Workspace, q: &[f64]) {
         for (i, b) in self.bodies.iter().enumerate() {
-            ws.x[i] = joint_transform(b.kind, &b.axis, q[i]).after(&b.x_tree);
+            let t = match b.parent {
+                Some(p) => b.x_tree.after(&ws.ox[p]),
+                None => b.x_tree,
+            };
+            let (x, s) = joint_motion(b, q[i], t);
+            ws.ox[i] = x;
+            ws.s[i] = s;
+            ws.y[i] = b.inertia.transformed_back(&x);
         }
     }
 
@@ -80,79 +142,120 @@ impl Model {
         Motion::new(Vector3::zeros(), -self.gravity)
     }
 
-    /// Inverse dynamics (RNEA): τ = M(q) q̈ + C(q, q̇) q̇ + G(q).
-    pub fn rnea(&self, ws: &mut Workspace, q: &[f64], dq: &[f64], ddq: &[f64], tau: &mut [f64]) {
-        self.check(ws, &[("q", q.len()), ("dq", dq.len()), ("ddq", ddq.len()), ("tau", tau.len())]);
-        self.kinematics(ws, q);
+    /// RNEA's passes after [`Model::kinematics`]: τ into `tau` (q̈ = None: zero).
+    #[inline]
+    fn rnea_passes(&self, ws: &mut Workspace, dq: &[f64], ddq: Option<&[f64]>, tau: &mut [f64]) {
         let a0 = self.base_acceleration();
         for (i, b) in self.bodies.iter().enumerate() {
-            let s = subspace(b.kind, &b.axis);
+            let s = ws.s[i];
             let vj = s.scale(dq[i]);
-            let (vp, ap) = match b.parent {
-                Some(p) => (ws.x[i].apply_motion(&ws.v[p]), ws.x[i].apply_motion(&ws.a[p])),
-                None => (Motion::ZERO, ws.x[i].apply_motion(&a0)),
+            let (v, ap) = match b.parent {
+                Some(p) => (ws.v[p].add(&vj), ws.a[p]),
+                None => (vj, a0),
             };
-            let v = vp.add(&vj);
-            let a = ap.add(&s.scale(ddq[i])).add(&v.cross_motion(&vj));
-            ws.f[i] = b.inertia.apply(&a).add(&v.cross_force(&b.inertia.apply(&v)));
+            let mut a = ap.add(&v.cross_motion(&vj));
+            if let Some(ddq) = ddq {
+                a = a.add(&s.scale(ddq[i]));
+            }
+            let y = &ws.y[i];
+            ws.f[i] = y.apply(&a).add(&v.cross_force(&y.apply(&v)));
             ws.v[i] = v;
             ws.a[i] = a;
         }
         for i in (0..self.dof()).rev() {
-            let b = &self.bodies[i];
-            tau[i] = subspace(b.kind, &b.axis).dot(&ws.f[i]);
-            if let Some(p) = b.parent {
-                let fp = ws.x[i].inv_apply_force(&ws.f[i]);
-                ws.f[p] = ws.f[p].add(&fp);
+            tau[i] = ws.s[i].dot(&ws.f[i]);
+            if let Some(p) = self.bodies[i].parent {
+                ws.f[p] = ws.f[p].add(&ws.f[i]);
             }
         }
     }
 
-    /// The nonlinear effects C(q, q̇) q̇ + G(q) (RNEA with q̈ = 0).
-    pub fn nonlinear_effects(&self, ws: &mut Workspace, q: &[f64], dq: &[f64], out: &mut [f64]) {
-        let mut zero = std::mem::take(&mut ws.tmp);
-        zero.fill(0.0);
-        self.rnea(ws, q, dq, &zero, out);
-        ws.tmp = zero;
+    /// Inverse dynamics (RNEA): τ = M(q) q̈ + C(q, q̇) q̇ + G(q).
+    pub fn rnea(&self, ws: &mut Workspace, q: &[f64], dq: &[f64], ddq: &[f64], tau: &mut [f64]) {
+        self.check(ws, &[("q", q.len()), ("dq", dq.len()), ("ddq", ddq.len()), ("tau", tau.len())]);
+        self.kinematics(ws, q);
+        self.rnea_passes(ws, dq, Some(ddq), tau);
     }
 
-    /// The generalised gravity G(q) (RNEA with q̇ = q̈ = 0).
+    /// The nonlinear effects C(q, q̇) q̇ + G(q) (RNEA with q̈ = 0).
+    pub fn nonlinear_effects(&self, ws: &mut Workspace, q: &[f64], dq: &[f64], out: &mut [f64]) {
+        self.check(ws, &[("q", q.len()), ("dq", dq.len()), ("out", out.len())]);
+        self.kinematics(ws, q);
+        self.rnea_passes(ws, dq, None, out);
+    }
+
+    /// The generalised gravity G(q) (RNEA with q̇ = q̈ = 0: Gᵢ = Sᵢ · (composite inertia of i's subtree)(−g)).
     pub fn gravity(&self, ws: &mut Workspace, q: &[f64], out: &mut [f64]) {
-        let mut zero = std::mem::take(&mut ws.tmp);
-        zero.fill(0.0);
-        self.rnea(ws, q, &zero, &zero, out);
-        ws.tmp = zero;
+        self.check(ws, &[("q", q.len()), ("out", out.len())]);
+        self.kinematics(ws, q);
+        self.composite_inertias(ws);
+        self.gravity_from_composites(ws, out);
+    }
+
+    /// The composite inertia of each body's subtree, in world coordinates, in place of the body inertias.
+    #[inline]
+    fn composite_inertias(&self, ws: &mut Workspace) {
+        for i in (0..self.dof()).rev() {
+            if let Some(p) = self.bodies[i].parent {
+                ws.y[p] = ws.y[p].add(&ws.y[i]);
+            }
+        }
+    }
+
+    #[inline]
+    fn gravity_from_composites(&self, ws: &Workspace, out: &mut [f64]) {
+        let a0 = self.base_acceleration();
+        for i in 0..self.dof() {
+            out[i] = ws.s[i].dot(&ws.y[i].apply(&a0));
+        }
+    }
+
+    /// M from the composite inertias (column-major n × n into `m`, full and symmetric; entries between bodies on
+    /// different branches zero).
+    #[inline]
+    fn mass_matrix_from_composites(&self, ws: &Workspace, m: &mut [f64]) {
+        let n = self.dof();
+        m.fill(0.0);
+        for i in 0..n {
+            let f = ws.y[i].apply(&ws.s[i]);
+            m[i + n * i] = ws.s[i].dot(&f);
+            let mut j = i;
+            while let Some(p) = self.bodies[j].parent {
+                j = p;
+                let mij = ws.s[j].dot(&f);
+                m[i + n * j] = mij;
+                m[j + n * i] = mij;
+            }
+        }
     }
 
     /// The joint-space mass matrix M(q) (CRBA), full and symmetric.
     pub fn crba(&self, ws: &mut Workspace, q: &[f64], m: &mut DMatrix<f64>) {
         self.check(ws, &[("q", q.len()), ("mass matrix rows", m.nrows()), ("mass matrix columns", m.ncols())]);
         self.kinematics(ws, q);
-        // Entries between bodies on different branches stay zero.
-        m.fill(0.0);
-        for (i, b) in self.bodies.iter().enumerate() {
-            ws.ic[i] = b.inertia;
-        }
-        for i in (0..self.dof()).rev() {
-            if let Some(p) = self.bodies[i].parent {
-                let back = ws.ic[i].transformed_back(&ws.x[i]);
-                ws.ic[p] = ws.ic[p].add(&back);
-            }
-        }
-        for i in 0..self.dof() {
-            let b = &self.bodies[i];
-            let mut f = ws.ic[i].apply(&subspace(b.kind, &b.axis));
-            m[(i, i)] = subspace(b.kind, &b.axis).dot(&f);
-            let mut j = i;
-            while let Some(p) = self.bodies[j].parent {
-                f = ws.x[j].inv_apply_force(&f);
-                j = p;
-                let bj = &self.bodies[j];
-                let mij = subspace(bj.kind, &bj.axis).dot(&f);
-                m[(i, j)] = mij;
-                m[(j, i)] = mij;
-            }
-        }
+        self.composite_inertias(ws);
+        self.mass_matrix_from_composites(ws, m.as_mut_slice());
+    }
+
+    /// M(q), the nonlinear effects C(q, q̇) q̇ + G(q) and G(q) at once, sharing one kinematics pass (what a
+    /// model-based controller needs). `m` is column-major n × n.
+    pub fn mass_bias_gravity(
+        &self,
+        ws: &mut Workspace,
+        q: &[f64],
+        dq: &[f64],
+        m: &mut [f64],
+        bias: &mut [f64],
+        gravity: &mut [f64],
+    ) {
+        let n = self.dof();
+        self.check(ws, &[("q", q.len()), ("dq", dq.len()), ("bias", bias.len()), ("gravity", gravity.len())]);
+        assert_eq!(m.len(), n * n, "the mass matrix has {} entries, the model needs {}", m.len(), n * n);
+        self.kinematics(ws, q);
+        self.rnea_passes(ws, dq, None, bias);
+        self.composite_inertias(ws);
+        self.gravity_from_composites(ws, gravity);
+        self.mass_matrix_from_composites(ws, m);
     }
 
     /// Forward dynamics by the articulated-body algorithm (ABA): q̈ = M⁻¹(τ − C q̇ − G).
@@ -160,45 +263,44 @@ impl Model {
         self.check(ws, &[("q", q.len()), ("dq", dq.len()), ("tau", tau.len()), ("ddq", ddq.len())]);
         self.kinematics(ws, q);
         for (i, b) in self.bodies.iter().enumerate() {
-            let vj = subspace(b.kind, &b.axis).scale(dq[i]);
+            let vj = ws.s[i].scale(dq[i]);
             let v = match b.parent {
-                Some(p) => ws.x[i].apply_motion(&ws.v[p]).add(&vj),
+                Some(p) => ws.v[p].add(&vj),
                 None => vj,
             };
             ws.v[i] = v;
             ws.c[i] = v.cross_motion(&vj);
-            ws.ia[i] = SymInertia6::from_inertia(&b.inertia);
-            ws.pa[i] = v.cross_force(&b.inertia.apply(&v));
+            let y = &ws.y[i];
+            ws.ia[i] = SymInertia6::from_inertia(y);
+            ws.pa[i] = v.cross_force(&y.apply(&v));
         }
         for i in (0..self.dof()).rev() {
-            let b = &self.bodies[i];
-            let s = subspace(b.kind, &b.axis);
+            let s = ws.s[i];
             let u = ws.ia[i].apply(&s);
             let d = s.dot(&u);
             let uu = tau[i] - s.dot(&ws.pa[i]);
             ws.u[i] = u;
             ws.d[i] = d;
             ws.uu[i] = uu;
-            if let Some(p) = b.parent {
+            if let Some(p) = self.bodies[i].parent {
                 let ia = ws.ia[i].minus_outer(&u, d);
                 let c = ia.apply(&ws.c[i]);
-                let pa = Force { n: ws.pa[i].n + c.n + u.n * (uu / d), f: ws.pa[i].f + c.f + u.f * (uu / d) };
-                let back = ia.transformed_back(&ws.x[i]);
-                ws.ia[p].add_assign(&back);
-                let fp = ws.x[i].inv_apply_force(&pa);
-                ws.pa[p] = ws.pa[p].add(&fp);
+                let k = uu / d;
+                let pa = Force { n: ws.pa[i].n + c.n + u.n * k, f: ws.pa[i].f + c.f + u.f * k };
+                ws.ia[p].add_assign(&ia);
+                ws.pa[p] = ws.pa[p].add(&pa);
             }
         }
         let a0 = self.base_acceleration();
         for (i, b) in self.bodies.iter().enumerate() {
             let ap = match b.parent {
-                Some(p) => ws.x[i].apply_motion(&ws.a[p]),
-                None => ws.x[i].apply_motion(&a0),
+                Some(p) => ws.a[p],
+                None => a0,
             };
             let a1 = ap.add(&ws.c[i]);
             let qdd = (ws.uu[i] - a1.dot(&ws.u[i])) / ws.d[i];
             ddq[i] = qdd;
-            ws.a[i] = a1.add(&subspace(b.kind, &b.axis).scale(qdd));
+            ws.a[i] = a1.add(&ws.s[i].scale(qdd));
         }
     }
 
@@ -231,16 +333,9 @@ impl Model {
     /// Potential energy P(q) = −Σ mᵢ g·cᵢ (world positions of the centres of mass), with G = ∂P/∂q.
     pub fn potential_energy(&self, ws: &mut Workspace, q: &[f64]) -> f64 {
         self.check(ws, &[("q", q.len())]);
-        let mut x = std::mem::take(&mut ws.x);
-        self.body_placements(q, &mut x);
-        let p = self
-            .bodies
-            .iter()
-            .zip(&x)
-            .map(|(b, x)| -self.gravity.dot(&(x.e.tr_mul(&b.inertia.h) + x.r * b.inertia.m)))
-            .sum();
-        ws.x = x;
-        p
+        self.kinematics(ws, q);
+        // The world inertia's first moment is m times the world position of the centre of mass.
+        ws.y.iter().map(|y| -self.gravity.dot(&y.h)).sum()
     }
 
     /// Kinetic energy ½ Σ vᵢ·(Iᵢ vᵢ) = ½ q̇ᵀ M(q) q̇.
@@ -249,13 +344,13 @@ impl Model {
         self.kinematics(ws, q);
         let mut e = 0.0;
         for (i, b) in self.bodies.iter().enumerate() {
-            let vj = subspace(b.kind, &b.axis).scale(dq[i]);
+            let vj = ws.s[i].scale(dq[i]);
             let v = match b.parent {
-                Some(p) => ws.x[i].apply_motion(&ws.v[p]).add(&vj),
+                Some(p) => ws.v[p].add(&vj),
                 None => vj,
             };
             ws.v[i] = v;
-            e += 0.5 * v.dot(&b.inertia.apply(&v));
+            e += 0.5 * v.dot(&ws.y[i].apply(&v));
         }
         e
     }

@@ -4,7 +4,7 @@
 
 use std::cell::RefCell;
 
-use nalgebra::{DMatrix, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 
 use super::algorithms::Workspace;
 use super::model::Model;
@@ -13,8 +13,6 @@ use crate::plant::{Plant, Terms};
 #[derive(Debug, Clone)]
 struct Scratch {
     ws: Workspace,
-    m: DMatrix<f64>,
-    out: Vec<f64>,
 }
 
 /// A [`Model`] of N joints as a [`Plant<N>`].
@@ -37,7 +35,7 @@ impl<const N: usize> RigidPlant<N> {
         if model.dof() != N {
             return Err(JointCountMismatch { model: model.dof(), expected: N });
         }
-        let scratch = Scratch { ws: Workspace::new(&model), m: DMatrix::zeros(N, N), out: vec![0.0; N] };
+        let scratch = Scratch { ws: Workspace::new(&model) };
         Ok(Self { model, scratch: RefCell::new(scratch) })
     }
 
@@ -54,16 +52,22 @@ impl<const N: usize> PartialEq for RigidPlant<N> {
 }
 
 impl<const N: usize> Plant<N> for RigidPlant<N> {
-    /// M by CRBA, C q̇ + G by RNEA with q̈ = 0 and G by RNEA with q̇ = q̈ = 0; C q̇ is their difference.
+    /// M (CRBA), C q̇ + G (RNEA with q̈ = 0) and G (from CRBA's composite inertias) from one kinematics pass
+    /// ([`Model::mass_bias_gravity`]); C q̇ is the difference of the last two.
     fn terms(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> Terms<N> {
         let s = &mut *self.scratch.borrow_mut();
-        self.model.crba(&mut s.ws, q.as_slice(), &mut s.m);
-        let m = SMatrix::<f64, N, N>::from_fn(|i, j| s.m[(i, j)]);
-        self.model.gravity(&mut s.ws, q.as_slice(), &mut s.out);
-        let g = SVector::<f64, N>::from_column_slice(&s.out);
-        self.model.nonlinear_effects(&mut s.ws, q.as_slice(), dq.as_slice(), &mut s.out);
-        let cq = SVector::<f64, N>::from_column_slice(&s.out) - g;
-        (m, cq, g)
+        let mut m = SMatrix::<f64, N, N>::zeros();
+        let mut bias = SVector::<f64, N>::zeros();
+        let mut g = SVector::<f64, N>::zeros();
+        self.model.mass_bias_gravity(
+            &mut s.ws,
+            q.as_slice(),
+            dq.as_slice(),
+            m.as_mut_slice(),
+            bias.as_mut_slice(),
+            g.as_mut_slice(),
+        );
+        (m, bias - g, g)
     }
 
     /// Cholesky of M (on the stack); non-finite when M is not positive definite.
