@@ -390,3 +390,53 @@ pub fn cholesky_solve_in_place(m: &mut DMatrix<f64>, b: &mut [f64]) {
         b[i] = s / m[(i, i)];
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Matrix3;
+
+    use super::*;
+    use crate::rigid::spatial::rpy;
+
+    /// The joint motion specialised by axis is the general one (`model::joint_transform`, Rodrigues, composed with
+    /// the joint frame's placement; S in world coordinates by X⁻¹) for each signed coordinate axis and a general one.
+    #[test]
+    fn joint_motion_by_axis_is_the_general_transform() {
+        let t = Transform { e: rpy(0.3, -0.7, 1.1), r: Vector3::new(0.2, -0.5, 0.9) };
+        let mut axes: Vec<Vector3<f64>> = Vec::new();
+        for k in 0..3 {
+            for sign in [1.0, -1.0] {
+                let mut a = Vector3::zeros();
+                a[k] = sign;
+                axes.push(a);
+            }
+        }
+        axes.push(Vector3::new(0.3, -0.5, 0.8).normalize());
+        for kind in [JointKind::Revolute, JointKind::Continuous, JointKind::Prismatic] {
+            for axis in &axes {
+                let body = Body {
+                    name: "j".into(),
+                    kind,
+                    limits: Default::default(),
+                    parent: None,
+                    x_tree: Transform::IDENTITY,
+                    axis: *axis,
+                    inertia: Inertia::from_com(1.0, Vector3::zeros(), Matrix3::identity()),
+                };
+                for q in [-2.5, -0.4, 0.0, 0.7, 3.0] {
+                    let (x, s) = joint_motion(&body, q, t);
+                    let expected = joint_transform(kind, axis, q).after(&t);
+                    let local = match kind {
+                        JointKind::Prismatic => Motion::new(Vector3::zeros(), *axis),
+                        _ => Motion::new(*axis, Vector3::zeros()),
+                    };
+                    let s_expected = expected.inv_apply_motion(&local);
+                    let what = format!("{kind:?} about {axis:?} at {q}");
+                    assert!((x.e - expected.e).amax() < 1e-15, "{what}: E {} vs {}", x.e, expected.e);
+                    assert!((x.r - expected.r).amax() < 1e-15, "{what}: r");
+                    assert!((s.to_vector() - s_expected.to_vector()).amax() < 1e-15, "{what}: S");
+                }
+            }
+        }
+    }
+}

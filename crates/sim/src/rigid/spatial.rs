@@ -228,14 +228,32 @@ impl Inertia {
         Inertia { m: self.m + o.m, h: self.h + o.h, i: self.i + o.i }
     }
 
-    /// Xᵀ I X: this inertia, given in B coordinates, expressed in A coordinates, for X: A → B.
+    /// Xᵀ I X: this inertia, given in B coordinates, expressed in A coordinates, for X: A → B. The rotational part
+    /// Eᵀ i E + shift is symmetric: its upper triangle is computed and mirrored.
+    #[inline]
     pub fn transformed_back(&self, x: &Transform) -> Inertia {
-        let h = x.e.tr_mul(&self.h);
-        let ha = h + x.r * self.m;
-        let rot = x.e.transpose() * self.i * x.e;
-        // −[r]×[h]× − [hₐ]×[r]×, with [a]×[b]× = b aᵀ − (a·b) 1.
-        let shift = Matrix3::identity() * (x.r.dot(&h) + ha.dot(&x.r)) - h * x.r.transpose() - x.r * ha.transpose();
-        Inertia { m: self.m, h: ha, i: rot + shift }
+        let (e, r, m) = (&x.e, &x.r, self.m);
+        let h = e.tr_mul(&self.h);
+        let ha = h + r * m;
+        let b = self.i * e;
+        // −[r]×[h]× − [hₐ]×[r]×, with [a]×[b]× = b aᵀ − (a·b) 1: (r·h + hₐ·r) δⱼₖ − hⱼrₖ − rⱼhₐₖ.
+        let diag = r.dot(&h) + ha.dot(r);
+        let entry = |j: usize, k: usize| {
+            e[(0, j)] * b[(0, k)] + e[(1, j)] * b[(1, k)] + e[(2, j)] * b[(2, k)] - h[j] * r[k] - r[j] * ha[k]
+        };
+        let (i01, i02, i12) = (entry(0, 1), entry(0, 2), entry(1, 2));
+        let i = Matrix3::new(
+            entry(0, 0) + diag,
+            i01,
+            i02,
+            i01,
+            entry(1, 1) + diag,
+            i12,
+            i02,
+            i12,
+            entry(2, 2) + diag,
+        );
+        Inertia { m, h: ha, i }
     }
 
     /// The 6×6 matrix [i [h]×; [h]×ᵀ m1].

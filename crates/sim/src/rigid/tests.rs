@@ -165,6 +165,15 @@ fn tree_identities_hold_on_a_branched_model() {
                 let col = DVector::from_vec(col) - DVector::from_column_slice(&g);
                 assert!(rel(&col, &m.column(k).into_owned()) < 1e-12, "column {k}");
             }
+            // The controller's fused call gives what the separate ones give (its passes share the workspace).
+            let (mut mf, mut bias, mut gf) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; n]);
+            model.mass_bias_gravity(&mut ws, q.as_slice(), dq.as_slice(), &mut mf, &mut bias, &mut gf);
+            let mut nle = vec![0.0; n];
+            model.nonlinear_effects(&mut ws, q.as_slice(), dq.as_slice(), &mut nle);
+            assert_eq!((mf.as_slice(), &bias, &gf), (m.as_slice(), &nle, &g));
+            let mut g_rnea = vec![0.0; n];
+            model.rnea(&mut ws, q.as_slice(), &vec![0.0; n], &vec![0.0; n], &mut g_rnea);
+            assert!(rel(&DVector::from_vec(g_rnea), &DVector::from_column_slice(&g)) < 1e-13, "G by RNEA");
             // ABA and Cholesky agree, and RNEA inverts both.
             let mut a1 = vec![0.0; n];
             let mut a2 = vec![0.0; n];
