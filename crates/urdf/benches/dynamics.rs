@@ -115,6 +115,8 @@ fn main() {
         }
         None => println!("rigid-body dynamics, ns per call (set FOFTSIM_PINOCCHIO_PYTHON for Pinocchio's timing)"),
     }
+    // The target: RNEA, CRBA and forward dynamics (ABA) within 2× of Pinocchio's C++ per call for n ≤ 7.
+    let mut worst: Option<(f64, &str, &str)> = None;
     for (k, (label, n, t, _)) in rows.iter().enumerate() {
         println!("{label} ({n} joints)");
         for (c, call) in CALLS.iter().enumerate() {
@@ -129,9 +131,20 @@ fn main() {
                     t[c] / py,
                     t[c] / cpp
                 );
+                // A non-positive estimate (the call overhead measured above the call) counts as not met.
+                let ratio = if cpp > 0.0 { t[c] / cpp } else { f64::INFINITY };
+                if *n <= 7 && ["rnea", "crba", "aba"].contains(call) && worst.is_none_or(|w| ratio > w.0) {
+                    worst = Some((ratio, label, call));
+                }
             }
             println!("{line}");
         }
         println!("  ABA / Cholesky forward dynamics: {:.2}", t[3] / t[4]);
+    }
+    if let Some((ratio, label, call)) = worst {
+        let verdict = if ratio <= 2.0 { "met" } else { "not met" };
+        println!(
+            "target: RNEA, CRBA, ABA within 2× of Pinocchio's C++ estimate per call for n ≤ 7: {verdict} (worst {ratio:.2}×: {call} on {label}; the estimate is noisy on a loaded machine)"
+        );
     }
 }

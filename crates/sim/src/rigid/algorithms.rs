@@ -206,7 +206,9 @@ impl Model {
     fn gravity_from_composites(&self, ws: &Workspace, out: &mut [f64]) {
         let a0 = self.base_acceleration();
         for i in 0..self.dof() {
-            out[i] = ws.s[i].dot(&ws.y[i].apply(&a0));
+            // Y (0; a₀) = (h × a₀; m a₀).
+            let y = &ws.y[i];
+            out[i] = ws.s[i].w.dot(&y.h.cross(&a0.v)) + ws.s[i].v.dot(&(a0.v * y.m));
         }
     }
 
@@ -251,10 +253,16 @@ impl Model {
         let n = self.dof();
         self.check(ws, &[("q", q.len()), ("dq", dq.len()), ("bias", bias.len()), ("gravity", gravity.len())]);
         assert_eq!(m.len(), n * n, "the mass matrix has {} entries, the model needs {}", m.len(), n * n);
+        self.mass_and_bias(ws, q, dq, m, bias);
+        self.gravity_from_composites(ws, gravity);
+    }
+
+    /// M(q) (column-major n × n) and C(q, q̇) q̇ + G(q) from one kinematics pass; leaves the composite inertias in
+    /// the workspace. The lengths are the caller's to check.
+    pub(crate) fn mass_and_bias(&self, ws: &mut Workspace, q: &[f64], dq: &[f64], m: &mut [f64], bias: &mut [f64]) {
         self.kinematics(ws, q);
         self.rnea_passes(ws, dq, None, bias);
         self.composite_inertias(ws);
-        self.gravity_from_composites(ws, gravity);
         self.mass_matrix_from_composites(ws, m);
     }
 
@@ -283,11 +291,13 @@ impl Model {
             ws.d[i] = d;
             ws.uu[i] = uu;
             if let Some(p) = self.bodies[i].parent {
-                let ia = ws.ia[i].minus_outer(&u, d);
-                let c = ia.apply(&ws.c[i]);
-                let k = uu / d;
-                let pa = Force { n: ws.pa[i].n + c.n + u.n * k, f: ws.pa[i].f + c.f + u.f * k };
-                ws.ia[p].add_assign(&ia);
+                // Iᵃ = Iᴬ − U Uᵀ/D onto the parent, and pᵃ = pᴬ + Iᵃ c + U u/D with Iᵃ c = Iᴬ c − U (U·c)/D.
+                let dinv = 1.0 / d;
+                let ic = ws.ia[i].apply(&ws.c[i]);
+                let k = (uu - ws.c[i].dot(&u)) * dinv;
+                let pa = Force { n: ws.pa[i].n + ic.n + u.n * k, f: ws.pa[i].f + ic.f + u.f * k };
+                let (child, parent) = (ws.ia[i], &mut ws.ia[p]);
+                parent.add_reduced(&child, &u, dinv);
                 ws.pa[p] = ws.pa[p].add(&pa);
             }
         }
@@ -305,12 +315,12 @@ impl Model {
     }
 
     /// Forward dynamics through M(q) (CRBA) and its Cholesky factor: q̈ = M⁻¹(τ − (C q̇ + G)), the bias by RNEA with
-    /// q̈ = 0. A mass matrix that is not positive definite (an invalid model) gives non-finite q̈.
+    /// q̈ = 0, both from one kinematics pass. A mass matrix that is not positive definite (an invalid model) gives
+    /// non-finite q̈.
     pub fn forward_dynamics_cholesky(&self, ws: &mut Workspace, q: &[f64], dq: &[f64], tau: &[f64], ddq: &mut [f64]) {
         self.check(ws, &[("q", q.len()), ("dq", dq.len()), ("tau", tau.len()), ("ddq", ddq.len())]);
         let mut m = std::mem::replace(&mut ws.m, DMatrix::zeros(0, 0));
-        self.crba(ws, q, &mut m);
-        self.nonlinear_effects(ws, q, dq, ddq);
+        self.mass_and_bias(ws, q, dq, m.as_mut_slice(), ddq);
         for i in 0..self.dof() {
             ddq[i] = tau[i] - ddq[i];
         }

@@ -79,7 +79,8 @@ impl<const N: usize> Plant<N> for RigidPlant<N> {
         }
     }
 
-    /// Forward dynamics by ABA, without forming M.
+    /// Forward dynamics by ABA, without forming M (fewer instructions than M and C q̇ + G from one kinematics pass
+    /// and a Cholesky solve at 6 and 7 joints, about the same at 2: `benches/dynamics.rs`).
     fn acceleration(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>, f: &SVector<f64, N>) -> SVector<f64, N> {
         let s = &mut *self.scratch.borrow_mut();
         let mut ddq = SVector::<f64, N>::zeros();

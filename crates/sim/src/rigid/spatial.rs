@@ -242,17 +242,7 @@ impl Inertia {
             e[(0, j)] * b[(0, k)] + e[(1, j)] * b[(1, k)] + e[(2, j)] * b[(2, k)] - h[j] * r[k] - r[j] * ha[k]
         };
         let (i01, i02, i12) = (entry(0, 1), entry(0, 2), entry(1, 2));
-        let i = Matrix3::new(
-            entry(0, 0) + diag,
-            i01,
-            i02,
-            i01,
-            entry(1, 1) + diag,
-            i12,
-            i02,
-            i12,
-            entry(2, 2) + diag,
-        );
+        let i = Matrix3::new(entry(0, 0) + diag, i01, i02, i01, entry(1, 1) + diag, i12, i02, i12, entry(2, 2) + diag);
         Inertia { m, h: ha, i }
     }
 
@@ -300,6 +290,20 @@ impl SymInertia6 {
     pub fn minus_outer(&self, u: &Force, d: f64) -> Self {
         let (n, f) = (u.n / d, u.f / d);
         Self { a: self.a - n * u.n.transpose(), b: self.b - n * u.f.transpose(), c: self.c - f * u.f.transpose() }
+    }
+
+    /// self += o − u uᵀ k (ABA's articulated inertia of a child, reduced by its joint, added to its parent's),
+    /// without forming the reduced inertia.
+    #[inline]
+    pub fn add_reduced(&mut self, o: &SymInertia6, u: &Force, k: f64) {
+        let (n, f) = (u.n * k, u.f * k);
+        for c in 0..3 {
+            for r in 0..3 {
+                self.a[(r, c)] += o.a[(r, c)] - n[r] * u.n[c];
+                self.b[(r, c)] += o.b[(r, c)] - n[r] * u.f[c];
+                self.c[(r, c)] += o.c[(r, c)] - f[r] * u.f[c];
+            }
+        }
     }
 
     #[inline]
