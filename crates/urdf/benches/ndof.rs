@@ -1,11 +1,14 @@
 //! FoFtNTSM on URDF arms (the n-joint path, `sim::ndof`): µs per step of a 20 s run at h = 1 ms on the UR5 (6
 //! joints) and the Panda (7 joints, fingers locked), and in the same run the paper's 2-joint arm through its own
 //! path (`sim::run`) and through the n-joint path on its URDF (`models/paper_arm.urdf`), with the ratio of each
-//! model's cost per joint to the paper arm's. What bounds it is printed beside: the rigid-body dynamics per step
-//! (controller: CRBA + 2 RNEA; RK4: one Cholesky solve + 3 ABA) measured alone.
+//! model's cost per joint to the paper arm's, and the target line (≤ 2× the paper arm per joint: met or not). What
+//! bounds it is printed beside: the rigid-body dynamics per step (controller: M, C q̇ + G and G from one kinematics
+//! pass; RK4: one Cholesky solve from those terms + 3 ABA) measured alone.
 //!
 //! `cargo bench -p foftsim-urdf --bench ndof`. Best of 3 runs each (a loaded machine disturbs some); panics if a
-//! run fails. FOFTSIM_BENCH_SECONDS shortens the runs (default 20).
+//! run fails. FOFTSIM_BENCH_SECONDS shortens the runs (default 20). Instructions per step, independent of the load:
+//! `FOFTSIM_BENCH_FIXED=1 FOFTSIM_BENCH_ONLY=ur5 FOFTSIM_BENCH_SECONDS=S valgrind --tool=callgrind …/ndof-…` at two
+//! durations S, the difference of the totals divided by the difference of the step counts.
 
 use std::time::Instant;
 
@@ -57,7 +60,7 @@ fn best(steps: usize, mut f: impl FnMut()) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// µs of the dynamics one step evaluates: CRBA + gravity + nonlinear effects (the controller's terms), one Cholesky
+/// µs of the dynamics one step evaluates: the controller's terms (M, C q̇ + G, G: one kinematics pass), one Cholesky
 /// solve (RK4 stage 1 from those terms) and 3 ABA.
 fn dynamics_per_step<const N: usize>(model: &Model) -> f64 {
     let plant = RigidPlant::<N>::new(model.clone()).expect("joints");
