@@ -33,6 +33,7 @@ pub struct Workspace {
     d: Vec<f64>,
     uu: Vec<f64>,
     c: Vec<Motion>,
+    zero: Vec<f64>,
     m: DMatrix<f64>,
 }
 
@@ -53,6 +54,7 @@ impl Workspace {
             d: vec![0.0; n],
             uu: vec![0.0; n],
             c: vec![Motion::ZERO; n],
+            zero: vec![0.0; n],
             m: DMatrix::zeros(n, n),
         }
     }
@@ -184,12 +186,14 @@ impl Model {
         self.rnea_passes(ws, dq, None, out);
     }
 
-    /// The generalised gravity G(q) (RNEA with q̇ = q̈ = 0: Gᵢ = Sᵢ · (composite inertia of i's subtree)(−g)).
+    /// The generalised gravity G(q) (RNEA with q̇ = q̈ = 0, so it is [`Model::rnea`] and [`Model::nonlinear_effects`]
+    /// at rest to the bit).
     pub fn gravity(&self, ws: &mut Workspace, q: &[f64], out: &mut [f64]) {
         self.check(ws, &[("q", q.len()), ("out", out.len())]);
         self.kinematics(ws, q);
-        self.composite_inertias(ws);
-        self.gravity_from_composites(ws, out);
+        let zero = std::mem::take(&mut ws.zero);
+        self.rnea_passes(ws, &zero, None, out);
+        ws.zero = zero;
     }
 
     /// The composite inertia of each body's subtree, in world coordinates, in place of the body inertias.
@@ -240,7 +244,8 @@ impl Model {
     }
 
     /// M(q), the nonlinear effects C(q, q̇) q̇ + G(q) and G(q) at once, sharing one kinematics pass (what a
-    /// model-based controller needs). `m` is column-major n × n.
+    /// model-based controller needs); G from CRBA's composite inertias, Gᵢ = Sᵢ · Yᶜᵢ(0; −g) (equal to
+    /// [`Model::gravity`] up to rounding). `m` is column-major n × n.
     pub fn mass_bias_gravity(
         &self,
         ws: &mut Workspace,

@@ -170,10 +170,12 @@ fn tree_identities_hold_on_a_branched_model() {
             model.mass_bias_gravity(&mut ws, q.as_slice(), dq.as_slice(), &mut mf, &mut bias, &mut gf);
             let mut nle = vec![0.0; n];
             model.nonlinear_effects(&mut ws, q.as_slice(), dq.as_slice(), &mut nle);
-            assert_eq!((mf.as_slice(), &bias, &gf), (m.as_slice(), &nle, &g));
+            assert_eq!((mf.as_slice(), &bias), (m.as_slice(), &nle));
+            assert!(rel(&DVector::from_vec(gf), &DVector::from_column_slice(&g)) < 1e-13, "G from composites");
+            // G is RNEA at rest to the bit (the CLI prints both).
             let mut g_rnea = vec![0.0; n];
             model.rnea(&mut ws, q.as_slice(), &vec![0.0; n], &vec![0.0; n], &mut g_rnea);
-            assert!(rel(&DVector::from_vec(g_rnea), &DVector::from_column_slice(&g)) < 1e-13, "G by RNEA");
+            assert_eq!(g_rnea, g);
             // ABA and Cholesky agree, and RNEA inverts both.
             let mut a1 = vec![0.0; n];
             let mut a2 = vec![0.0; n];
