@@ -75,7 +75,7 @@ fn main() -> anyhow::Result<()> {
         };
         let app = Application::build(cfg).await?;
         let base = format!("http://127.0.0.1:{}", app.port());
-        let store = app.state().store.clone();
+        let store = app.state().store.sqlite().expect("SQLite").clone();
         let stop = app.stop_token();
         let server = tokio::spawn(app.run_until_stopped());
         let client = reqwest::Client::builder().pool_max_idle_per_host(64).build()?;

@@ -61,7 +61,7 @@ fn main() -> anyhow::Result<()> {
         let app = Application::build(cfg).await?;
         let base = format!("http://127.0.0.1:{}", app.port());
         let stop = app.stop_token();
-        let store = app.state().store.clone();
+        let store = app.state().store.sqlite().expect("SQLite").clone();
         let jobs = app.state().jobs.clone();
         let server = tokio::spawn(app.run_until_stopped());
         let client = reqwest::Client::builder().build()?;

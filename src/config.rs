@@ -97,12 +97,13 @@ pub struct ServeArgs {
     /// Address to listen on. Port 0 picks a free port (it is logged).
     #[arg(long, env = "FOFTSIM_BIND", default_value = "127.0.0.1:8080")]
     pub bind: SocketAddr,
-    /// Database URL. Only SQLite (`sqlite://PATH` or `sqlite::memory:`) is built in; the file is created and
-    /// migrated on start.
+    /// Database URL: `sqlite://PATH` (or `sqlite::memory:`; the file is created and migrated on start) or
+    /// `postgres://…` (shared by any number of API and worker processes; migrated by whichever starts first).
     #[arg(long, env = "FOFTSIM_DATABASE", default_value = "sqlite://foftsim.db")]
     pub database: String,
-    /// Number of simulation workers (blocking threads), 1 to 1024. Default: the number of cores.
-    #[arg(long, env = "FOFTSIM_WORKERS", value_parser = RangedU64ValueParser::<usize>::new().range(1..=1024))]
+    /// Number of simulation workers (blocking threads), 0 to 1024; 0 (PostgreSQL only) runs the API alone, leaving
+    /// the runs to `foftsim worker` processes. Default: the number of cores.
+    #[arg(long, env = "FOFTSIM_WORKERS", value_parser = RangedU64ValueParser::<usize>::new().range(0..=1024))]
     pub workers: Option<usize>,
     /// Most experiments waiting in the queue, 1 to 1 000 000; a submission beyond it gets 503 with Retry-After.
     #[arg(long, env = "FOFTSIM_QUEUE_CAPACITY", default_value_t = 1024,
@@ -252,6 +253,21 @@ impl Default for Config {
     }
 }
 
+impl ServeArgs {
+    /// The rules between flags that clap does not check: `--workers 0` needs a database other processes share.
+    /// On SQLite only this process can run its queue, so with no workers nothing submitted would ever run.
+    pub fn check(&self) -> Result<(), String> {
+        if self.workers == Some(0) && !crate::store::pg::is_postgres_url(&self.database) {
+            return Err(format!(
+                "--workers 0 runs the API alone, which needs a shared database (--database postgres://…) whose \
+                 runs `foftsim worker` processes take; on {} nothing would ever run: give 1 to 1024",
+                self.database
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The number of cores, or 1 when it cannot be told.
 pub fn default_workers() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
@@ -333,6 +349,23 @@ mod tests {
         let Command::Serve(args) = cli.into_command() else { panic!("expected serve") };
         assert_eq!(args.workers, Some(3));
         assert_eq!(args.bind.port(), 0);
+    }
+
+    #[test]
+    fn workers_0_is_the_api_alone_on_postgres_and_refused_on_sqlite() {
+        let serve = |extra: &[&str]| {
+            let args = [&["foftsim", "serve"][..], extra].concat();
+            let Command::Serve(a) = Cli::try_parse_from(args).expect("parses").into_command() else { panic!() };
+            a
+        };
+        let pg = serve(&["--workers", "0", "--database", "postgres://u@/db?host=/tmp"]);
+        assert_eq!(pg.check(), Ok(()));
+        assert_eq!(Config::from(pg).workers, 0);
+        let e = serve(&["--workers", "0"]).check().expect_err("SQLite cannot run the API alone");
+        assert!(e.contains("--workers 0") && e.contains("postgres://") && e.contains("1 to 1024"), "{e}");
+        assert_eq!(serve(&["--workers", "1"]).check(), Ok(()));
+        assert_eq!(serve(&[]).check(), Ok(()), "the default stays valid");
+        assert!(Cli::try_parse_from(["foftsim", "--workers", "1025"]).is_err());
     }
 
     #[test]

@@ -25,6 +25,7 @@ fn main() -> anyhow::Result<ExitCode> {
         }
         Command::Serve(args) => {
             telemetry::init_subscriber(telemetry::DEFAULT_FILTER);
+            args.check().map_err(anyhow::Error::msg)?;
             let cfg = Config::from(args);
             let runtime = tokio::runtime::Builder::new_multi_thread()
                 .enable_all()

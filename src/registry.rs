@@ -15,7 +15,7 @@ use uuid::Uuid;
 
 use crate::models::{ModelError, ModelOrigin, ModelSource, ResolvedModel, builtin_names};
 use crate::sim::rigid::JointKind;
-use crate::store::Store;
+use crate::store::backend::Backend;
 
 /// Largest URDF text `POST /models` accepts, in bytes (512 KiB: the largest built-in model, the Panda, is 6.5 kB).
 pub const MAX_URDF_BYTES: usize = 512 * 1024;
@@ -163,7 +163,7 @@ pub const CACHE_CAPACITY: usize = 64;
 /// an async thread. A deleted model is [`ModelRegistry::forget`]-ed, so a later spec cannot name it.
 #[derive(Clone)]
 pub struct ModelRegistry {
-    store: Store,
+    store: Backend,
     cache: Arc<Mutex<HashMap<Uuid, Arc<ResolvedModel>>>>,
     /// URDF parses done (cache misses that found a row): tests check that a model is parsed once.
     parses: Arc<std::sync::atomic::AtomicU64>,
@@ -176,7 +176,7 @@ impl std::fmt::Debug for ModelRegistry {
 }
 
 impl ModelRegistry {
-    pub fn new(store: Store) -> Self {
+    pub fn new(store: Backend) -> Self {
         Self { store, cache: Arc::default(), parses: Arc::default() }
     }
 
@@ -262,7 +262,7 @@ mod tests {
     #[test]
     fn the_registry_parses_a_model_once_and_forgets_a_deleted_one() {
         let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().expect("runtime");
-        let store = rt.block_on(Store::connect("sqlite::memory:")).expect("store");
+        let store = rt.block_on(Backend::connect("sqlite::memory:")).expect("store");
         let text = foftsim_urdf::builtin("double_pendulum").expect("dp").to_owned();
         let new = crate::store::models::NewModel {
             id: Uuid::now_v7(),
@@ -292,7 +292,8 @@ mod tests {
         assert_eq!(chained.resolve("ur5").expect("builtin").origin, ModelOrigin::Builtin);
         reg.forget(new.id);
         assert_eq!(reg.cached(), 0);
-        rt.block_on(sqlx::query("DELETE FROM models").execute(reg.store.pool())).expect("delete");
+        let pool = reg.store.sqlite().expect("SQLite").pool();
+        rt.block_on(sqlx::query("DELETE FROM models").execute(pool)).expect("delete");
         assert!(matches!(resolve(id), Err(ModelError::NotFound { .. })), "a forgotten, deleted model is gone");
     }
 

@@ -26,7 +26,7 @@ use tower::ServiceExt;
 use crate::api::{self, AppState, Settings};
 use crate::config::Config;
 use crate::jobs::{Jobs, JobsConfig};
-use crate::store::Store;
+use crate::store::backend::Backend;
 
 /// A built, bound, not yet serving application.
 pub struct Application {
@@ -40,10 +40,19 @@ pub struct Application {
 impl Application {
     /// Opens and migrates the database, re-queues interrupted experiments, and binds the listener.
     pub async fn build(cfg: Config) -> anyhow::Result<Self> {
-        let store = Store::connect(&cfg.database)
+        let store = Backend::connect(&cfg.database)
             .await
             .with_context(|| format!("opening {}", cfg.database))?
             .with_max_full_reads(cfg.max_full_reads);
+        // LEAD (issue 10): remove this check when `worker::spawn` is plugged in below (`run_until_stopped`).
+        if store.sqlite().is_none() && cfg.workers > 0 {
+            anyhow::bail!(
+                "--workers {} on PostgreSQL: in-process workers are not built into this binary yet; run \
+                 `foftsim serve --database {} --workers 0` and `foftsim worker` processes",
+                cfg.workers,
+                cfg.database
+            );
+        }
         let jobs = Jobs::new(
             store.clone(),
             JobsConfig {
@@ -104,7 +113,13 @@ impl Application {
     /// queue, and closes the database.
     pub async fn run_until_stopped(self) -> anyhow::Result<()> {
         let Self { listener, addr, state, stop, cfg } = self;
-        state.jobs.spawn_workers(cfg.workers);
+        if state.jobs.queues_in_memory() {
+            state.jobs.spawn_workers(cfg.workers);
+        } else {
+            // PostgreSQL: the API owns no queue. LEAD (issue 10): in-process workers (`--workers N > 0`) are helper
+            // `pgworker`'s claim loop; plug `worker::spawn(...)` in here, with `cfg.workers` as its concurrency.
+            state.jobs.spawn_study_sweep();
+        }
         tracing::info!(%addr, workers = cfg.workers, queue_capacity = cfg.queue_capacity, "serving");
         let app = api::router(state.clone());
         let jobs = state.jobs.clone();

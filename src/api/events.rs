@@ -30,6 +30,10 @@ pub fn router() -> OpenApiRouter<AppState> {
 /// How often the stream re-reads the database when it has no live channel (or hears nothing).
 const POLL: Duration = Duration::from_millis(500);
 
+/// How often it re-reads the row on PostgreSQL, where the run's progress is written by a worker in another process
+/// (there is no live channel): a change is seen within this.
+pub const POLL_SHARED: Duration = Duration::from_millis(100);
+
 type EventStream = Sse<axum::response::sse::KeepAliveStream<ReceiverStream<Result<Event, Infallible>>>>;
 
 /// Follow an experiment with Server-Sent Events.
@@ -86,6 +90,7 @@ async fn pump(
         return;
     }
     let stopping = st.jobs.stopping();
+    let poll = if st.jobs.queues_in_memory() { POLL } else { POLL_SHARED };
     let mut last = ProgressEvent { id, status: first.status, progress: first.progress };
     if tx.send(Ok(progress_event(&last))).await.is_err() {
         return;
@@ -102,7 +107,7 @@ async fn pump(
                 () = stopping.cancelled() => Wake::Stop,
                 () = tx.closed() => Wake::Stop,
                 ok = changed => Wake::Changed(ok),
-                () = tokio::time::sleep(POLL) => Wake::Tick,
+                () = tokio::time::sleep(poll) => Wake::Tick,
             }
         };
         match wake {

@@ -35,14 +35,15 @@ use utoipa::{Modify, OpenApi};
 use utoipa_axum::router::OpenApiRouter;
 
 use crate::jobs::Jobs;
-use crate::store::Store;
+use crate::store::backend::Backend;
 use error::ApiError;
 use extract::{BodyLimit, BodyTimeout};
 
 /// What every handler can reach.
 #[derive(Debug, Clone)]
 pub struct AppState {
-    pub store: Store,
+    /// The store, SQLite or PostgreSQL (`--database`).
+    pub store: Backend,
     pub jobs: Jobs,
     pub settings: Arc<Settings>,
 }

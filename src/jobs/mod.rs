@@ -40,6 +40,7 @@ use crate::sim::{Flow, Observer, SimError};
 use crate::spec::{self, Limits};
 use crate::store::codec::{self, EncodedTrajectory};
 use crate::store::studies::{ChildOutcome, ClaimedChild, FinishedChild};
+use crate::store::backend::Backend;
 use crate::store::{self as db, Status, Store, StoreError};
 
 pub use live::{Entry, Live, Registry};
@@ -73,6 +74,13 @@ pub const COMMIT_MAX_BYTES: usize = 16 << 20;
 
 /// Results waiting for the commit task; a worker with a result waits while it is full.
 const COMMIT_QUEUE: usize = 256;
+
+/// A submission's place: in the in-memory queue (SQLite), or in the database alone (PostgreSQL).
+#[derive(Debug)]
+pub enum Reservation {
+    Queue(Permit),
+    Database,
+}
 
 /// Where workers send finished study children.
 type Commits = tokio::sync::mpsc::Sender<FinishedChild>;
@@ -140,7 +148,9 @@ pub struct Jobs {
 
 #[derive(Debug)]
 struct Inner {
-    store: Store,
+    /// The store, on either backend. The in-process queue and workers below are SQLite's ([`Inner::local`]): on
+    /// PostgreSQL the API process owns no queue (a submission is a `queued` row that any worker process claims).
+    store: Backend,
     cfg: JobsConfig,
     queue: Arc<Queue>,
     registry: Registry,
@@ -165,6 +175,21 @@ struct Inner {
     batch_largest: AtomicU64,
 }
 
+impl Inner {
+    /// The SQLite store of the in-process queue; an error on PostgreSQL, whose workers are `foftsim worker`
+    /// processes (and, in `serve --workers N`, their claim loop), not this queue.
+    fn local(&self) -> Result<&Store, StoreError> {
+        self.store.sqlite().ok_or(StoreError::Unsupported(
+            "the in-process queue runs on SQLite; on PostgreSQL workers claim runs from the database",
+        ))
+    }
+
+    /// Whether submissions go through the in-memory queue (SQLite) rather than the database alone (PostgreSQL).
+    fn queues_in_memory(&self) -> bool {
+        self.store.sqlite().is_some()
+    }
+}
+
 /// How a run on the blocking pool ended.
 enum Done {
     Succeeded {
@@ -186,7 +211,7 @@ enum Done {
 }
 
 impl Jobs {
-    pub fn new(store: Store, cfg: JobsConfig) -> Self {
+    pub fn new(store: Backend, cfg: JobsConfig) -> Self {
         let queue = Queue::new(cfg.queue_capacity.max(1));
         let models = crate::registry::ModelRegistry::new(store.clone());
         Self {
@@ -239,18 +264,36 @@ impl Jobs {
         self.inner.queue.capacity()
     }
 
-    /// Reserves a place in the queue; `None` when the queue is full or the service is stopping.
-    pub fn try_reserve(&self) -> Option<Permit> {
+    /// Reserves a place in the queue; `None` when the queue is full or the service is stopping. On PostgreSQL
+    /// there is no queue in this process to fill ([`Reservation::Database`]): the `queued` row is the queue.
+    pub fn try_reserve(&self) -> Option<Reservation> {
         if self.inner.stopping.is_cancelled() {
             return None;
         }
-        self.inner.queue.try_reserve()
+        if !self.inner.queues_in_memory() {
+            return Some(Reservation::Database);
+        }
+        self.inner.queue.try_reserve().map(Reservation::Queue)
     }
 
-    /// Queues an inserted experiment in a reserved place.
-    pub fn enqueue(&self, permit: Permit, id: Uuid) {
-        self.inner.registry.entry(id);
-        permit.push(id);
+    /// Queues an inserted experiment in a reserved place (on PostgreSQL, nothing to do: the insert notified the
+    /// workers).
+    pub fn enqueue(&self, reservation: Reservation, id: Uuid) {
+        if let Reservation::Queue(permit) = reservation {
+            self.inner.registry.entry(id);
+            permit.push(id);
+        }
+    }
+
+    /// Whether this process runs submissions from its in-memory queue (SQLite) rather than leaving them to the
+    /// workers that claim from the database (PostgreSQL).
+    pub fn queues_in_memory(&self) -> bool {
+        self.inner.queues_in_memory()
+    }
+
+    /// The store the jobs work on.
+    pub fn store(&self) -> &Backend {
+        &self.inner.store
     }
 
     /// Seconds after which a refused submission may find room: about one run per worker.
@@ -297,9 +340,19 @@ impl Jobs {
         }
     }
 
-    /// Start-up recovery: see [`Store::recover`]. Queues what is to run, oldest first.
+    /// Start-up recovery: see [`Store::recover`]. Queues what is to run, oldest first. On PostgreSQL, where other
+    /// processes may hold running rows, only the expired leases are rescued ([`Backend::rescue`]) and nothing is
+    /// queued in memory.
     pub async fn recover(&self) -> Result<db::experiments::Recovery, StoreError> {
-        let rec = self.inner.store.recover(self.inner.cfg.max_attempts, db::now()).await?;
+        let Some(store) = self.inner.store.sqlite() else {
+            let r = self.inner.store.rescue(self.inner.cfg.max_attempts, db::now()).await?;
+            return Ok(db::experiments::Recovery {
+                queued: Vec::new(),
+                requeued_running: r.requeued,
+                failed_interrupted: r.failed,
+            });
+        };
+        let rec = store.recover(self.inner.cfg.max_attempts, db::now()).await?;
         for id in &rec.queued {
             self.inner.registry.entry(*id);
             self.inner.queue.push_unchecked(*id);
@@ -371,6 +424,9 @@ impl Jobs {
     /// Takes queued experiments first, then study children (one claimed at a time, its result committed before
     /// it returns).
     pub async fn try_execute_job(&self) -> Result<ExecutionOutcome, StoreError> {
+        if !self.inner.queues_in_memory() {
+            return self.try_execute_claim().await;
+        }
         if let Some(id) = self.inner.queue.pop() {
             self.execute(id).await?;
             return Ok(ExecutionOutcome::Completed(id));
@@ -383,6 +439,56 @@ impl Jobs {
             }
             None => Ok(ExecutionOutcome::EmptyQueue),
         }
+    }
+
+    /// On PostgreSQL: claims the oldest queued experiment (single submissions first) with [`Backend::claim_batch`]
+    /// under a lease kept by a heartbeat, runs it here, and commits its result fenced by the claim's attempt; a
+    /// study child's study is finalised if that was its last open child. What tests drain the queue with; the
+    /// worker processes are `foftsim worker`.
+    async fn try_execute_claim(&self) -> Result<ExecutionOutcome, StoreError> {
+        let inner = &self.inner;
+        let store = &inner.store;
+        let Some(claim) = store.claim_batch(&worker_name(), 1, CLAIM_LEASE, db::now()).await?.into_iter().next() else {
+            return Ok(ExecutionOutcome::EmptyQueue);
+        };
+        let id = claim.id;
+        let child = store.study_child(id).await?;
+        let entry = inner.registry.entry(id);
+        // The heartbeat: a lost claim (cancelled elsewhere, rescued) stops the run like a cancel.
+        let beat = {
+            let (store, claim, entry) = (store.clone(), claim.clone(), Arc::clone(&entry));
+            tokio::spawn(async move {
+                loop {
+                    tokio::time::sleep(CLAIM_LEASE / 4).await;
+                    if let Ok(false) = store.heartbeat(&claim, &worker_name(), CLAIM_LEASE).await {
+                        entry.request_cancel();
+                        return;
+                    }
+                }
+            })
+        };
+        let info = child.map(|(_, keep_trajectory)| ChildInfo { keep_trajectory });
+        let (done, elapsed) = self.simulate_as(Some(claim.clone()), id, &entry, claim.spec.clone(), info).await;
+        beat.abort();
+        self.record_run_time(elapsed);
+        let now = db::now();
+        let stored = match done {
+            Done::Succeeded { metrics_json, trajectory, buckets } => {
+                store.finish_succeeded(&claim, &metrics_json, trajectory.as_ref(), buckets.as_deref(), now).await
+            }
+            Done::Failed { message, sim_time } => store.finish_failed(&claim, &message, sim_time, now).await,
+            Done::Cancelled { sim_time } => store.set_cancel_time(id, sim_time).await.map(|()| false),
+            Done::Interrupted => Ok(false),
+        };
+        let status = match stored {
+            Ok(_) => store.status(id).await,
+            Err(e) => Err(e),
+        };
+        self.settle(id, status);
+        if let Some((study, _)) = child {
+            self.finalize_logged(study).await;
+        }
+        Ok(ExecutionOutcome::Completed(id))
     }
 
     /// Children to claim per transaction: enough for about [`CLAIM_SPAN`] of runs at the mean run time (one while
@@ -399,7 +505,7 @@ impl Jobs {
     /// The next study child to run: the oldest one claimed and not started, or else the first of `k` claimed now
     /// in one transaction (the others are held for the next workers). `None` when none is queued or at shutdown.
     async fn next_child(&self, k: u32) -> Result<Option<Held>, StoreError> {
-        if self.inner.stopping.is_cancelled() {
+        if self.inner.stopping.is_cancelled() || self.inner.store.sqlite().is_none() {
             return Ok(None);
         }
         if let Some(h) = lock(&self.inner.held).pop_front() {
@@ -425,7 +531,10 @@ impl Jobs {
     /// registration (it finds no entry to flag) is recorded in `claiming` and applied here.
     async fn claim_batch(&self, k: u32) -> Result<Vec<Held>, StoreError> {
         lock(&self.inner.claiming).in_flight += 1;
-        let claimed = self.inner.store.claim_children(k, db::now()).await;
+        let claimed = match self.inner.local() {
+            Ok(store) => store.claim_children(k, db::now()).await,
+            Err(e) => Err(e),
+        };
         let held: Vec<Held> = claimed
             .as_ref()
             .map(|cs| cs.iter().map(|c| Held { child: c.clone(), entry: self.inner.registry.entry(c.id) }).collect())
@@ -463,9 +572,9 @@ impl Jobs {
             return Ok(());
         }
         let info = ChildInfo { keep_trajectory: child.keep_trajectory };
+        let store = inner.local()?;
         let (done, elapsed) = self.simulate(id, &entry, child.spec, Some(info)).await;
         self.record_run_time(elapsed);
-        let store = &inner.store;
         let outcome = match done {
             Done::Succeeded { metrics_json, trajectory, buckets } => {
                 ChildOutcome::Succeeded { metrics_json, trajectory, buckets }
@@ -526,7 +635,7 @@ impl Jobs {
     /// finalises the studies the commit completed (in the background when `background`).
     async fn commit_children(&self, batch: Vec<FinishedChild>, background: bool) {
         let inner = &self.inner;
-        let store = &inner.store;
+        let Some(store) = inner.store.sqlite() else { return };
         let abort = &inner.abort;
         let deadline = Some(Instant::now() + RESULT_RETRY);
         let now = db::now();
@@ -626,8 +735,8 @@ impl Jobs {
     #[tracing::instrument(skip_all, fields(experiment_id = %id))]
     async fn execute(&self, id: Uuid) -> Result<(), StoreError> {
         let inner = &self.inner;
+        let store = inner.local()?;
         let entry = inner.registry.entry(id);
-        let store = &inner.store;
         let claimed = self.retry("claim", None, &inner.stopping, move || store.claim(id, db::now())).await;
         let spec_text = match claimed {
             Ok(Some(spec)) => spec,
@@ -653,6 +762,18 @@ impl Jobs {
         spec_text: String,
         child: Option<ChildInfo>,
     ) -> (Done, Duration) {
+        self.simulate_as(None, id, entry, spec_text, child).await
+    }
+
+    /// [`Jobs::simulate`], its progress written under `claim` (PostgreSQL) or by id (SQLite, `None`).
+    async fn simulate_as(
+        &self,
+        claim: Option<crate::store::backend::Claim>,
+        id: Uuid,
+        entry: &Arc<Entry>,
+        spec_text: String,
+        child: Option<ChildInfo>,
+    ) -> (Done, Duration) {
         let inner = &self.inner;
         // A cancel that won the race between claim and now is still seen: the flag is checked first thing.
         entry.publish(Live { status: Status::Running, progress: 0.0, sim_time: 0.0 });
@@ -663,7 +784,10 @@ impl Jobs {
             entry: Arc::clone(entry),
             abort: inner.abort.clone(),
             interrupted: false,
-            store: inner.store.clone(),
+            store: match claim {
+                Some(claim) => ProgressStore::Claim(inner.store.clone(), claim),
+                None => inner.store.sqlite().cloned().map_or(ProgressStore::None, ProgressStore::Sqlite),
+            },
             runtime: tokio::runtime::Handle::current(),
             last_live: started,
             last_db: started,
@@ -681,7 +805,7 @@ impl Jobs {
     /// Runs and stores a single experiment this worker has claimed (`running` on disk).
     async fn run_claimed(&self, id: Uuid, entry: Arc<Entry>, spec_text: String) -> Result<(), StoreError> {
         let inner = &self.inner;
-        let store = &inner.store;
+        let store = inner.local()?;
         let (done, elapsed) = self.simulate(id, &entry, spec_text, None).await;
         let abort = &inner.abort;
         let stored = match done {
@@ -742,7 +866,7 @@ impl Jobs {
 
     /// Marks a running experiment `failed`, retrying until it commits or the grace period of a shutdown is over.
     async fn fail(&self, id: Uuid, message: &str, sim_time: Option<f64>) -> Result<Option<Status>, StoreError> {
-        let store = &self.inner.store;
+        let store = self.inner.local()?;
         let now = db::now();
         let done = self
             .retry("mark failed", None, &self.inner.abort, move || store.finish_failed(id, message, sim_time, now))
@@ -842,7 +966,8 @@ impl Jobs {
         for id in &held {
             self.inner.registry.forget(*id);
         }
-        match self.inner.store.requeue_children(&held).await {
+        let Some(store) = self.inner.store.sqlite() else { return };
+        match store.requeue_children(&held).await {
             Ok(n) if n > 0 => tracing::info!(children = n, "claimed study children put back in the queue"),
             Ok(_) => {}
             // Start-up recovery re-queues them.
@@ -930,13 +1055,32 @@ fn run_blocking(
     }
 }
 
+/// Where a run's progress is written.
+#[derive(Debug, Clone)]
+enum ProgressStore {
+    /// By id, on SQLite.
+    Sqlite(Store),
+    /// Under the claim, on PostgreSQL (where other processes read it).
+    Claim(Backend, crate::store::backend::Claim),
+    None,
+}
+
+/// The lease of a claim taken by [`Jobs::try_execute_job`] on PostgreSQL, renewed every quarter of it.
+pub const CLAIM_LEASE: Duration = Duration::from_secs(30);
+
+/// This process's name as a claimer: host and process id.
+fn worker_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map_or_else(|_| "host".into(), |h| h.trim().to_owned());
+    format!("{host}:{}:api", std::process::id())
+}
+
 /// The observer a worker gives the simulation: live progress, bounded-rate database progress, cancellation.
 struct JobObserver {
     id: Uuid,
     entry: Arc<Entry>,
     abort: CancellationToken,
     interrupted: bool,
-    store: Store,
+    store: ProgressStore,
     runtime: tokio::runtime::Handle,
     last_live: Instant,
     last_db: Instant,
@@ -959,11 +1103,19 @@ impl Observer for JobObserver {
             self.entry.publish(Live { status: Status::Running, progress: fraction.clamp(0.0, 1.0), sim_time });
         }
         // At most one progress write in flight per experiment, and at most one per interval.
-        if now.duration_since(self.last_db) >= self.db_every && !self.db_write_in_flight.swap(true, Ordering::AcqRel) {
+        if !matches!(self.store, ProgressStore::None)
+            && now.duration_since(self.last_db) >= self.db_every
+            && !self.db_write_in_flight.swap(true, Ordering::AcqRel)
+        {
             self.last_db = now;
             let (store, id, flag) = (self.store.clone(), self.id, Arc::clone(&self.db_write_in_flight));
             self.runtime.spawn(async move {
-                if let Err(e) = store.set_progress(id, fraction).await {
+                let res = match &store {
+                    ProgressStore::Sqlite(s) => s.set_progress(id, fraction).await,
+                    ProgressStore::Claim(b, claim) => b.set_progress(claim, fraction).await.map(|_| ()),
+                    ProgressStore::None => Ok(()),
+                };
+                if let Err(e) = res {
                     tracing::warn!(experiment_id = %id, error = %e, "progress write failed");
                 }
                 flag.store(false, Ordering::Release);

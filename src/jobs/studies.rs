@@ -20,6 +20,9 @@ use crate::study::{KeepTrajectories, MetricName, Plan, StudySpec};
 /// Children per insert transaction.
 pub const BATCH: u64 = 500;
 
+/// How often an API process on PostgreSQL looks for studies to finalise (their last child finished elsewhere).
+pub const STUDY_SWEEP: std::time::Duration = std::time::Duration::from_millis(250);
+
 impl From<Counts> for StatusCounts {
     fn from(c: Counts) -> Self {
         Self { queued: c.queued, running: c.running, succeeded: c.succeeded, failed: c.failed, cancelled: c.cancelled }
@@ -111,6 +114,29 @@ impl Jobs {
         }
         self.study_work();
         Ok(())
+    }
+
+    /// On PostgreSQL, where the children run in other processes: every [`STUDY_SWEEP`], finalises the studies
+    /// whose children are all inserted and final (the conditional `active → finalizing` lets one process through,
+    /// so any number of API processes may sweep). Ends at shutdown.
+    pub fn spawn_study_sweep(&self) {
+        let jobs = self.clone();
+        self.inner.workers.spawn(async move {
+            loop {
+                tokio::select! {
+                    () = jobs.inner.stopping.cancelled() => return,
+                    () = tokio::time::sleep(STUDY_SWEEP) => {}
+                }
+                match jobs.inner.store.open_studies().await {
+                    Ok(rows) => {
+                        for row in rows.iter().filter(|r| r.status == StudyState::Active && r.expanded == r.total) {
+                            jobs.finalize_logged(row.id).await;
+                        }
+                    }
+                    Err(e) => tracing::warn!(error = %e, "looking for studies to finalise failed; retrying"),
+                }
+            }
+        });
     }
 
     /// Finalises the study if every child is inserted and final (one caller wins).

@@ -18,7 +18,8 @@ use uuid::Uuid;
 use super::codec::EncodedTrajectory;
 use super::experiments::{CancelOutcome, DeleteOutcome};
 use super::pg::{PgStore, is_postgres_url};
-use super::studies::{CancelStudy, Counts, DeleteStudy, NewChild, StudyRow};
+use super::models::{DeleteModel, InsertModel, ModelRow, NewModel};
+use super::studies::{CancelStudy, ChildRow, Counts, DeleteStudy, NewChild, StudyRow, StudyState};
 use super::trajectories::{Columns, ResultRead};
 use super::{ExperimentRow, ListFilter, NewExperiment, Status, Store, StoreError};
 
@@ -49,6 +50,77 @@ pub enum Backend {
     Postgres(PgStore),
 }
 
+/// Methods that both stores implement with the same signature: the backend's own method, by dispatch.
+macro_rules! delegate {
+    ($($(#[$meta:meta])* fn $name:ident(&self $(, $arg:ident: $ty:ty)*) -> $ret:ty;)*) => {
+        impl Backend {
+            $(
+                $(#[$meta])*
+                pub async fn $name(&self $(, $arg: $ty)*) -> Result<$ret, StoreError> {
+                    match self {
+                        Self::Sqlite(s) => s.$name($($arg),*).await,
+                        Self::Postgres(p) => p.$name($($arg),*).await,
+                    }
+                }
+            )*
+        }
+    };
+}
+
+delegate! {
+    /// Inserts a new `queued` experiment; [`StoreError::Duplicate`] if its idempotency key is taken. On
+    /// PostgreSQL the same transaction notifies `foftsim_queued`, which wakes the listening workers.
+    fn insert_experiment(&self, new: &NewExperiment) -> ExperimentRow;
+    fn get_experiment(&self, id: Uuid) -> Option<ExperimentRow>;
+    fn find_by_idempotency_key(&self, key: &str) -> Option<(ExperimentRow, Option<String>)>;
+    /// Newest first, at most `filter.limit` rows, below the cursor `filter.before`.
+    fn list_experiments(&self, filter: &ListFilter) -> Vec<ExperimentRow>;
+    fn status(&self, id: Uuid) -> Option<Status>;
+    /// Cancels a queued or running experiment (on PostgreSQL notifying `foftsim_cancel` with its id).
+    fn cancel(&self, id: Uuid, now: Time) -> CancelOutcome;
+    fn set_cancel_time(&self, id: Uuid, sim_time: f64) -> ();
+    fn delete_experiment(&self, id: Uuid) -> DeleteOutcome;
+    /// Inserts a study (`active`, no children yet).
+    fn insert_study(&self, id: Uuid, name: Option<&str>, spec: &str, total: u64, now: Time) -> ();
+    /// Inserts the children `from ..` of an active study and advances `expanded`; `false` if already done.
+    fn insert_children(&self, study: Uuid, from: u64, children: &[NewChild], now: Time) -> bool;
+    fn get_study(&self, id: Uuid) -> Option<StudyRow>;
+    /// Newest first; `states` empty = all.
+    fn list_studies(&self, states: &[StudyState], before: Option<Uuid>, limit: u32) -> Vec<StudyRow>;
+    fn study_of(&self, experiment: Uuid) -> Option<Uuid>;
+    fn study_counts(&self, id: Uuid) -> Counts;
+    /// `active → finalizing` once every child is inserted and final; `true` for the one caller that wins.
+    fn begin_finalize(&self, id: Uuid) -> bool;
+    /// `finalizing → status` with the summary; `false` if it was no longer finalizing.
+    fn finish_study(&self, id: Uuid, status: StudyState, summary_json: &str, now: Time) -> bool;
+    /// Cancels an active or finalizing study and its open children; names the children that were running.
+    fn cancel_study(&self, id: Uuid, now: Time) -> CancelStudy;
+    /// Records the summary of a cancelled study.
+    fn set_study_summary(&self, id: Uuid, summary_json: &str) -> ();
+    /// Deletes a final study with its children and their results.
+    fn delete_study(&self, id: Uuid) -> DeleteStudy;
+    /// A study's children in (cell, variant, replicate) order, optionally of one cell and one variant.
+    fn study_children(&self, id: Uuid, cell: Option<u64>, variant: Option<u32>) -> Vec<ChildRow>;
+    /// The bucket summaries of the succeeded children of one cell and variant.
+    fn study_buckets(&self, id: Uuid, cell: u64, variant: u32) -> Vec<Vec<u8>>;
+    /// Marks representatives: their roles, and their trajectory when it was re-run.
+    fn store_representative(&self, id: Uuid, roles: &str, trajectory: Option<&EncodedTrajectory>) -> ();
+    fn experiment_spec(&self, id: Uuid) -> Option<String>;
+    /// Studies that are not final.
+    fn open_studies(&self) -> Vec<StudyRow>;
+    /// `finalizing → active` (start-up: a finalisation a stop interrupted is redone).
+    fn reopen_finalizing(&self) -> u64;
+    /// Stores a model, or finds the one with the same text and name.
+    fn insert_model(&self, new: &NewModel) -> InsertModel;
+    fn get_model(&self, id: Uuid) -> Option<ModelRow>;
+    /// Oldest first, after `after`, at most `limit` rows; without the URDF text.
+    fn list_models(&self, after: Option<Uuid>, limit: u32) -> Vec<ModelRow>;
+    /// Deletes a model no experiment or study refers to.
+    fn delete_model(&self, id: Uuid) -> DeleteModel;
+    /// The status of an experiment and, if it succeeded, its stored trajectory (see [`ResultRead`]).
+    fn get_result(&self, id: Uuid) -> ResultRead;
+}
+
 impl Backend {
     /// Opens the database at `url`: `postgres://…` or `postgresql://…` on PostgreSQL, `sqlite:…` on SQLite;
     /// migrated on the way.
@@ -68,6 +140,30 @@ impl Backend {
         }
     }
 
+    /// The SQLite store, `None` on PostgreSQL (the in-process queue of `src/jobs/` is SQLite's).
+    pub fn sqlite(&self) -> Option<&Store> {
+        match self {
+            Self::Sqlite(s) => Some(s),
+            Self::Postgres(_) => None,
+        }
+    }
+
+    /// Allows `n` (at least 1) full-resolution trajectory reads at once; call before cloning.
+    pub fn with_max_full_reads(self, n: usize) -> Self {
+        match self {
+            Self::Sqlite(s) => Self::Sqlite(s.with_max_full_reads(n)),
+            Self::Postgres(p) => Self::Postgres(p.with_max_full_reads(n)),
+        }
+    }
+
+    /// The turns of full-resolution trajectory reads.
+    pub fn full_reads(&self) -> &std::sync::Arc<tokio::sync::Semaphore> {
+        match self {
+            Self::Sqlite(s) => s.full_reads(),
+            Self::Postgres(p) => p.full_reads(),
+        }
+    }
+
     pub async fn close(&self) {
         match self {
             Self::Sqlite(s) => s.close().await,
@@ -75,50 +171,11 @@ impl Backend {
         }
     }
 
+    /// Readiness; `Err` names the reason (see [`Store::readiness`] and [`PgStore::readiness`]).
     pub async fn readiness(&self) -> Result<(), String> {
         match self {
             Self::Sqlite(s) => s.readiness().await,
             Self::Postgres(p) => p.readiness().await,
-        }
-    }
-
-    /// Inserts a new `queued` experiment; [`StoreError::Duplicate`] if its idempotency key is taken.
-    pub async fn insert_experiment(&self, new: &NewExperiment) -> Result<ExperimentRow, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.insert_experiment(new).await,
-            Self::Postgres(p) => p.insert_experiment(new).await,
-        }
-    }
-
-    pub async fn get_experiment(&self, id: Uuid) -> Result<Option<ExperimentRow>, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.get_experiment(id).await,
-            Self::Postgres(p) => p.get_experiment(id).await,
-        }
-    }
-
-    pub async fn find_by_idempotency_key(
-        &self,
-        key: &str,
-    ) -> Result<Option<(ExperimentRow, Option<String>)>, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.find_by_idempotency_key(key).await,
-            Self::Postgres(p) => p.find_by_idempotency_key(key).await,
-        }
-    }
-
-    /// Newest first, at most `filter.limit` rows, below the cursor `filter.before`.
-    pub async fn list_experiments(&self, filter: &ListFilter) -> Result<Vec<ExperimentRow>, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.list_experiments(filter).await,
-            Self::Postgres(p) => p.list_experiments(filter).await,
-        }
-    }
-
-    pub async fn status(&self, id: Uuid) -> Result<Option<Status>, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.status(id).await,
-            Self::Postgres(p) => p.status(id).await,
         }
     }
 
@@ -157,6 +214,27 @@ impl Backend {
                         return Ok(claims);
                     }
                 }
+            }
+        }
+    }
+
+    /// The study of a study child and whether it keeps its trajectory; `None` for a single submission (or no row).
+    pub async fn study_child(&self, id: Uuid) -> Result<Option<(Uuid, bool)>, StoreError> {
+        match self {
+            Self::Postgres(p) => Ok(sqlx::query_as::<_, (Uuid, bool)>(
+                "SELECT study_id, keep_trajectory FROM experiments WHERE id = $1 AND study_id IS NOT NULL",
+            )
+            .bind(id)
+            .fetch_optional(p.pool())
+            .await?),
+            Self::Sqlite(s) => {
+                let row: Option<(uuid::fmt::Hyphenated, bool)> = sqlx::query_as(
+                    "SELECT study_id, keep_trajectory FROM experiments WHERE id = ? AND study_id IS NOT NULL",
+                )
+                .bind(id.to_string())
+                .fetch_optional(s.pool())
+                .await?;
+                Ok(row.map(|(study, keep)| (study.into_uuid(), keep)))
             }
         }
     }
@@ -226,27 +304,6 @@ impl Backend {
         }
     }
 
-    pub async fn cancel(&self, id: Uuid, now: Time) -> Result<CancelOutcome, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.cancel(id, now).await,
-            Self::Postgres(p) => p.cancel(id, now).await,
-        }
-    }
-
-    pub async fn set_cancel_time(&self, id: Uuid, sim_time: f64) -> Result<(), StoreError> {
-        match self {
-            Self::Sqlite(s) => s.set_cancel_time(id, sim_time).await,
-            Self::Postgres(p) => p.set_cancel_time(id, sim_time).await,
-        }
-    }
-
-    pub async fn delete_experiment(&self, id: Uuid) -> Result<DeleteOutcome, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.delete_experiment(id).await,
-            Self::Postgres(p) => p.delete_experiment(id).await,
-        }
-    }
-
     /// The stored trajectory of a succeeded experiment, decoded; `None` if none is stored.
     pub async fn trajectory_columns(&self, id: Uuid) -> Result<Option<Columns>, StoreError> {
         match self {
@@ -269,72 +326,6 @@ impl Backend {
                 }
                 Ok(Some(columns))
             }
-        }
-    }
-
-    /// Inserts a study (`active`, no children yet).
-    pub async fn insert_study(
-        &self,
-        id: Uuid,
-        name: Option<&str>,
-        spec: &str,
-        total: u64,
-        now: Time,
-    ) -> Result<(), StoreError> {
-        match self {
-            Self::Sqlite(s) => s.insert_study(id, name, spec, total, now).await,
-            Self::Postgres(p) => p.insert_study(id, name, spec, total, now).await,
-        }
-    }
-
-    /// Inserts the children `from ..` of an active study and advances `expanded`; `false` if already done.
-    pub async fn insert_children(
-        &self,
-        study: Uuid,
-        from: u64,
-        children: &[NewChild],
-        now: Time,
-    ) -> Result<bool, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.insert_children(study, from, children, now).await,
-            Self::Postgres(p) => p.insert_children(study, from, children, now).await,
-        }
-    }
-
-    pub async fn get_study(&self, id: Uuid) -> Result<Option<StudyRow>, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.get_study(id).await,
-            Self::Postgres(p) => p.get_study(id).await,
-        }
-    }
-
-    pub async fn study_of(&self, experiment: Uuid) -> Result<Option<Uuid>, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.study_of(experiment).await,
-            Self::Postgres(p) => p.study_of(experiment).await,
-        }
-    }
-
-    pub async fn study_counts(&self, id: Uuid) -> Result<Counts, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.study_counts(id).await,
-            Self::Postgres(p) => p.study_counts(id).await,
-        }
-    }
-
-    /// Cancels an active or finalizing study and its open children; names the children that were running.
-    pub async fn cancel_study(&self, id: Uuid, now: Time) -> Result<CancelStudy, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.cancel_study(id, now).await,
-            Self::Postgres(p) => p.cancel_study(id, now).await,
-        }
-    }
-
-    /// Deletes a final study with its children and their results.
-    pub async fn delete_study(&self, id: Uuid) -> Result<DeleteStudy, StoreError> {
-        match self {
-            Self::Sqlite(s) => s.delete_study(id).await,
-            Self::Postgres(p) => p.delete_study(id).await,
         }
     }
 }

@@ -40,13 +40,16 @@ pub enum StoreError {
     Db(#[from] sqlx::Error),
     #[error("migration failed: {0}")]
     Migrate(#[from] sqlx::migrate::MigrateError),
-    #[error("unsupported database URL {0:?}: only sqlite:// URLs are built in")]
+    #[error("unsupported database URL {0:?}: use sqlite://PATH or postgres://…")]
     UnsupportedUrl(String),
     #[error("stored data is corrupt: {0}")]
     Corrupt(String),
     /// A unique key (the idempotency key) is already taken.
     #[error("duplicate key")]
     Duplicate,
+    /// A call this backend does not serve (the SQLite in-process queue's calls, on PostgreSQL).
+    #[error("not supported on this database: {0}")]
+    Unsupported(&'static str),
     /// The database file opened at start-up is no longer at its path (deleted, moved or replaced).
     #[error("{0}")]
     Vanished(String),
@@ -69,6 +72,7 @@ impl StoreError {
             Self::Vanished(why) => Some(why.clone()),
             Self::Db(sqlx::Error::PoolTimedOut) => Some("the database is busy: no connection was free in time".into()),
             Self::Db(sqlx::Error::Io(e)) => Some(format!("the database is unreachable: {e}")),
+            Self::Db(sqlx::Error::Database(db)) if pg::is_postgres_error(db.as_ref()) => pg::unavailable(db.as_ref()),
             Self::Db(sqlx::Error::Database(db)) => {
                 let code = db.code().and_then(|c| c.parse::<i64>().ok())? & 0xff;
                 let why = match code {

@@ -56,20 +56,49 @@ pub enum ResultRead {
 /// one database connection (and keeps the WAL from being checkpointed past it); drop it when done.
 #[derive(Debug)]
 pub struct ResultReader {
-    tx: Transaction<'static, Sqlite>,
+    tx: ReaderTx,
     id: Uuid,
 }
 
+/// The read transaction a [`ResultReader`] reads its blocks in, on either backend.
+#[derive(Debug)]
+enum ReaderTx {
+    Sqlite(Transaction<'static, Sqlite>),
+    /// `REPEATABLE READ READ ONLY` on PostgreSQL: every block from the snapshot that read the status.
+    Postgres(Transaction<'static, sqlx_postgres::Postgres>),
+}
+
 impl ResultReader {
+    /// A reader of `id`'s blocks in a PostgreSQL snapshot (see `store::pg`).
+    pub(crate) fn postgres(tx: Transaction<'static, sqlx_postgres::Postgres>, id: Uuid) -> Self {
+        Self { tx: ReaderTx::Postgres(tx), id }
+    }
+
     /// Block `chunk` of column `col` (`rows` values), decoded; `None` if it is not stored.
     pub async fn block(&mut self, col: usize, chunk: usize, rows: usize) -> Result<Option<Vec<f64>>, StoreError> {
-        let data: Option<Vec<u8>> =
-            sqlx::query_scalar("SELECT data FROM trajectory_chunks WHERE experiment_id = ? AND col = ? AND chunk = ?")
+        let (c, k) = (i64::try_from(col).unwrap_or(i64::MAX), i64::try_from(chunk).unwrap_or(i64::MAX));
+        let data: Option<Vec<u8>> = match &mut self.tx {
+            ReaderTx::Sqlite(tx) => {
+                sqlx::query_scalar(
+                    "SELECT data FROM trajectory_chunks WHERE experiment_id = ? AND col = ? AND chunk = ?",
+                )
                 .bind(self.id.to_string())
-                .bind(i64::try_from(col).unwrap_or(i64::MAX))
-                .bind(i64::try_from(chunk).unwrap_or(i64::MAX))
-                .fetch_optional(&mut *self.tx)
-                .await?;
+                .bind(c)
+                .bind(k)
+                .fetch_optional(&mut **tx)
+                .await?
+            }
+            ReaderTx::Postgres(tx) => {
+                sqlx::query_scalar(
+                    "SELECT data FROM trajectory_chunks WHERE experiment_id = $1 AND col = $2 AND chunk = $3",
+                )
+                .bind(self.id)
+                .bind(i32::try_from(c).unwrap_or(i32::MAX))
+                .bind(i32::try_from(k).unwrap_or(i32::MAX))
+                .fetch_optional(&mut **tx)
+                .await?
+            }
+        };
         data.map(|d| codec::decode_chunk(&d, rows).map_err(|e| StoreError::Corrupt(e.to_string()))).transpose()
     }
 }
@@ -106,7 +135,7 @@ impl Store {
                     .await
                     .map_err(|e| self.db_error(e))?;
                 match stored {
-                    Some(stored) => ResultRead::Found(stored, ResultReader { tx, id }),
+                    Some(stored) => ResultRead::Found(stored, ResultReader { tx: ReaderTx::Sqlite(tx), id }),
                     None => {
                         let child: Option<i64> =
                             sqlx::query_scalar("SELECT keep_trajectory FROM experiments WHERE id = ?")

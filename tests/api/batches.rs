@@ -97,7 +97,7 @@ async fn a_cancel_while_a_batch_is_held_drops_the_held_children_at_once() {
     warm_up(&app).await;
     let id = submit_study(&app, &long_then_short()).await;
     wait_running(&app, &id, 3).await;
-    let rows = children(app.state.store.pool(), &id).await;
+    let rows = children(app.sqlite().pool(), &id).await;
 
     // One held child cancelled on its own: final at once.
     let res = app.client.post(app.url(&format!("/experiments/{}/cancel", rows[2].1))).send().await.expect("request");
@@ -118,7 +118,7 @@ async fn a_cancel_while_a_batch_is_held_drops_the_held_children_at_once() {
         .await
         .expect("the worker is free");
     assert_eq!(done["status"], "succeeded");
-    let rows = children(app.state.store.pool(), &id).await;
+    let rows = children(app.sqlite().pool(), &id).await;
     assert!(rows[0].5.is_some_and(|t| t > 0.0 && t < 100.0), "the running child stopped part-way: {rows:?}");
     for row in &rows[1..] {
         assert_eq!((row.2.as_str(), row.5), ("cancelled", None), "a held child never ran: {row:?}");
@@ -129,7 +129,7 @@ async fn a_cancel_while_a_batch_is_held_drops_the_held_children_at_once() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn results_committed_in_batches_are_all_there_after_a_restart() {
     let app = spawn_app_with(Options { workers: 2, ..Options::default() }).await;
-    let writes_before = app.state.store.write_transactions();
+    let writes_before = app.sqlite().write_transactions();
     let body = json!({
         "name": "mc",
         "base": {"solver": {"duration": 0.3}, "metrics": {"transient_time": 0.1, "settling_tolerance": 0.05}, "noise": {}},
@@ -151,7 +151,7 @@ async fn results_committed_in_batches_are_all_there_after_a_restart() {
     assert!(stats.largest >= 2 && stats.commits < 40, "results were committed together: {stats:?}");
     // Claims, commits, the study's rows and its end: well under the three write transactions per child of one
     // claim, one commit and one finalisation check each.
-    let writes = app.state.store.write_transactions() - writes_before;
+    let writes = app.sqlite().write_transactions() - writes_before;
     assert!(writes < 60, "{writes} write transactions for 40 children");
     let (_, runs) = app.get_json(&format!("/studies/{id}/runs?limit=1000")).await;
     let (_, summary) = app.get_json(&format!("/studies/{id}/summary")).await;
@@ -173,7 +173,7 @@ async fn a_batch_commit_skips_a_child_cancelled_meanwhile_and_ends_its_study() {
         &json!({"replicates": {"count": 4}, "base": {"solver": {"duration": 0.2}, "metrics": {"transient_time": 0.1}, "noise": {}}}),
     )
     .await;
-    let store = app.state.store.clone();
+    let store = app.sqlite().clone();
     let now = foftsim::store::now();
     let claimed = store.claim_children(3, now).await.expect("claims");
     assert_eq!(claimed.len(), 3);

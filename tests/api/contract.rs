@@ -189,7 +189,7 @@ async fn progress_is_written_at_most_every_interval() {
     let id = id_of(&app.submit_ok(&long_spec()).await);
     let mut sse = app.events(&id).await;
     sse.wait_running().await;
-    let pool = app.state.store.pool().clone();
+    let pool = app.sqlite().pool().clone();
     let start = Instant::now();
     let mut seen: Vec<f64> = vec![];
     while start.elapsed() < Duration::from_millis(1500) {

@@ -45,6 +45,8 @@ pub struct Options {
     pub progress_interval_ms: u64,
     /// Reuse this directory's database (restart tests); `None`: a fresh one.
     pub dir: Option<Arc<tempfile::TempDir>>,
+    /// A database URL to serve instead of the directory's SQLite file (a PostgreSQL database, see [`spawn_on`]).
+    pub database: Option<String>,
 }
 
 impl Default for Options {
@@ -58,6 +60,7 @@ impl Default for Options {
             cors_origins: Vec::new(),
             progress_interval_ms: 100,
             dir: None,
+            database: None,
         }
     }
 }
@@ -83,7 +86,7 @@ pub async fn spawn_app_with(opts: Options) -> TestApp {
     // Limits, body limit and the dashboard folder are those of `foftsim serve` without flags.
     let cfg = Config {
         bind: "127.0.0.1:0".parse().expect("address"),
-        database: format!("sqlite://{}", db_path.display()),
+        database: opts.database.clone().unwrap_or_else(|| format!("sqlite://{}", db_path.display())),
         workers: opts.workers,
         queue_capacity: opts.queue_capacity,
         api_token: opts.api_token.clone(),
@@ -101,7 +104,53 @@ pub async fn spawn_app_with(opts: Options) -> TestApp {
     TestApp { address, client: reqwest::Client::builder().build().expect("client"), state, stop, handle, dir }
 }
 
+/// The database a test application serves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Db {
+    /// A temporary SQLite file, with the in-process queue.
+    Sqlite,
+    /// A fresh database of this binary's throwaway PostgreSQL cluster (`tests/pg_support`), served with
+    /// `--workers 0`: `drain()` then claims from the database as a worker process would.
+    Postgres,
+}
+
+/// Instantiates each named `async fn(Db)` as a test per backend: `NAME::sqlite` and `NAME::postgres`.
+macro_rules! on_both {
+    ($($name:ident),* $(,)?) => {$(
+        mod $name {
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn sqlite() {
+                super::$name(crate::helpers::Db::Sqlite).await;
+            }
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn postgres() {
+                super::$name(crate::helpers::Db::Postgres).await;
+            }
+        }
+    )*};
+}
+pub(crate) use on_both;
+
+/// The application on `db` with `opts`; `None` when PostgreSQL is missing outside CI (the test is skipped; under
+/// CI=true a missing PostgreSQL fails, as in `tests/pg_store.rs`).
+pub async fn spawn_on(db: Db, mut opts: Options) -> Option<TestApp> {
+    if db == Db::Postgres {
+        opts.database = Some(crate::pg_support::shared()?.fresh_database().await);
+    }
+    Some(spawn_app_with(opts).await)
+}
+
 impl TestApp {
+    /// Which backend it serves.
+    pub fn db(&self) -> Db {
+        if self.state.store.sqlite().is_some() { Db::Sqlite } else { Db::Postgres }
+    }
+
+    /// The SQLite store (tests of the embedded deployment stage states through its pool).
+    pub fn sqlite(&self) -> &foftsim::store::Store {
+        self.state.store.sqlite().expect("a SQLite application")
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{}", self.address, path)
     }

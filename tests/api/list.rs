@@ -64,6 +64,6 @@ async fn delete_removes_a_finished_experiment_and_its_results() {
     assert_eq!(app.get_json(&format!("/experiments/{id}")).await.0, 404);
     assert_eq!(app.get_json(&format!("/experiments/{id}/trajectory")).await.0, 404);
     let left: i64 =
-        sqlx::query_scalar("SELECT COUNT(*) FROM trajectories").fetch_one(app.state.store.pool()).await.expect("count");
+        sqlx::query_scalar("SELECT COUNT(*) FROM trajectories").fetch_one(app.sqlite().pool()).await.expect("count");
     assert_eq!(left, 0);
 }

@@ -4,8 +4,11 @@
 //! application and reads its responses.
 
 mod helpers;
+#[path = "../pg_support/mod.rs"]
+mod pg_support;
 
 mod auth;
+mod backends;
 mod batches;
 mod cancel;
 mod contract;

@@ -301,7 +301,7 @@ async fn a_model_survives_a_restart_and_is_not_deleted_while_a_spec_names_it() {
     assert_eq!(got, model, "the restart keeps the model and its summary");
 
     // An experiment that names the model, finished: it still holds the model (its result stays reproducible).
-    let store = app.state.store.clone();
+    let store = app.sqlite().clone();
     let exp = foftsim::store::NewExperiment {
         id: uuid::Uuid::now_v7(),
         name: None,

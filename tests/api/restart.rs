@@ -15,7 +15,7 @@ async fn restart_on_the_same_database_keeps_results_and_reruns_work_in_flight() 
     let exhausted = id_of(&app.submit_ok(&short_spec()).await);
     let queued = id_of(&app.submit_ok(&short_spec()).await);
     // Stage a crash: two experiments claimed by a worker that never finished them, one of them for the third time.
-    let store = app.state.store.clone();
+    let store = app.sqlite().clone();
     for id in [&running, &exhausted] {
         let claimed = store.claim(id.parse().expect("uuid"), foftsim::store::now()).await.expect("claims");
         assert!(claimed.is_some());

@@ -180,7 +180,7 @@ async fn a_deleted_or_replaced_database_file_is_reported_not_recreated() {
 async fn readiness_checks_the_schema_version() {
     let app = spawn_app().await;
     sqlx::query("DELETE FROM _sqlx_migrations WHERE version = (SELECT MAX(version) FROM _sqlx_migrations)")
-        .execute(app.state.store.pool())
+        .execute(app.sqlite().pool())
         .await
         .expect("unrecord the last migration");
     let res = app.client.get(app.url("/readyz")).send().await.expect("request");

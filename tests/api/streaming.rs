@@ -63,7 +63,7 @@ async fn streamed_bodies_are_the_bytes_of_the_whole_trajectory() {
     )
     .bind(&id)
     .bind(&id)
-    .fetch_one(app.state.store.pool())
+    .fetch_one(app.sqlite().pool())
     .await
     .expect("row");
     assert_eq!((blocks, chunk_rows), (15 * 2, Some(codec::CHUNK_ROWS as i64)), "stored in blocks of rows");
@@ -71,7 +71,7 @@ async fn streamed_bodies_are_the_bytes_of_the_whole_trajectory() {
 
     // The same result stored as one blob, as results were before the blocks: read the same.
     let blob = codec::encode(&columns).expect("encodes");
-    let pool = app.state.store.pool();
+    let pool = app.sqlite().pool();
     sqlx::query("DELETE FROM trajectory_chunks WHERE experiment_id = ?").bind(&id).execute(pool).await.expect("delete");
     sqlx::query("UPDATE trajectories SET encoding = ?, data = ?, chunk_rows = NULL WHERE experiment_id = ?")
         .bind(&blob.encoding)

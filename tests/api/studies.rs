@@ -239,7 +239,7 @@ async fn cancel_stops_the_rest_and_delete_removes_study_and_children() {
     assert_eq!(app.get_json(&format!("/studies/{id}")).await.0, 404);
     assert_eq!(app.get_json(&format!("/experiments/{child}")).await.0, 404, "children deleted with the study");
     let n: i64 =
-        sqlx::query_scalar("SELECT COUNT(*) FROM experiments").fetch_one(app.state.store.pool()).await.expect("count");
+        sqlx::query_scalar("SELECT COUNT(*) FROM experiments").fetch_one(app.sqlite().pool()).await.expect("count");
     assert_eq!(n, 0);
 }
 
@@ -250,7 +250,7 @@ async fn a_restart_mid_study_loses_nothing_and_resumes() {
     app.state.jobs.try_execute_job().await.expect("runs");
     app.state.jobs.try_execute_job().await.expect("runs");
     // A crash with one child claimed and never finished.
-    let claimed = app.state.store.claim_next_child(foftsim::store::now()).await.expect("claims");
+    let claimed = app.sqlite().claim_next_child(foftsim::store::now()).await.expect("claims");
     assert!(claimed.is_some());
     let (_, before) = app.get_json(&format!("/studies/{id}/runs")).await;
     let dir = app.stop().await;

@@ -86,7 +86,7 @@ async fn default_experiment_has_full_resolution_trajectory() {
     )
     .bind(&id)
     .bind(&id)
-    .fetch_one(app.state.store.pool())
+    .fetch_one(app.sqlite().pool())
     .await
     .expect("row");
     assert_eq!(raw, 15 * 20_001 * 8);

@@ -91,6 +91,8 @@ impl PgStore {
             Err(e) if is_unique_violation(&e) => return Err(StoreError::Duplicate),
             Err(e) => return Err(e.into()),
         };
+        // Wakes the listening workers (helper `pgworker`'s src/store/pg/notify.rs) once the row is committed.
+        sqlx::query("SELECT pg_notify('foftsim_queued', '')").execute(&mut *tx).await?;
         tx.commit().await?;
         Ok(row.into())
     }
@@ -322,6 +324,8 @@ impl PgStore {
         .bind(id)
         .execute(&mut *tx)
         .await?;
+        // The worker holding a running row hears it at commit and stops the run.
+        sqlx::query("SELECT pg_notify('foftsim_cancel', $1)").bind(id.to_string()).execute(&mut *tx).await?;
         tx.commit().await?;
         Ok(CancelOutcome::Cancelled { was: status })
     }
@@ -409,7 +413,7 @@ impl PgStore {
 }
 
 /// Inserts a result's trajectory (its shape row and its blocks) in `tx`.
-async fn insert_trajectory(
+pub(super) async fn insert_trajectory(
     tx: &mut sqlx::Transaction<'static, sqlx_postgres::Postgres>,
     id: Uuid,
     trajectory: &EncodedTrajectory,

@@ -14,6 +14,8 @@
 //! wait for it, then find nothing to do.
 
 mod experiments;
+mod models;
+mod results;
 mod studies;
 
 use std::str::FromStr;
@@ -41,13 +43,23 @@ pub static MIGRATOR: LazyLock<Migrator> = LazyLock::new(|| {
 });
 
 /// (version, description, SQL) of every file in `migrations_pg/`, in order.
-const MIGRATIONS: &[(i64, &str, &str)] = &[(1, "schema", include_str!("../../../migrations_pg/0001_schema.sql"))];
+const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (1, "schema", include_str!("../../../migrations_pg/0001_schema.sql")),
+    (4, "models", include_str!("../../../migrations_pg/0004_models.sql")),
+];
 
 /// A handle to a PostgreSQL database; cheap to clone.
 #[derive(Debug, Clone)]
 pub struct PgStore {
     pool: PgPool,
+    /// What the pool connects with: readiness opens one connection of its own to tell why the pool cannot.
+    options: PgConnectOptions,
+    /// Turns for full-resolution trajectory reads (`--max-full-reads`), as on SQLite.
+    full_reads: std::sync::Arc<tokio::sync::Semaphore>,
 }
+
+/// How long readiness waits for the database to answer.
+pub const READY_TIMEOUT: Duration = Duration::from_secs(2);
 
 /// Connections per process unless configured: the API's reads and the workers' claims, heartbeats and commits.
 pub const DEFAULT_MAX_CONNECTIONS: u32 = 12;
@@ -70,10 +82,13 @@ impl PgStore {
             .min_connections(0)
             .acquire_timeout(Duration::from_secs(10))
             .idle_timeout(Some(Duration::from_secs(600)))
-            .connect_with(options)
+            .connect_with(options.clone())
             .await?;
         MIGRATOR.run(&pool).await?;
-        Ok(Self { pool })
+        let full_reads = std::sync::Arc::new(tokio::sync::Semaphore::new(usize::from(
+            crate::store::DEFAULT_MAX_FULL_READS,
+        )));
+        Ok(Self { pool, options, full_reads })
     }
 
     /// The underlying pool (tests use it to stage states).
@@ -86,13 +101,38 @@ impl PgStore {
         self.pool.close().await;
     }
 
-    /// Readiness: the database answers and its schema is migrated to this build's version. `Err` says why not.
+    /// Allows `n` (at least 1) full-resolution trajectory reads at once; call before cloning the store.
+    pub fn with_max_full_reads(mut self, n: usize) -> Self {
+        self.full_reads = std::sync::Arc::new(tokio::sync::Semaphore::new(n.max(1)));
+        self
+    }
+
+    /// The turns of full-resolution trajectory reads.
+    pub fn full_reads(&self) -> &std::sync::Arc<tokio::sync::Semaphore> {
+        &self.full_reads
+    }
+
+    /// Readiness: the database answers within [`READY_TIMEOUT`], accepts writes (not a read-only standby), and
+    /// its schema is migrated to this build's version. `Err` says why not: the connection's failure (refused,
+    /// unreachable), or the server's SQLSTATE with its meaning, or the schema version.
     pub async fn readiness(&self) -> Result<(), String> {
         let want = MIGRATOR.iter().map(|m| m.version).max().unwrap_or(0);
-        let have: Option<i64> = sqlx::query_scalar("SELECT MAX(version) FROM _sqlx_migrations WHERE success")
-            .fetch_one(&self.pool)
-            .await
-            .map_err(|e| format!("the database is unreachable: {e}"))?;
+        let probe = async {
+            let mut conn = self.pool.acquire().await?;
+            let have: Option<i64> = sqlx::query_scalar("SELECT MAX(version) FROM _sqlx_migrations WHERE success")
+                .fetch_one(&mut *conn)
+                .await?;
+            let read_only: String = sqlx::query_scalar("SHOW transaction_read_only").fetch_one(&mut *conn).await?;
+            Ok::<_, sqlx::Error>((have, read_only == "on"))
+        };
+        let (have, read_only) = match tokio::time::timeout(READY_TIMEOUT, probe).await {
+            Ok(Ok(found)) => found,
+            Ok(Err(sqlx::Error::PoolTimedOut)) | Err(_) => return Err(self.why_no_connection().await),
+            Ok(Err(e)) => return Err(describe(&e)),
+        };
+        if read_only {
+            return Err("the database is read-only (a standby, or default_transaction_read_only is on)".into());
+        }
         if have != Some(want) {
             return Err(format!(
                 "the database schema is at migration {}, this build needs {want}",
@@ -102,9 +142,80 @@ impl PgStore {
         Ok(())
     }
 
+    /// Why the pool gives no connection: one connection opened here, its error described.
+    async fn why_no_connection(&self) -> String {
+        use sqlx::ConnectOptions as _;
+        match tokio::time::timeout(READY_TIMEOUT, self.options.connect()).await {
+            Err(_) => format!("the database did not answer within {} s", READY_TIMEOUT.as_secs()),
+            Ok(Err(e)) => describe(&e),
+            Ok(Ok(conn)) => {
+                drop(conn);
+                format!("the database did not answer within {} s (no free connection)", READY_TIMEOUT.as_secs())
+            }
+        }
+    }
+
     async fn begin(&self) -> Result<Transaction<'static, Postgres>, StoreError> {
         Ok(self.pool.begin().await?)
     }
+}
+
+/// What an error from PostgreSQL means for a client, in words: the connection's failure, or the SQLSTATE with
+/// its name.
+pub fn describe(e: &sqlx::Error) -> String {
+    match e {
+        sqlx::Error::Io(io) => format!("the database is unreachable: {io}"),
+        sqlx::Error::Tls(t) => format!("the database is unreachable (TLS): {t}"),
+        sqlx::Error::PoolTimedOut => "the database is busy: no connection was free in time".into(),
+        sqlx::Error::PoolClosed => "the database pool is closed (the service is stopping)".into(),
+        sqlx::Error::Database(db) => {
+            let code = db.code().unwrap_or_default();
+            format!("the database answered SQLSTATE {code} ({}): {}", sqlstate_meaning(&code), db.message())
+        }
+        other => format!("the database failed: {other}"),
+    }
+}
+
+/// The name of a SQLSTATE (PostgreSQL's Appendix A) for the codes a service meets when its database is not
+/// serving, else its class.
+pub fn sqlstate_meaning(code: &str) -> &'static str {
+    match code {
+        "57P01" => "admin_shutdown: the server is shutting down",
+        "57P02" => "crash_shutdown: the server crashed",
+        "57P03" => "cannot_connect_now: the server is starting up or shutting down",
+        "53300" => "too_many_connections",
+        "53100" => "disk_full",
+        "53200" => "out_of_memory",
+        "28P01" => "invalid_password",
+        "28000" => "invalid_authorization_specification",
+        "3D000" => "invalid_catalog_name: no such database",
+        "42P01" => "undefined_table: the schema is not migrated",
+        "42501" => "insufficient_privilege",
+        "25006" => "read_only_sql_transaction: the database is read-only",
+        "40001" => "serialization_failure",
+        "40P01" => "deadlock_detected",
+        _ => match code.get(..2) {
+            Some("08") => "connection_exception",
+            Some("53") => "insufficient_resources",
+            Some("57") => "operator_intervention",
+            Some("58") => "system_error",
+            Some("XX") => "internal_error",
+            _ => "see PostgreSQL's error codes",
+        },
+    }
+}
+
+/// Whether a PostgreSQL error means the database cannot serve now (the request may succeed later: a 503), as
+/// [`StoreError::unavailable`] asks; `None` for every other error (a bug, a constraint).
+pub(crate) fn unavailable(db: &dyn sqlx::error::DatabaseError) -> Option<String> {
+    let code = db.code().unwrap_or_default();
+    let serving = matches!(code.get(..2), Some("08" | "53" | "57" | "58")) || code == "25006" || code == "28P01";
+    serving.then(|| format!("the database answered SQLSTATE {code} ({}): {}", sqlstate_meaning(&code), db.message()))
+}
+
+/// Whether a database error came from PostgreSQL (its SQLSTATE is text, not SQLite's numeric code).
+pub(crate) fn is_postgres_error(db: &dyn sqlx::error::DatabaseError) -> bool {
+    db.try_downcast_ref::<sqlx_postgres::PgDatabaseError>().is_some()
 }
 
 /// Whether `url` names a PostgreSQL database.
