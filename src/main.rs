@@ -25,7 +25,11 @@ fn main() -> anyhow::Result<ExitCode> {
         }
         Command::Serve(args) => {
             telemetry::init_subscriber(telemetry::DEFAULT_FILTER);
-            args.check().map_err(anyhow::Error::msg)?;
+            if let Err(why) = args.check() {
+                // A usage error, as clap's own: exit status 2.
+                eprintln!("error: {why}");
+                return Ok(ExitCode::from(2));
+            }
             let cfg = Config::from(args);
             let runtime = tokio::runtime::Builder::new_multi_thread()
                 .enable_all()

@@ -38,9 +38,9 @@ use uuid::Uuid;
 use crate::runner::{self, RunError};
 use crate::sim::{Flow, Observer, SimError};
 use crate::spec::{self, Limits};
+use crate::store::backend::Backend;
 use crate::store::codec::{self, EncodedTrajectory};
 use crate::store::studies::{ChildOutcome, ClaimedChild, FinishedChild};
-use crate::store::backend::Backend;
 use crate::store::{self as db, Status, Store, StoreError};
 
 pub use live::{Entry, Live, Registry};
@@ -1070,7 +1070,8 @@ pub const CLAIM_LEASE: Duration = Duration::from_secs(30);
 
 /// This process's name as a claimer: host and process id.
 fn worker_name() -> String {
-    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").map_or_else(|_| "host".into(), |h| h.trim().to_owned());
+    let host =
+        std::fs::read_to_string("/proc/sys/kernel/hostname").map_or_else(|_| "host".into(), |h| h.trim().to_owned());
     format!("{host}:{}:api", std::process::id())
 }
 

@@ -17,8 +17,8 @@ use uuid::Uuid;
 
 use super::codec::EncodedTrajectory;
 use super::experiments::{CancelOutcome, DeleteOutcome};
-use super::pg::{PgStore, is_postgres_url};
 use super::models::{DeleteModel, InsertModel, ModelRow, NewModel};
+use super::pg::{PgStore, is_postgres_url};
 use super::studies::{CancelStudy, ChildRow, Counts, DeleteStudy, NewChild, StudyRow, StudyState};
 use super::trajectories::{Columns, ResultRead};
 use super::{ExperimentRow, ListFilter, NewExperiment, Status, Store, StoreError};

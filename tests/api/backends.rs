@@ -40,7 +40,8 @@ async fn submit_get_list_and_delete(db: Db) {
     assert_eq!(app.db(), db);
     let a = app.submit_ok(&short_spec()).await;
     assert_eq!(a["status"], "queued");
-    let b = app.submit_ok(&json!({"name": "b", "controller": {"type": "ftsmc"}, "solver": {"duration": 0.3},
+    let b = app
+        .submit_ok(&json!({"name": "b", "controller": {"type": "ftsmc"}, "solver": {"duration": 0.3},
                                   "metrics": {"transient_time": 0.1}}))
         .await;
     let c = app.submit_ok(&short_spec()).await;
@@ -58,7 +59,8 @@ async fn submit_get_list_and_delete(db: Db) {
     // Newest first, two to a page, the cursor the last id of the page.
     let (code, page) = app.get_json("/experiments?limit=2").await;
     assert_eq!(code, 200);
-    let ids: Vec<&str> = page["items"].as_array().expect("items").iter().map(|e| e["id"].as_str().expect("id")).collect();
+    let ids: Vec<&str> =
+        page["items"].as_array().expect("items").iter().map(|e| e["id"].as_str().expect("id")).collect();
     assert_eq!(ids, [id_of(&c), id_of(&b)]);
     assert_eq!(page["next_cursor"], json!(id_of(&b)));
     let (_, rest) = app.get_json(&format!("/experiments?limit=2&cursor={}", id_of(&b))).await;
@@ -79,9 +81,8 @@ async fn submit_get_list_and_delete(db: Db) {
 
 async fn idempotency(db: Db) {
     let Some(app) = app(db).await else { return };
-    let send = |spec: Value| {
-        app.client.post(app.url("/experiments")).header("idempotency-key", "k-1").json(&spec).send()
-    };
+    let send =
+        |spec: Value| app.client.post(app.url("/experiments")).header("idempotency-key", "k-1").json(&spec).send();
     let first = send(short_spec()).await.expect("request");
     assert_eq!(first.status(), 202);
     let first: Value = first.json().await.expect("json");
@@ -135,8 +136,11 @@ async fn trajectory(db: Db) {
     let Some(app) = app(db).await else { return };
     let exp = app.submit_ok(&json!({"solver": {"duration": 0.5}, "metrics": {"transient_time": 0.2}})).await;
     let id = id_of(&exp);
-    let p = assert_problem(app.client.get(app.url(&format!("/experiments/{id}/trajectory"))).send().await.expect("req"), 409)
-        .await;
+    let p = assert_problem(
+        app.client.get(app.url(&format!("/experiments/{id}/trajectory"))).send().await.expect("req"),
+        409,
+    )
+    .await;
     assert_eq!(p["type"], "urn:foftsim:problem:no-trajectory");
     app.drain().await;
     let (code, full) = app.get_json(&format!("/experiments/{id}/trajectory")).await;
@@ -227,31 +231,34 @@ async fn studies(db: Db) {
         "name": "mc",
         "base": {"solver": {"duration": 0.3}, "metrics": {"transient_time": 0.1, "settling_tolerance": 0.05}, "noise": {}},
         "variants": [{"name": "foftntsm"}, {"name": "ftsmc", "set": {"/controller": {"type": "ftsmc"}}}],
-        "replicates": {"count": 3, "base_seed": 100},
+        "replicates": {"count": 5, "base_seed": 100},
         "keep_trajectories": "representatives"
     });
     let res = app.client.post(app.url("/studies")).json(&spec).send().await.expect("request");
     assert_eq!(res.status(), 202);
     let study: Value = res.json().await.expect("json");
     let id = study["id"].as_str().expect("id").to_owned();
-    assert_eq!(study["counts"]["queued"], 6);
-    assert_eq!(app.drain().await, 6);
+    assert_eq!(study["counts"]["queued"], 10);
+    assert_eq!(app.drain().await, 10);
     let (code, s) = app.get_json(&format!("/studies/{id}")).await;
     assert_eq!(code, 200);
     assert_eq!(s["status"], "succeeded", "{s}");
-    assert_eq!(s["counts"], json!({"queued": 0, "running": 0, "succeeded": 6, "failed": 0, "cancelled": 0}));
+    assert_eq!(s["counts"], json!({"queued": 0, "running": 0, "succeeded": 10, "failed": 0, "cancelled": 0}));
     assert_eq!(s["summary"]["complete"], true);
     let (_, runs) = app.get_json(&format!("/studies/{id}/runs?limit=1000")).await;
     let runs = runs["items"].as_array().expect("items").clone();
-    assert_eq!(runs.len(), 6);
+    assert_eq!(runs.len(), 10);
     let seeds: Vec<u64> = runs.iter().map(|r| r["seed"].as_u64().expect("seed")).collect();
     assert_eq!(seeds.iter().filter(|&&s| s == 100).count(), 2, "paired seeds: {seeds:?}");
     let (code, bands) = app.get_json(&format!("/studies/{id}/bands?variant=ftsmc&signal=tau")).await;
     assert_eq!(code, 200, "{bands}");
-    assert_eq!((bands["n"].clone(), bands["t"].as_array().map(Vec::len)), (json!(3), Some(301)), "{bands}");
-    // Representatives keep their trajectory; the others do not.
-    let kept: Vec<&Value> = runs.iter().filter(|r| r["has_trajectory"] == true).collect();
-    assert!(!kept.is_empty() && kept.len() < 6, "{runs:?}");
+    assert_eq!((bands["n"].clone(), bands["t"].as_array().map(Vec::len)), (json!(5), Some(301)), "{bands}");
+    // Representatives (nominal, best, median, worst per variant) keep their trajectory; the others do not.
+    for r in &runs {
+        let representative = r["representative"].as_array().is_some_and(|a| !a.is_empty());
+        assert_eq!(r["has_trajectory"], json!(representative), "{r}");
+    }
+    assert!(runs.iter().any(|r| r["has_trajectory"] == false), "{runs:?}");
     let (_, list) = app.get_json("/studies").await;
     assert_eq!(list["items"][0]["id"], json!(id));
     assert_eq!(delete(&app, &format!("/studies/{id}")).await.status(), 204);
@@ -266,7 +273,7 @@ async fn studies(db: Db) {
     assert_eq!(res.status(), 200);
     let (_, s) = app.get_json(&format!("/studies/{oid}")).await;
     assert_eq!(s["status"], "cancelled");
-    assert_eq!(s["counts"]["cancelled"], 6);
+    assert_eq!(s["counts"]["cancelled"], 10);
     assert_eq!(app.drain().await, 0, "nothing left to run");
 }
 
@@ -278,7 +285,7 @@ async fn models(db: Db) {
     assert_eq!(res.status(), 201);
     let model: Value = res.json().await.expect("json");
     let model_id = model["id"].as_str().expect("id").to_owned();
-    assert_eq!(model["joints"].as_array().map(Vec::len), Some(2), "{model}");
+    assert_eq!(model["summary"]["joints"].as_array().map(Vec::len), Some(2), "{model}");
     let again = upload().await.expect("request");
     assert_eq!(again.status(), 200, "the same text and name is the same model");
     assert_eq!(again.json::<Value>().await.expect("json")["id"], json!(model_id));
@@ -324,15 +331,16 @@ async fn postgres_readyz_names_the_sqlstate_and_the_schema_version() {
     let Some(app) = app(Db::Postgres).await else { return };
     let foftsim::store::backend::Backend::Postgres(pg) = &app.state.store else { panic!("PostgreSQL") };
     assert_eq!(app.get_json("/readyz").await.0, 200);
-    let db: String = sqlx::query_scalar("SELECT current_database()").fetch_one(pg.pool()).await.expect("name");
+    // An administrator's session of its own (not one of the pool's, which it ends).
+    use sqlx::Connection as _;
+    let mut admin = sqlx_postgres::PgConnection::connect_with(&pg.pool().connect_options()).await.expect("connect");
+    let db: String = sqlx::query_scalar("SELECT current_database()").fetch_one(&mut admin).await.expect("name");
     let read_only = format!("ALTER DATABASE {db} SET default_transaction_read_only = on");
-    sqlx::raw_sql(sqlx::AssertSqlSafe(read_only)).execute(pg.pool()).await.expect("alter");
+    sqlx::raw_sql(sqlx::AssertSqlSafe(read_only)).execute(&mut admin).await.expect("alter");
     // The pool's sessions predate the setting: end them, so that new ones read it.
-    sqlx::query("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = $1 AND pid <> pg_backend_pid()")
-        .bind(&db)
-        .execute(pg.pool())
-        .await
-        .expect("terminate");
+    let end_others =
+        "SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = $1 AND pid <> pg_backend_pid()";
+    sqlx::query(end_others).bind(&db).execute(&mut admin).await.expect("terminate");
     let deadline = Instant::now() + Duration::from_secs(10);
     let body = loop {
         let res = app.client.get(app.url("/readyz")).send().await.expect("request");
@@ -351,21 +359,12 @@ async fn postgres_readyz_names_the_sqlstate_and_the_schema_version() {
     assert_eq!(list["items"], json!([]), "nothing was accepted");
 
     let writable = format!("ALTER DATABASE {db} SET default_transaction_read_only = off");
-    let mut conn = pg.pool().acquire().await.expect("connection");
-    sqlx::raw_sql(sqlx::AssertSqlSafe(format!("SET default_transaction_read_only = off; {writable}")))
-        .execute(&mut *conn)
-        .await
-        .expect("alter back");
+    sqlx::raw_sql(sqlx::AssertSqlSafe(writable)).execute(&mut admin).await.expect("alter back");
     sqlx::query("DELETE FROM _sqlx_migrations WHERE version = (SELECT MAX(version) FROM _sqlx_migrations)")
-        .execute(&mut *conn)
+        .execute(&mut admin)
         .await
         .expect("delete");
-    sqlx::query("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE datname = $1 AND pid <> pg_backend_pid()")
-        .bind(&db)
-        .execute(&mut *conn)
-        .await
-        .expect("terminate");
-    drop(conn);
+    sqlx::query(end_others).bind(&db).execute(&mut admin).await.expect("terminate");
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
         let res = app.client.get(app.url("/readyz")).send().await.expect("request");

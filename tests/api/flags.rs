@@ -20,7 +20,7 @@ fn out_of_range_flags_are_refused_naming_the_flag_and_the_range() {
         (&["--shutdown-grace", "1e20"], "--shutdown-grace", "[0, 86400]"),
         (&["--shutdown-grace", "NaN"], "--shutdown-grace", "[0, 86400]"),
         (&["--shutdown-grace=-1"], "--shutdown-grace", "[0, 86400]"),
-        (&["--workers", "0"], "--workers", "1..=1024"),
+        (&["--workers", "1025"], "--workers", "0..=1024"),
         (&["--queue-capacity", "0"], "--queue-capacity", "1..=1000000"),
         (&["--max-steps", "0"], "--max-steps", "1..=1000000000"),
         (&["--max-exact-steps", "0"], "--max-exact-steps", "1..=10000000"),
@@ -32,7 +32,7 @@ fn out_of_range_flags_are_refused_naming_the_flag_and_the_range() {
         (&["--body-timeout", "inf"], "--body-timeout", "(0, 3600]"),
         (&["--idle-timeout", "5000"], "--idle-timeout", "(0, 3600]"),
         (&["--max-connections", "0"], "--max-connections", "1..=100000"),
-        (&["serve", "--workers", "0"], "--workers", "1..=1024"),
+        (&["serve", "--workers", "1025"], "--workers", "0..=1024"),
     ];
     for (args, flag, range) in cases {
         let msg = refusal(args);
@@ -69,5 +69,9 @@ fn the_binary_refuses_bad_flags_and_bad_environment_values_without_a_panic() {
     assert!(!err.contains("panicked"), "{err}");
     let (code, err) = run(&[], &[("FOFTSIM_WORKERS", "0")]);
     assert_eq!(code, Some(2), "{err}");
-    assert!(err.contains("--workers") && err.contains("0 is not in 1..=1024"), "{err}");
+    // 0 is the API alone, which only a shared (PostgreSQL) database allows: on SQLite nothing would ever run.
+    assert!(err.contains("--workers 0") && err.contains("postgres://") && err.contains("1 to 1024"), "{err}");
+    let (code, err) = run(&[], &[("FOFTSIM_WORKERS", "1025")]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--workers") && err.contains("1025 is not in 0..=1024"), "{err}");
 }

@@ -85,9 +85,8 @@ impl PgStore {
             .connect_with(options.clone())
             .await?;
         MIGRATOR.run(&pool).await?;
-        let full_reads = std::sync::Arc::new(tokio::sync::Semaphore::new(usize::from(
-            crate::store::DEFAULT_MAX_FULL_READS,
-        )));
+        let full_reads =
+            std::sync::Arc::new(tokio::sync::Semaphore::new(usize::from(crate::store::DEFAULT_MAX_FULL_READS)));
         Ok(Self { pool, options, full_reads })
     }
 

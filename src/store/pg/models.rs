@@ -83,8 +83,10 @@ impl PgStore {
     /// reference committed meanwhile is seen (READ COMMITTED: each count reads the latest commits).
     pub async fn delete_model(&self, id: Uuid) -> Result<DeleteModel, StoreError> {
         let mut tx = self.begin().await?;
-        let found: Option<i32> =
-            sqlx::query_scalar("SELECT 1 FROM models WHERE id = $1 FOR UPDATE").bind(id).fetch_optional(&mut *tx).await?;
+        let found: Option<i32> = sqlx::query_scalar("SELECT 1 FROM models WHERE id = $1 FOR UPDATE")
+            .bind(id)
+            .fetch_optional(&mut *tx)
+            .await?;
         if found.is_none() {
             tx.rollback().await?;
             return Ok(DeleteModel::NotFound);
@@ -94,8 +96,10 @@ impl PgStore {
             .bind(&pattern)
             .fetch_one(&mut *tx)
             .await?;
-        let studies: i64 =
-            sqlx::query_scalar("SELECT COUNT(*) FROM studies WHERE spec LIKE $1").bind(&pattern).fetch_one(&mut *tx).await?;
+        let studies: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM studies WHERE spec LIKE $1")
+            .bind(&pattern)
+            .fetch_one(&mut *tx)
+            .await?;
         if experiments > 0 || studies > 0 {
             tx.rollback().await?;
             let n = |v: i64| u64::try_from(v).unwrap_or(0);

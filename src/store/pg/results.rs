@@ -38,10 +38,11 @@ impl PgStore {
     /// read-only snapshot (the reader holds it, and a connection, until dropped).
     pub async fn get_result(&self, id: Uuid) -> Result<ResultRead, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY").await?;
-        let row: Option<(Status, bool)> = sqlx::query_as("SELECT status, keep_trajectory FROM experiments WHERE id = $1")
-            .bind(id)
-            .fetch_optional(&mut *tx)
-            .await?;
+        let row: Option<(Status, bool)> =
+            sqlx::query_as("SELECT status, keep_trajectory FROM experiments WHERE id = $1")
+                .bind(id)
+                .fetch_optional(&mut *tx)
+                .await?;
         Ok(match row {
             None => ResultRead::NotFound,
             Some((Status::Succeeded, keep)) => {
