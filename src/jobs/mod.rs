@@ -480,8 +480,9 @@ impl Jobs {
             Done::Cancelled { sim_time } => store.set_cancel_time(id, sim_time).await.map(|()| false),
             Done::Interrupted => Ok(false),
         };
+        // The row says how it ended (a cancel or a rescue may have won); a row back in the queue is forgotten here.
         let status = match stored {
-            Ok(_) => store.status(id).await,
+            Ok(_) => store.status(id).await.map(|s| s.filter(|s| s.is_final())),
             Err(e) => Err(e),
         };
         self.settle(id, status);

@@ -55,6 +55,14 @@ pub enum DeleteModel {
     },
 }
 
+impl DeleteModel {
+    /// [`DeleteModel::InUse`] when either count of referring rows is positive (both backends count alike).
+    pub(crate) fn in_use(experiments: i64, studies: i64) -> Option<Self> {
+        let n = |v: i64| u64::try_from(v).unwrap_or(0);
+        (experiments > 0 || studies > 0).then(|| Self::InUse { experiments: n(experiments), studies: n(studies) })
+    }
+}
+
 const COLUMNS: &str = "id, name, urdf, sha256, summary, created_at";
 
 /// The hex SHA-256 of a URDF text, as stored in `models.sha256`.
@@ -139,10 +147,9 @@ impl Store {
             .bind(&pattern)
             .fetch_one(&mut *tx)
             .await?;
-        if experiments > 0 || studies > 0 {
+        if let Some(in_use) = DeleteModel::in_use(experiments, studies) {
             tx.rollback().await?;
-            let n = |v: i64| u64::try_from(v).unwrap_or(0);
-            return Ok(DeleteModel::InUse { experiments: n(experiments), studies: n(studies) });
+            return Ok(in_use);
         }
         sqlx::query("DELETE FROM models WHERE id = ?").bind(&id_text).execute(&mut *tx).await?;
         tx.commit().await?;

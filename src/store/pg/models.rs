@@ -91,19 +91,17 @@ impl PgStore {
             tx.rollback().await?;
             return Ok(DeleteModel::NotFound);
         }
-        let pattern = format!("%{id}%");
-        let experiments: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM experiments WHERE spec LIKE $1")
-            .bind(&pattern)
-            .fetch_one(&mut *tx)
-            .await?;
-        let studies: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM studies WHERE spec LIKE $1")
-            .bind(&pattern)
-            .fetch_one(&mut *tx)
-            .await?;
-        if experiments > 0 || studies > 0 {
+        // One round trip for both counts (a reference is the id anywhere in a stored spec, as on SQLite).
+        let (experiments, studies): (i64, i64) = sqlx::query_as(
+            "SELECT (SELECT COUNT(*) FROM experiments WHERE spec LIKE $1), \
+                    (SELECT COUNT(*) FROM studies WHERE spec LIKE $1)",
+        )
+        .bind(format!("%{id}%"))
+        .fetch_one(&mut *tx)
+        .await?;
+        if let Some(in_use) = DeleteModel::in_use(experiments, studies) {
             tx.rollback().await?;
-            let n = |v: i64| u64::try_from(v).unwrap_or(0);
-            return Ok(DeleteModel::InUse { experiments: n(experiments), studies: n(studies) });
+            return Ok(in_use);
         }
         sqlx::query("DELETE FROM models WHERE id = $1").bind(id).execute(&mut *tx).await?;
         tx.commit().await?;
