@@ -34,9 +34,7 @@ async fn healthz(State(st): State<AppState>) -> Json<Health> {
 /// Readiness: the database can store work.
 ///
 /// 503 (a problem naming the reason) when the database file opened at start-up was deleted or replaced, its
-/// schema is not this build's, a write transaction cannot start or write, or its disk has less than 1 MiB free;
-/// on PostgreSQL, when the connection is refused or the server does not answer within 2 s (the reason names the
-/// failure, or the SQLSTATE and its name), the database is read-only, or its schema is not this build's.
+/// schema is not this build's, a write transaction cannot start or write, or its disk has less than 1 MiB free.
 #[utoipa::path(
     get,
     path = "/readyz",
@@ -44,8 +42,8 @@ async fn healthz(State(st): State<AppState>) -> Json<Health> {
     operation_id = "readyz",
     responses(
         (status = 200, description = "Ready.", body = Health),
-        (status = 503, description = "The database cannot store work: gone or replaced, unreachable, wrong \
-            schema, not writable, or its disk is (nearly) full; `detail` says which.", body = Problem,
+        (status = 503, description = "The database cannot store work: gone or replaced, wrong schema, not \
+            writable, or its disk is (nearly) full; `detail` says which.", body = Problem,
             content_type = "application/problem+json"),
     ),
 )]
