@@ -44,15 +44,6 @@ impl Application {
             .await
             .with_context(|| format!("opening {}", cfg.database))?
             .with_max_full_reads(cfg.max_full_reads);
-        // LEAD (issue 10): remove this check when `worker::spawn` is plugged in below (`run_until_stopped`).
-        if store.sqlite().is_none() && cfg.workers > 0 {
-            anyhow::bail!(
-                "--workers {} on PostgreSQL: in-process workers are not built into this binary yet; run \
-                 `foftsim serve --database {} --workers 0` and `foftsim worker` processes",
-                cfg.workers,
-                cfg.database
-            );
-        }
         let jobs = Jobs::new(
             store.clone(),
             JobsConfig {
@@ -113,12 +104,22 @@ impl Application {
     /// queue, and closes the database.
     pub async fn run_until_stopped(self) -> anyhow::Result<()> {
         let Self { listener, addr, state, stop, cfg } = self;
+        let worker_stop = CancellationToken::new();
+        let mut worker = None;
         if state.jobs.queues_in_memory() {
             state.jobs.spawn_workers(cfg.workers);
         } else {
-            // PostgreSQL: the API owns no queue. LEAD (issue 10): in-process workers (`--workers N > 0`) are helper
-            // `pgworker`'s claim loop; plug `worker::spawn(...)` in here, with `cfg.workers` as its concurrency.
+            // PostgreSQL: the API owns no queue; `--workers N > 0` runs the claim loop of `foftsim worker` in this
+            // process (N simulations at once), `--workers 0` the API alone.
             state.jobs.spawn_study_sweep();
+            if cfg.workers > 0 {
+                let mut opts = crate::worker::WorkerOptions::new(crate::worker::default_name(), cfg.workers);
+                opts.limits = cfg.limits;
+                opts.max_attempts = cfg.max_attempts;
+                opts.progress_interval = cfg.progress_interval;
+                opts.shutdown_grace = cfg.shutdown_grace;
+                worker = Some(crate::worker::spawn(&state.store, opts, worker_stop.clone())?);
+            }
         }
         tracing::info!(%addr, workers = cfg.workers, queue_capacity = cfg.queue_capacity, "serving");
         let app = api::router(state.clone());
@@ -135,6 +136,10 @@ impl Application {
             }
         };
         serve(listener, app, timeouts, cfg.max_connections, stopping, signal).await;
+        worker_stop.cancel();
+        if let Some(worker) = worker {
+            worker.wait().await;
+        }
         state.jobs.shutdown(cfg.shutdown_grace).await;
         state.store.close().await;
         tracing::info!("stopped");

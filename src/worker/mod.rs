@@ -231,9 +231,10 @@ struct Active {
     stop: Arc<AtomicBool>,
 }
 
-#[derive(Debug)]
 struct Shared {
     store: PgStore,
+    /// What a spec's `model` names: the shared database's registry, then the built-ins.
+    models: Arc<dyn crate::models::ModelSource>,
     opts: WorkerOptions,
     active: Mutex<HashMap<Uuid, Active>>,
     /// Work may be queued: claim (a notification, a rescue, a reconnection).
@@ -260,8 +261,13 @@ pub fn spawn(backend: &Backend, opts: WorkerOptions, shutdown: CancellationToken
     }
     let stats = Arc::new(Stats::default());
     let name = opts.name.clone();
+    let models: Arc<dyn crate::models::ModelSource> = Arc::new(crate::models::Chain(
+        crate::registry::ModelRegistry::new(backend.clone()),
+        crate::models::Builtins,
+    ));
     let shared = Arc::new(Shared {
         store: store.clone(),
+        models,
         opts,
         active: Mutex::default(),
         wake: Notify::new(),
@@ -452,7 +458,8 @@ impl Shared {
         let writes = Arc::clone(&observer.writes);
         let (spec, limits) = (run.claim.spec.clone(), self.opts.limits);
         let child = run.study.map(|_| run.keep_trajectory);
-        let done = tokio::task::spawn_blocking(move || run::run_blocking(&spec, &limits, observer, child))
+        let models = Arc::clone(&self.models);
+        let done = tokio::task::spawn_blocking(move || run::run_blocking(&spec, &limits, &*models, observer, child))
             .await
             .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
         add(&self.stats.progress_writes, writes.load(Ordering::Relaxed));

@@ -86,7 +86,13 @@ impl Observer for RunObserver {
 /// Runs `spec_text` and encodes its result. Never panics. A study child (`child = Some(keep_trajectory)`) runs at
 /// full output resolution for its bucket summary, and a kept trajectory is then thinned to the spec's
 /// `output.every`, as the in-process jobs do.
-pub(crate) fn run_blocking(spec_text: &str, limits: &Limits, mut observer: RunObserver, child: Option<bool>) -> Done {
+pub(crate) fn run_blocking(
+    spec_text: &str,
+    limits: &Limits,
+    models: &dyn crate::models::ModelSource,
+    mut observer: RunObserver,
+    child: Option<bool>,
+) -> Done {
     let mut spec = match spec::parse_json(spec_text) {
         Ok(spec) => spec,
         Err(e) => return Done::Failed { message: format!("the stored spec no longer parses: {e}"), sim_time: None },
@@ -98,9 +104,8 @@ pub(crate) fn run_blocking(spec_text: &str, limits: &Limits, mut observer: RunOb
         spec.output.every = 1;
     }
     let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
-        // TODO(lead): chain the model registry before the built-ins once it reads PostgreSQL
-        // (`models::Chain(registry, Builtins)`, as the in-process jobs do); uploaded models are not resolved here yet.
-        runner::run_spec_with(&spec, limits, &crate::models::Builtins, &mut observer)
+        // The registry of the shared database (uploaded models, cached per process), then the built-ins.
+        runner::run_spec_with(&spec, limits, models, &mut observer)
     }));
     match run {
         Ok(Ok(mut outcome)) => {

@@ -409,3 +409,36 @@ async fn postgres_readyz_names_a_refused_connection() {
     let res = app.submit(&short_spec()).await;
     assert_eq!(res.status(), 503, "{}", res.text().await.unwrap_or_default());
 }
+
+/// `serve --database postgres://… --workers 2`: the API process runs the claim loop of `foftsim worker` in
+/// process, so a submission (the paper arm, and a model uploaded to the shared registry) ends `succeeded` with no
+/// other process, its trajectory readable, and a graceful stop leaves nothing `running`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn postgres_serve_with_in_process_workers_runs_submissions() {
+    let Some(app) = spawn_on(Db::Postgres, Options { workers: 2, ..Options::default() }).await else { return };
+    let text = foftsim_urdf::builtin("double_pendulum").expect("built in").to_owned();
+    let res = app.client.post(app.url("/models")).json(&json!({"name": "dp", "urdf": text})).send().await;
+    let res = res.expect("request");
+    assert_eq!(res.status(), 201);
+    let model_id = res.json::<Value>().await.expect("json")["id"].as_str().expect("id").to_owned();
+    let paper = app.submit_ok(&short_spec()).await;
+    let uploaded =
+        app.submit_ok(&json!({"model": model_id, "solver": {"duration": 0.2}, "metrics": {"transient_time": 0.1}})).await;
+    for exp in [&paper, &uploaded] {
+        let id = id_of(exp);
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let done = loop {
+            let body = app.experiment(&id).await;
+            if body["status"] != "queued" && body["status"] != "running" {
+                break body;
+            }
+            assert!(Instant::now() < deadline, "still {} after 60 s", body["status"]);
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        };
+        assert_eq!(done["status"], "succeeded", "{done}");
+        assert_eq!(done["progress"], 1.0);
+        let (status, traj) = app.get_json(&format!("/experiments/{id}/trajectory?max_points=50")).await;
+        assert_eq!(status, 200, "{traj}");
+        assert_eq!(traj["q"].as_array().expect("q").len(), 2);
+    }
+}
