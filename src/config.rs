@@ -101,6 +101,11 @@ pub struct ServeArgs {
     /// migrated on start.
     #[arg(long, env = "FOFTSIM_DATABASE", default_value = "sqlite://foftsim.db")]
     pub database: String,
+    /// Object store for trajectory blobs, with a PostgreSQL database: `file:///absolute/dir` or
+    /// `s3://bucket/prefix` (a build with `--features s3`; endpoint and credentials from AWS_* variables).
+    /// Default: trajectories stay in the database (a SQLite database always keeps them).
+    #[arg(long, env = "FOFTSIM_BLOB_STORE")]
+    pub blob_store: Option<String>,
     /// Number of simulation workers (blocking threads), 1 to 1024. Default: the number of cores.
     #[arg(long, env = "FOFTSIM_WORKERS", value_parser = RangedU64ValueParser::<usize>::new().range(1..=1024))]
     pub workers: Option<usize>,
@@ -217,6 +222,8 @@ fn seconds(lo: f64, lo_open: bool, hi: f64) -> impl Fn(&str) -> Result<f64, Stri
 pub struct Config {
     pub bind: SocketAddr,
     pub database: String,
+    /// `--blob-store`: where trajectory blobs go (PostgreSQL only); `None`: in the database.
+    pub blob_store: Option<String>,
     pub workers: usize,
     pub queue_capacity: usize,
     pub limits: Limits,
@@ -262,6 +269,7 @@ impl From<ServeArgs> for Config {
         Self {
             bind: a.bind,
             database: a.database,
+            blob_store: a.blob_store.filter(|u| !u.is_empty()),
             workers: a.workers.unwrap_or_else(default_workers),
             queue_capacity: a.queue_capacity.max(1),
             limits: Limits {

@@ -40,6 +40,11 @@ pub struct Application {
 impl Application {
     /// Opens and migrates the database, re-queues interrupted experiments, and binds the listener.
     pub async fn build(cfg: Config) -> anyhow::Result<Self> {
+        if let Some(url) = &cfg.blob_store {
+            // A bad URL is named first; a good one still needs a PostgreSQL database, which `serve` does not open yet.
+            crate::store::blob::BlobStore::from_url(url)?;
+            return Err(crate::store::blob::BlobError::NotWithSqlite.into());
+        }
         let store = Store::connect(&cfg.database)
             .await
             .with_context(|| format!("opening {}", cfg.database))?

@@ -1,9 +1,14 @@
 //! The store's conformance suite, written once and run against both backends (`sqlite::*` on a temporary SQLite
 //! file, `postgres::*` on a database of the throwaway PostgreSQL cluster, `tests/pg_support`): the status machine,
 //! batched claims, cancel races, restart and rescue, fenced completion, idempotency, listing and deletion. Then the
-//! tests of PostgreSQL alone: the cluster harness, migrations under the advisory lock, leases and heartbeats.
+//! tests of PostgreSQL alone: the cluster harness, migrations under the advisory lock, leases and heartbeats. The
+//! suite runs a third time on PostgreSQL with a `file://` blob store (`postgres_blob::*`), and `blob_store::*`
+//! tests the blob store's own rules.
 
 mod pg_support;
+
+/// Trajectory blobs in a `file://` blob store (`--blob-store`) on PostgreSQL.
+mod blob_store;
 
 use std::collections::HashSet;
 use std::time::Duration;
@@ -20,12 +25,16 @@ use uuid::Uuid;
 enum Kind {
     Sqlite,
     Postgres,
+    /// PostgreSQL with trajectories in a `file://` blob store (a temporary directory).
+    PostgresBlob,
 }
 
 /// A store under test and what reopens it.
 struct Db {
     backend: Backend,
     url: String,
+    /// The `--blob-store` URL, for [`Kind::PostgresBlob`].
+    blob_url: Option<String>,
     _dir: Option<tempfile::TempDir>,
 }
 
@@ -38,9 +47,16 @@ impl Db {
                 (format!("sqlite://{}", dir.path().join("conformance.db").display()), Some(dir))
             }
             Kind::Postgres => (pg_support::shared()?.fresh_database().await, None),
+            Kind::PostgresBlob => {
+                (pg_support::shared()?.fresh_database().await, Some(tempfile::tempdir().expect("temporary directory")))
+            }
         };
-        let backend = Backend::connect(&url).await.expect("connect");
-        Some(Self { backend, url, _dir: dir })
+        let blob_url = match kind {
+            Kind::PostgresBlob => dir.as_ref().map(|d| format!("file://{}/blobs", d.path().display())),
+            _ => None,
+        };
+        let backend = Backend::open(&url, blob_url.as_deref()).await.expect("connect");
+        Some(Self { backend, url, blob_url, _dir: dir })
     }
 
     /// What a crash of every process using the store leaves: the connections dropped without finishing anything,
@@ -50,7 +66,7 @@ impl Db {
             p.close().await;
         }
         tokio::time::sleep(LEASE + Duration::from_millis(50)).await;
-        self.backend = Backend::connect(&self.url).await.expect("reopen");
+        self.backend = Backend::open(&self.url, self.blob_url.as_deref()).await.expect("reopen");
     }
 }
 
@@ -478,6 +494,12 @@ macro_rules! conformance {
                 super::$test(super::Kind::Postgres).await
             })*
         }
+        mod postgres_blob {
+            $(#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn $test() {
+                super::$test(super::Kind::PostgresBlob).await
+            })*
+        }
     };
 }
 
@@ -551,7 +573,8 @@ async fn concurrent_first_starts_migrate_once() {
         .fetch_all(stores[0].pool())
         .await
         .expect("read migrations");
-    assert_eq!(applied, vec![(1, true)]);
+    let all: Vec<(i64, bool)> = foftsim::store::pg::MIGRATOR.iter().map(|m| (m.version, true)).collect();
+    assert_eq!(applied, all);
     stores[0].readiness().await.expect("ready");
     // A second start of a migrated database is a no-op, and the checksums match.
     PgStore::connect(&url).await.expect("restart");

@@ -107,6 +107,10 @@ pub enum ApiError {
     QueueFull { retry_after_secs: u64 },
     #[error("{0}")]
     Unavailable(String),
+    /// A stored result that does not match its row (a trajectory blob missing, or of another size or hash): a 500
+    /// that names the experiment, instead of wrong numbers.
+    #[error("{0}")]
+    DamagedResult(String),
     #[error(transparent)]
     Internal(#[from] anyhow::Error),
 }
@@ -114,6 +118,10 @@ pub enum ApiError {
 impl From<StoreError> for ApiError {
     /// A database that cannot serve now (full disk, I/O error, file gone) is a 503 naming why; anything else a 500.
     fn from(e: StoreError) -> Self {
+        if let StoreError::DamagedResult { .. } = &e {
+            tracing::error!(error = %e, "a stored result is damaged");
+            return Self::DamagedResult(e.to_string());
+        }
         match e.unavailable() {
             Some(why) => {
                 tracing::warn!(error = %e, "the database cannot serve this request");
@@ -140,7 +148,7 @@ impl ApiError {
                 StatusCode::UNPROCESSABLE_ENTITY
             }
             Self::QueueFull { .. } | Self::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
-            Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+            Self::Internal(_) | Self::DamagedResult(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
 
@@ -173,6 +181,7 @@ impl ApiError {
             Self::QueueFull { .. } => ("queue-full", "The queue is full"),
             Self::Unavailable(_) => ("unavailable", "Service unavailable"),
             Self::Internal(_) => ("internal", "Internal server error"),
+            Self::DamagedResult(_) => ("damaged-result", "A stored result is damaged"),
         }
     }
 
@@ -249,6 +258,15 @@ mod tests {
         assert_eq!(p.status, 422);
         assert_eq!(p.type_, "urn:foftsim:problem:invalid-spec");
         assert_eq!(p.errors.as_ref().map(Vec::len), Some(2));
+    }
+
+    #[test]
+    fn a_damaged_result_is_a_500_naming_the_experiment() {
+        let id = uuid::Uuid::now_v7();
+        let why = "the SHA-256 of its blob trajectories/x/1.ab is not the one the database recorded".to_owned();
+        let p = ApiError::from(StoreError::DamagedResult { experiment: id, why }).problem();
+        assert_eq!((p.status, p.type_.as_str()), (500, "urn:foftsim:problem:damaged-result"));
+        assert!(p.detail.contains(&id.to_string()) && p.detail.contains("SHA-256"), "{}", p.detail);
     }
 
     #[test]

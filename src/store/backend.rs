@@ -339,6 +339,78 @@ impl Backend {
     }
 }
 
+impl Backend {
+    /// Opens the database at `url` as [`Backend::connect`] does, with trajectories in the blob store at
+    /// `blob_store` when given (`--blob-store`; see [`super::blob::BlobStore::from_url`]). The blob store URL is
+    /// checked first, so a bad one fails before any connection. A blob store with a SQLite database is
+    /// [`BlobError::NotWithSqlite`](super::blob::BlobError::NotWithSqlite): SQLite keeps trajectories in its file.
+    pub async fn open(url: &str, blob_store: Option<&str>) -> Result<Self, StoreError> {
+        let blobs = blob_store.map(super::blob::BlobStore::from_url).transpose()?;
+        if blobs.is_some() && !is_postgres_url(url) {
+            return Err(super::blob::BlobError::NotWithSqlite.into());
+        }
+        Self::connect(url).await?.with_blob_store(blobs)
+    }
+
+    /// Puts trajectories in `blobs` from now on (PostgreSQL only; `None` keeps them in the database).
+    pub fn with_blob_store(self, blobs: Option<super::blob::BlobStore>) -> Result<Self, StoreError> {
+        match (self, blobs) {
+            (Self::Sqlite(_), Some(_)) => Err(super::blob::BlobError::NotWithSqlite.into()),
+            (Self::Postgres(p), blobs) => Ok(Self::Postgres(p.with_blob_store(blobs))),
+            (s, None) => Ok(s),
+        }
+    }
+
+    /// The blob store of trajectories, if any.
+    pub fn blob_store(&self) -> Option<&super::blob::BlobStore> {
+        match self {
+            Self::Sqlite(_) => None,
+            Self::Postgres(p) => p.blob_store(),
+        }
+    }
+
+    /// The status of an experiment and, if it succeeded, its trajectory's shape and a reader of its blocks, from
+    /// one snapshot (see [`Store::get_result`]; on PostgreSQL with a blob store, the blob is checked first).
+    pub async fn get_result(&self, id: Uuid) -> Result<ResultRead, StoreError> {
+        match self {
+            Self::Sqlite(s) => s.get_result(id).await,
+            Self::Postgres(p) => p.get_result(id).await,
+        }
+    }
+
+    /// Deletes the trajectory blobs no row references, once older than `older_than` (a grace that must exceed a
+    /// lease plus the commit's retries: see [`super::pg::DEFAULT_ORPHAN_GRACE`]). Nothing to do without a blob
+    /// store (SQLite never has one).
+    pub async fn sweep_orphan_blobs(&self, older_than: Duration) -> Result<super::pg::Swept, StoreError> {
+        match self {
+            Self::Sqlite(_) => Ok(super::pg::Swept::default()),
+            Self::Postgres(p) => p.sweep_orphan_blobs(older_than).await,
+        }
+    }
+
+    /// Runs [`Backend::sweep_orphan_blobs`] every `every` until `stop` is cancelled (first after one `every`),
+    /// logging what it deleted and any failure. Any number of processes may sweep at once: a delete of a blob
+    /// already deleted is fine. Returns at once without a blob store.
+    pub async fn run_orphan_sweeps(self, every: Duration, grace: Duration, stop: tokio_util::sync::CancellationToken) {
+        if self.blob_store().is_none() {
+            return;
+        }
+        loop {
+            tokio::select! {
+                () = stop.cancelled() => return,
+                () = tokio::time::sleep(every) => {}
+            }
+            match self.sweep_orphan_blobs(grace).await {
+                Ok(swept) if swept.deleted > 0 => {
+                    tracing::info!(deleted = swept.deleted, old = swept.old, "deleted orphaned trajectory blobs");
+                }
+                Ok(_) => {}
+                Err(e) => tracing::warn!(error = %e, "the sweep of orphaned trajectory blobs failed"),
+            }
+        }
+    }
+}
+
 /// Whether `claim` still holds its SQLite row: `running` under the claim's attempt.
 async fn held(s: &Store, claim: &Claim) -> Result<bool, StoreError> {
     Ok(s.get_experiment(claim.id).await?.is_some_and(|r| r.status == Status::Running && r.attempts == claim.attempt))

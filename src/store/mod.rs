@@ -14,6 +14,7 @@
 //! replaced database is reported ([`StoreError::Vanished`]) instead of being written to unseen or recreated empty.
 
 pub mod backend;
+pub mod blob;
 pub mod codec;
 pub mod experiments;
 pub mod models;
@@ -50,6 +51,12 @@ pub enum StoreError {
     /// The database file opened at start-up is no longer at its path (deleted, moved or replaced).
     #[error("{0}")]
     Vanished(String),
+    /// The blob store failed (`--blob-store`).
+    #[error(transparent)]
+    Blob(#[from] blob::BlobError),
+    /// A stored result does not match what its row recorded (its blob is missing, or of another size or hash).
+    #[error("the stored trajectory of experiment {experiment} is damaged: {why}")]
+    DamagedResult { experiment: uuid::Uuid, why: String },
 }
 
 /// SQLite's primary result codes (the low byte of an extended code) that mean the database cannot serve now.
@@ -67,6 +74,7 @@ impl StoreError {
     pub fn unavailable(&self) -> Option<String> {
         match self {
             Self::Vanished(why) => Some(why.clone()),
+            Self::Blob(blob::BlobError::Store(e)) => Some(format!("the blob store cannot serve now: {e}")),
             Self::Db(sqlx::Error::PoolTimedOut) => Some("the database is busy: no connection was free in time".into()),
             Self::Db(sqlx::Error::Io(e)) => Some(format!("the database is unreachable: {e}")),
             Self::Db(sqlx::Error::Database(db)) => {

@@ -53,24 +53,100 @@ pub enum ResultRead {
 
 /// Reads the blocks of one stored trajectory inside the read transaction that found it, so every block comes from
 /// the same snapshot as the status: a `DELETE` that commits meanwhile does not cut a read short. Holding it holds
-/// one database connection (and keeps the WAL from being checkpointed past it); drop it when done.
+/// one database connection (and keeps the WAL from being checkpointed past it); drop it when done. On PostgreSQL
+/// with a blob store, it reads the blocks from the blob instead (see [`BlobReader`]).
 #[derive(Debug)]
 pub struct ResultReader {
-    tx: Transaction<'static, Sqlite>,
-    id: Uuid,
+    inner: Reader,
+}
+
+#[derive(Debug)]
+enum Reader {
+    Sqlite { tx: Transaction<'static, Sqlite>, id: Uuid },
+    Postgres { tx: Transaction<'static, sqlx_postgres::Postgres>, id: Uuid },
+    Blob(BlobReader),
 }
 
 impl ResultReader {
+    /// A reader of the blocks in PostgreSQL's `trajectory_chunks`, in the read transaction that found the row.
+    pub(crate) fn postgres(tx: Transaction<'static, sqlx_postgres::Postgres>, id: Uuid) -> Self {
+        Self { inner: Reader::Postgres { tx, id } }
+    }
+
+    /// A reader of the blocks of a blob.
+    pub(crate) fn blob(reader: BlobReader) -> Self {
+        Self { inner: Reader::Blob(reader) }
+    }
+
     /// Block `chunk` of column `col` (`rows` values), decoded; `None` if it is not stored.
     pub async fn block(&mut self, col: usize, chunk: usize, rows: usize) -> Result<Option<Vec<f64>>, StoreError> {
-        let data: Option<Vec<u8>> =
-            sqlx::query_scalar("SELECT data FROM trajectory_chunks WHERE experiment_id = ? AND col = ? AND chunk = ?")
-                .bind(self.id.to_string())
-                .bind(i64::try_from(col).unwrap_or(i64::MAX))
-                .bind(i64::try_from(chunk).unwrap_or(i64::MAX))
-                .fetch_optional(&mut *self.tx)
-                .await?;
+        let big = |n: usize| i64::try_from(n).unwrap_or(i64::MAX);
+        let data: Option<Vec<u8>> = match &mut self.inner {
+            Reader::Sqlite { tx, id } => {
+                sqlx::query_scalar(
+                    "SELECT data FROM trajectory_chunks WHERE experiment_id = ? AND col = ? AND chunk = ?",
+                )
+                .bind(id.to_string())
+                .bind(big(col))
+                .bind(big(chunk))
+                .fetch_optional(&mut **tx)
+                .await?
+            }
+            Reader::Postgres { tx, id } => {
+                let small = |n: usize| i32::try_from(n).unwrap_or(i32::MAX);
+                sqlx::query_scalar(
+                    "SELECT data FROM trajectory_chunks WHERE experiment_id = $1 AND col = $2 AND chunk = $3",
+                )
+                .bind(*id)
+                .bind(small(col))
+                .bind(small(chunk))
+                .fetch_optional(&mut **tx)
+                .await?
+            }
+            Reader::Blob(blob) => return blob.block(col, chunk, rows).await.map(Some),
+        };
         data.map(|d| codec::decode_chunk(&d, rows).map_err(|e| StoreError::Corrupt(e.to_string()))).transpose()
+    }
+}
+
+/// The blocks of a trajectory stored as one blob (`--blob-store`): a block is a byte range of the blob, found by
+/// the block lengths its row recorded. The blob's size and SHA-256 were checked against the row before this reader
+/// was made; a small blob is held in memory from that check, a large one is read a block at a time.
+#[derive(Debug)]
+pub struct BlobReader {
+    pub(crate) store: super::blob::BlobStore,
+    pub(crate) experiment: Uuid,
+    pub(crate) key: String,
+    /// Byte offsets of the blocks: block `i` is `offsets[i]..offsets[i + 1]`.
+    pub(crate) offsets: Vec<u64>,
+    /// Blocks per column.
+    pub(crate) per_column: usize,
+    /// The whole blob, when it was small enough to keep from the check.
+    pub(crate) whole: Option<bytes::Bytes>,
+}
+
+impl BlobReader {
+    async fn block(&mut self, col: usize, chunk: usize, rows: usize) -> Result<Vec<f64>, StoreError> {
+        let damaged = |why: String| StoreError::DamagedResult { experiment: self.experiment, why };
+        let i = col * self.per_column + chunk;
+        let (Some(&lo), Some(&hi)) = (self.offsets.get(i), self.offsets.get(i + 1)) else {
+            return Err(damaged(format!("block {chunk} of column {col} is not in its blob")));
+        };
+        let data = match &self.whole {
+            Some(whole) => whole.slice(lo as usize..hi as usize),
+            None => self.store.get_range(&self.key, lo..hi).await.map_err(|e| match e {
+                super::blob::BlobError::NotFound(_) => damaged(format!("its blob {} is gone", self.key)),
+                other => other.into(),
+            })?,
+        };
+        if data.len() as u64 != hi - lo {
+            return Err(damaged(format!(
+                "block {chunk} of column {col}: {} bytes read, {} expected",
+                data.len(),
+                hi - lo
+            )));
+        }
+        codec::decode_chunk(&data, rows).map_err(|e| damaged(format!("block {chunk} of column {col}: {e}")))
     }
 }
 
@@ -106,7 +182,7 @@ impl Store {
                     .await
                     .map_err(|e| self.db_error(e))?;
                 match stored {
-                    Some(stored) => ResultRead::Found(stored, ResultReader { tx, id }),
+                    Some(stored) => ResultRead::Found(stored, ResultReader { inner: Reader::Sqlite { tx, id } }),
                     None => {
                         let child: Option<i64> =
                             sqlx::query_scalar("SELECT keep_trajectory FROM experiments WHERE id = ?")

@@ -67,6 +67,7 @@ fn defaults_in(cell: &str, n: usize) -> Vec<Option<String>> {
 const SAMPLES: &[(&str, &str)] = &[
     ("bind", "127.0.0.1:9"),
     ("database", "sqlite://elsewhere.db"),
+    ("blob-store", "file:///tmp/elsewhere-blobs"),
     ("workers", "3"),
     ("queue-capacity", "17"),
     ("max-steps", "12345"),

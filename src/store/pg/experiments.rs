@@ -5,11 +5,10 @@ use std::time::Duration;
 
 use uuid::Uuid;
 
-use super::PgStore;
+use super::{PgStore, trajectories};
 use crate::store::backend::{Claim, Rescued};
-use crate::store::codec::{self, EncodedTrajectory};
+use crate::store::codec::EncodedTrajectory;
 use crate::store::experiments::{CancelOutcome, DeleteOutcome};
-use crate::store::trajectories::Columns;
 use crate::store::{ExperimentRow, ListFilter, NewExperiment, Status, StoreError};
 
 type Time = chrono::DateTime<chrono::Utc>;
@@ -241,12 +240,35 @@ impl PgStore {
     }
 
     /// Stores the result of `claim` and marks it `succeeded`, in one transaction, only if the row is still
-    /// `running` under the claim's attempt (fenced): `false`, and nothing written, otherwise.
+    /// `running` under the claim's attempt (fenced): `false`, and nothing written, otherwise. With a blob store,
+    /// the trajectory's blob is written first and the commit records its key, size and hash; a refused commit
+    /// deletes that blob again (see [`super::trajectories`]).
     pub async fn finish_succeeded(
         &self,
         claim: &Claim,
         metrics_json: &str,
         trajectory: Option<&EncodedTrajectory>,
+        buckets: Option<&[u8]>,
+        now: Time,
+    ) -> Result<bool, StoreError> {
+        let blob = match trajectory {
+            Some(t) => self.put_blob(claim, t).await?,
+            None => None,
+        };
+        let committed = self.commit_succeeded(claim, metrics_json, trajectory, blob.as_ref(), buckets, now).await;
+        if let (Some(blob), Ok(false)) = (&blob, &committed) {
+            self.discard_blob(blob).await;
+        }
+        committed
+    }
+
+    /// The fenced commit of [`PgStore::finish_succeeded`].
+    async fn commit_succeeded(
+        &self,
+        claim: &Claim,
+        metrics_json: &str,
+        trajectory: Option<&EncodedTrajectory>,
+        blob: Option<&trajectories::BlobRef>,
         buckets: Option<&[u8]>,
         now: Time,
     ) -> Result<bool, StoreError> {
@@ -269,7 +291,7 @@ impl PgStore {
             return Ok(false);
         }
         if let Some(trajectory) = trajectory {
-            insert_trajectory(&mut tx, claim.id, trajectory).await?;
+            trajectories::insert_trajectory(&mut tx, claim.id, trajectory, blob).await?;
         }
         tx.commit().await?;
         Ok(true)
@@ -351,100 +373,10 @@ impl PgStore {
             tx.rollback().await?;
             return Ok(DeleteOutcome::NotFinal(status));
         }
+        let blobs = trajectories::blob_keys_of_experiment(&mut tx, id).await?;
         sqlx::query("DELETE FROM experiments WHERE id = $1").bind(id).execute(&mut *tx).await?;
         tx.commit().await?;
+        self.delete_blobs(&blobs).await;
         Ok(DeleteOutcome::Deleted)
     }
-
-    /// The stored trajectory of an experiment, decoded (one read transaction: shape and blocks of one snapshot).
-    pub async fn trajectory_columns(&self, id: Uuid) -> Result<Option<Columns>, StoreError> {
-        #[derive(sqlx::FromRow)]
-        struct Shape {
-            encoding: String,
-            row_count: i64,
-            column_names: String,
-            data: Vec<u8>,
-            chunk_rows: Option<i64>,
-        }
-        let mut tx = self.pool.begin_with("BEGIN ISOLATION LEVEL REPEATABLE READ READ ONLY").await?;
-        let shape: Option<Shape> = sqlx::query_as(
-            "SELECT encoding, row_count, column_names, data, chunk_rows FROM trajectories WHERE experiment_id = $1",
-        )
-        .bind(id)
-        .fetch_optional(&mut *tx)
-        .await?;
-        let Some(shape) = shape else { return Ok(None) };
-        let corrupt = |e: String| StoreError::Corrupt(e);
-        let names: Vec<String> = serde_json::from_str(&shape.column_names).map_err(|e| corrupt(e.to_string()))?;
-        let rows = usize::try_from(shape.row_count).map_err(|e| corrupt(e.to_string()))?;
-        let Some(chunk_rows) = shape.chunk_rows.and_then(|n| usize::try_from(n).ok()).filter(|&n| n > 0) else {
-            return codec::decode(&shape.encoding, rows, names, &shape.data)
-                .map(Some)
-                .map_err(|e| corrupt(e.to_string()));
-        };
-        let blocks: Vec<(i32, i32, Vec<u8>)> = sqlx::query_as(
-            "SELECT col, chunk, data FROM trajectory_chunks WHERE experiment_id = $1 ORDER BY col, chunk",
-        )
-        .bind(id)
-        .fetch_all(&mut *tx)
-        .await?;
-        tx.commit().await?;
-        let per_column = codec::chunk_count(rows, chunk_rows);
-        let mut columns: Columns = names.into_iter().map(|n| (n, Vec::with_capacity(rows))).collect();
-        if blocks.len() != columns.len() * per_column {
-            return Err(corrupt(format!(
-                "trajectory of {id}: {} blocks stored, {} expected",
-                blocks.len(),
-                columns.len() * per_column
-            )));
-        }
-        for (col, chunk, data) in blocks {
-            let (col, chunk) = (col as usize, chunk as usize);
-            let block_rows = chunk_rows.min(rows - chunk * chunk_rows);
-            let values = codec::decode_chunk(&data, block_rows).map_err(|e| corrupt(e.to_string()))?;
-            columns.get_mut(col).ok_or_else(|| corrupt(format!("block of column {col}")))?.1.extend(values);
-        }
-        Ok(Some(columns))
-    }
-}
-
-/// Inserts a result's trajectory (its shape row and its blocks) in `tx`.
-async fn insert_trajectory(
-    tx: &mut sqlx::Transaction<'static, sqlx_postgres::Postgres>,
-    id: Uuid,
-    trajectory: &EncodedTrajectory,
-) -> Result<(), StoreError> {
-    let big = |n: usize| i64::try_from(n).unwrap_or(i64::MAX);
-    sqlx::query(
-        "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data, chunk_rows) \
-         VALUES ($1, $2, $3, $4, $5, $6, $7)",
-    )
-    .bind(id)
-    .bind(&trajectory.encoding)
-    .bind(big(trajectory.row_count))
-    .bind(serde_json::to_string(&trajectory.column_names).map_err(|e| StoreError::Corrupt(e.to_string()))?)
-    .bind(big(trajectory.raw_bytes))
-    .bind(&trajectory.data)
-    .bind(trajectory.chunk_rows.map(big))
-    .execute(&mut **tx)
-    .await?;
-    if let Some(chunk_rows) = trajectory.chunk_rows {
-        let per_column = codec::chunk_count(trajectory.row_count, chunk_rows).max(1);
-        // One statement for all the blocks (arrays unnested), not one round trip per block.
-        let cols: Vec<i32> =
-            (0..trajectory.chunks.len()).map(|k| i32::try_from(k / per_column).unwrap_or(i32::MAX)).collect();
-        let chunks: Vec<i32> =
-            (0..trajectory.chunks.len()).map(|k| i32::try_from(k % per_column).unwrap_or(i32::MAX)).collect();
-        sqlx::query(
-            "INSERT INTO trajectory_chunks (experiment_id, col, chunk, data) \
-             SELECT $1, * FROM UNNEST($2::integer[], $3::integer[], $4::bytea[])",
-        )
-        .bind(id)
-        .bind(&cols)
-        .bind(&chunks)
-        .bind(&trajectory.chunks)
-        .execute(&mut **tx)
-        .await?;
-    }
-    Ok(())
 }

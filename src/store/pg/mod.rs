@@ -15,6 +15,9 @@
 
 mod experiments;
 mod studies;
+mod trajectories;
+
+pub use trajectories::{BlobRef, DEFAULT_ORPHAN_GRACE, Swept, WHOLE_BLOB_MAX};
 
 use std::str::FromStr;
 use std::sync::LazyLock;
@@ -41,12 +44,17 @@ pub static MIGRATOR: LazyLock<Migrator> = LazyLock::new(|| {
 });
 
 /// (version, description, SQL) of every file in `migrations_pg/`, in order.
-const MIGRATIONS: &[(i64, &str, &str)] = &[(1, "schema", include_str!("../../../migrations_pg/0001_schema.sql"))];
+const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (1, "schema", include_str!("../../../migrations_pg/0001_schema.sql")),
+    (2, "trajectory blobs", include_str!("../../../migrations_pg/0002_trajectory_blobs.sql")),
+];
 
 /// A handle to a PostgreSQL database; cheap to clone.
 #[derive(Debug, Clone)]
 pub struct PgStore {
     pool: PgPool,
+    /// Where trajectory blobs go (`--blob-store`); `None`: in the database.
+    blobs: Option<super::blob::BlobStore>,
 }
 
 /// Connections per process unless configured: the API's reads and the workers' claims, heartbeats and commits.
@@ -73,7 +81,7 @@ impl PgStore {
             .connect_with(options)
             .await?;
         MIGRATOR.run(&pool).await?;
-        Ok(Self { pool })
+        Ok(Self { pool, blobs: None })
     }
 
     /// The underlying pool (tests use it to stage states).

@@ -216,8 +216,10 @@ impl PgStore {
             tx.rollback().await?;
             return Ok(DeleteStudy::NotFinal(status));
         }
+        let blobs = super::trajectories::blob_keys_of_study(&mut tx, id).await?;
         sqlx::query("DELETE FROM studies WHERE id = $1").bind(id).execute(&mut *tx).await?;
         tx.commit().await?;
+        self.delete_blobs(&blobs).await;
         Ok(DeleteStudy::Deleted)
     }
 }
