@@ -8,6 +8,7 @@
 mod pg_support;
 
 /// Trajectory blobs in a `file://` blob store (`--blob-store`) on PostgreSQL.
+#[path = "pg_store/blob_store.rs"]
 mod blob_store;
 
 use std::collections::HashSet;

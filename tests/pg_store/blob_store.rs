@@ -132,7 +132,7 @@ async fn a_result_goes_to_the_blob_store_and_reads_back_bit_for_bit() {
     // A result larger than WHOLE_BLOB_MAX is checked as a stream and read block by block by byte ranges.
     let big = db.backend.insert_experiment(&new_experiment("foftntsm", None)).await.expect("insert").id;
     let c = claim(&db).await;
-    let noisy = noisy_columns(800_000);
+    let noisy = noisy_columns(1_000_000);
     assert!(succeed(&db, &c, &noisy, codec::CHUNK_ROWS).await);
     let (_, size, ..) = row_of(&db, big).await;
     assert!(size.expect("size") as u64 > WHOLE_BLOB_MAX, "{size:?}");
