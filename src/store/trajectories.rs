@@ -64,7 +64,7 @@ pub struct ResultReader {
 enum Reader {
     Sqlite { tx: Transaction<'static, Sqlite>, id: Uuid },
     Postgres { tx: Transaction<'static, sqlx_postgres::Postgres>, id: Uuid },
-    Blob(BlobReader),
+    Blob(Box<BlobReader>),
 }
 
 impl ResultReader {
@@ -75,7 +75,7 @@ impl ResultReader {
 
     /// A reader of the blocks of a blob.
     pub(crate) fn blob(reader: BlobReader) -> Self {
-        Self { inner: Reader::Blob(reader) }
+        Self { inner: Reader::Blob(Box::new(reader)) }
     }
 
     /// Block `chunk` of column `col` (`rows` values), decoded; `None` if it is not stored.
