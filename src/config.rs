@@ -103,6 +103,11 @@ pub struct ServeArgs {
     /// `postgres://…` (shared by any number of API and worker processes; migrated by whichever starts first).
     #[arg(long, env = "FOFTSIM_DATABASE", default_value = "sqlite://foftsim.db")]
     pub database: String,
+    /// Object store for trajectory blobs, with a PostgreSQL database: `file:///absolute/dir` or
+    /// `s3://bucket/prefix` (a build with `--features s3`; endpoint and credentials from AWS_* variables).
+    /// Default: trajectories stay in the database (a SQLite database always keeps them).
+    #[arg(long, env = "FOFTSIM_BLOB_STORE")]
+    pub blob_store: Option<String>,
     /// Number of simulation workers (blocking threads), 0 to 1024; 0 (PostgreSQL only) runs the API alone, leaving
     /// the runs to `foftsim worker` processes. Default: the number of cores.
     #[arg(long, env = "FOFTSIM_WORKERS", value_parser = RangedU64ValueParser::<usize>::new().range(0..=1024))]
@@ -220,6 +225,8 @@ fn seconds(lo: f64, lo_open: bool, hi: f64) -> impl Fn(&str) -> Result<f64, Stri
 pub struct Config {
     pub bind: SocketAddr,
     pub database: String,
+    /// `--blob-store`: where trajectory blobs go (PostgreSQL only); `None`: in the database.
+    pub blob_store: Option<String>,
     pub workers: usize,
     pub queue_capacity: usize,
     pub limits: Limits,
@@ -280,6 +287,7 @@ impl From<ServeArgs> for Config {
         Self {
             bind: a.bind,
             database: a.database,
+            blob_store: a.blob_store.filter(|u| !u.is_empty()),
             workers: a.workers.unwrap_or_else(default_workers),
             queue_capacity: a.queue_capacity.max(1),
             limits: Limits {

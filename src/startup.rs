@@ -40,7 +40,7 @@ pub struct Application {
 impl Application {
     /// Opens and migrates the database, re-queues interrupted experiments, and binds the listener.
     pub async fn build(cfg: Config) -> anyhow::Result<Self> {
-        let store = Backend::connect(&cfg.database)
+        let store = Backend::open(&cfg.database, cfg.blob_store.as_deref())
             .await
             .with_context(|| format!("opening {}", cfg.database))?
             .with_max_full_reads(cfg.max_full_reads);

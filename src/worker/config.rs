@@ -127,6 +127,8 @@ impl WorkerArgs {
 /// Runs `foftsim worker` until SIGINT/SIGTERM; its final counters.
 pub async fn run(args: WorkerArgs) -> anyhow::Result<StatsSnapshot> {
     let opts = args.options().map_err(anyhow::Error::msg)?;
+    // A bad --blob-store is named before any connection is tried.
+    let blobs = opts.blob_store.as_deref().map(crate::store::blob::BlobStore::from_url).transpose()?;
     let shutdown = CancellationToken::new();
     tokio::spawn(signal(shutdown.clone()));
     // Claims, the lease task, the listener, the rescuer, and a progress write and a commit per slot.
@@ -145,7 +147,7 @@ pub async fn run(args: WorkerArgs) -> anyhow::Result<StatsSnapshot> {
             }
         }
     };
-    let backend = Backend::Postgres(store);
+    let backend = Backend::Postgres(store).with_blob_store(blobs)?;
     let handle = super::spawn(&backend, opts, shutdown)?;
     let stats = handle.wait().await;
     backend.close().await;

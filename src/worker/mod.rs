@@ -80,8 +80,7 @@ pub struct WorkerOptions {
     /// Time running simulations get to finish at shutdown before they are stopped and put back.
     pub shutdown_grace: Duration,
     /// `--blob-store` (`file://…`, `s3://…`): where trajectories go instead of the database.
-    // TODO(lead): hand it to the blob store of helper `blob` (src/store/blob.rs) once merged; until then the
-    // worker writes trajectories to the database, as without the flag.
+    // The store itself is the backend's (`Backend::with_blob_store`); this is the URL `foftsim worker` opens.
     pub blob_store: Option<String>,
 }
 
@@ -256,8 +255,15 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 /// that.
 pub fn spawn(backend: &Backend, opts: WorkerOptions, shutdown: CancellationToken) -> Result<WorkerHandle, WorkerError> {
     let Backend::Postgres(store) = backend else { return Err(WorkerError::NotPostgres) };
-    if let Some(url) = &opts.blob_store {
-        tracing::warn!(blob_store = %url, "the blob store is not wired to the worker yet; trajectories go to the database");
+    // With a blob store, orphaned blobs (of workers that died between writing a blob and committing it) are swept
+    // every 10 minutes once older than the grace; every worker sweeps, which is harmless (a delete of a deleted key
+    // is no error).
+    if backend.blob_store().is_some() {
+        tokio::spawn(backend.clone().run_orphan_sweeps(
+            Duration::from_secs(600),
+            crate::store::pg::DEFAULT_ORPHAN_GRACE,
+            shutdown.clone(),
+        ));
     }
     let stats = Arc::new(Stats::default());
     let name = opts.name.clone();

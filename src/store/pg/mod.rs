@@ -15,9 +15,11 @@
 
 mod experiments;
 mod models;
-mod results;
 pub mod notify;
 mod studies;
+mod trajectories;
+
+pub use trajectories::{BlobRef, DEFAULT_ORPHAN_GRACE, Swept, WHOLE_BLOB_MAX};
 
 pub use experiments::ClaimedRun;
 
@@ -48,6 +50,7 @@ pub static MIGRATOR: LazyLock<Migrator> = LazyLock::new(|| {
 /// (version, description, SQL) of every file in `migrations_pg/`, in order.
 const MIGRATIONS: &[(i64, &str, &str)] = &[
     (1, "schema", include_str!("../../../migrations_pg/0001_schema.sql")),
+    (2, "trajectory blobs", include_str!("../../../migrations_pg/0002_trajectory_blobs.sql")),
     (4, "models", include_str!("../../../migrations_pg/0004_models.sql")),
 ];
 
@@ -59,6 +62,8 @@ pub struct PgStore {
     options: PgConnectOptions,
     /// Turns for full-resolution trajectory reads (`--max-full-reads`), as on SQLite.
     full_reads: std::sync::Arc<tokio::sync::Semaphore>,
+    /// Where trajectory blobs go (`--blob-store`); `None`: in the database.
+    blobs: Option<super::blob::BlobStore>,
 }
 
 /// How long readiness waits for the database to answer.
@@ -94,7 +99,7 @@ impl PgStore {
         MIGRATOR.run(&pool).await?;
         let full_reads =
             std::sync::Arc::new(tokio::sync::Semaphore::new(usize::from(crate::store::DEFAULT_MAX_FULL_READS)));
-        Ok(Self { pool, options, full_reads })
+        Ok(Self { pool, options, full_reads, blobs: None })
     }
 
     /// The underlying pool (tests use it to stage states).

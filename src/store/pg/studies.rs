@@ -242,8 +242,10 @@ impl PgStore {
             tx.rollback().await?;
             return Ok(DeleteStudy::NotFinal(status));
         }
+        let blobs = super::trajectories::blob_keys_of_study(&mut tx, id).await?;
         sqlx::query("DELETE FROM studies WHERE id = $1").bind(id).execute(&mut *tx).await?;
         tx.commit().await?;
+        self.delete_blobs(&blobs).await;
         Ok(DeleteStudy::Deleted)
     }
 
@@ -370,7 +372,9 @@ impl PgStore {
             return Ok(());
         };
         if let (false, Some(t)) = (has, trajectory) {
-            super::experiments::insert_trajectory(&mut tx, id, t).await?;
+            // A representative's re-run keeps its trajectory in the database even with a blob store: a handful per
+            // study, written by the finalising API process (which has no lease to fence a blob write with).
+            super::trajectories::insert_trajectory(&mut tx, id, t, None).await?;
         }
         sqlx::query("UPDATE experiments SET study_roles = $1, keep_trajectory = TRUE WHERE id = $2")
             .bind(roles)
