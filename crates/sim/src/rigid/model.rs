@@ -2,6 +2,11 @@
 //! XML): fixed joints, and joints locked at a value, are merged into their parent body, so the model has one body
 //! per actuated joint, in depth-first order (children in the order of their joints in the description, which is
 //! URDF order for a serial chain), each body's parent before it.
+//!
+//! Model mismatch (the simulated plant differs from the nominal model the controller uses) is a change of links'
+//! inertias in the description before the bodies are built ([`TreeDesc::changed`]), so a change at a link that is
+//! merged into its parent body (a fixed child such as a tool flange) is carried into the body's frame by the same
+//! exact transform of spatial inertias as the link's own inertial.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -90,6 +95,72 @@ pub enum ModelError {
     MissingInertia { joint: String, link: String },
     #[error("the model has no actuated joints")]
     NoJoints,
+    #[error("a model change names link index {0}, which does not exist")]
+    BadChangeLink(usize),
+    #[error("link `{0}` has no inertial to scale")]
+    NothingToScale(String),
+}
+
+/// How one link of the simulated plant differs from the link as described (model mismatch). Scales apply to the
+/// link's own inertial, never to a payload, whatever the order in which the changes are given.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LinkChange {
+    /// Mass and rotational inertia × factor together (the same shape, the density × factor): the link's whole
+    /// spatial inertia × factor; its centre of mass stays.
+    MassScale(f64),
+    /// The rotational inertia about the centre of mass × factor; mass and centre of mass stay.
+    InertiaScale(f64),
+    /// A rigid payload fixed to the link: its spatial inertia in the link's frame ([`Inertia::from_com`]), added
+    /// to the link's (a link without an inertial gets the payload's).
+    Payload(Inertia),
+}
+
+/// The inertia scaled about its centre of mass: i + (f − 1)·I_c with I_c = i − [h]×[h]×ᵀ/m (i alone when the mass
+/// is zero), so mass and first moment keep their bits and a factor of 1 changes nothing.
+fn scale_about_com(a: &Inertia, f: f64) -> Inertia {
+    if f == 1.0 {
+        return *a;
+    }
+    let i_com = if a.m > 0.0 {
+        let hx = super::spatial::skew(&a.h);
+        a.i - hx * hx.transpose() / a.m
+    } else {
+        a.i
+    };
+    Inertia { m: a.m, h: a.h, i: a.i + i_com * (f - 1.0) }
+}
+
+impl TreeDesc {
+    /// The description with the links' inertias changed: `(link index, change)` pairs, any number per link. On each
+    /// link the scales come first (mass and inertia scales commute), then the payloads are added. A factor of 1
+    /// leaves the link's bits as they were; scaling a link without an inertial is an error (it would change
+    /// nothing).
+    pub fn changed(&self, changes: &[(usize, LinkChange)]) -> Result<TreeDesc, ModelError> {
+        let mut out = self.clone();
+        for &(link, change) in changes {
+            let l = out.links.get_mut(link).ok_or(ModelError::BadChangeLink(link))?;
+            match change {
+                LinkChange::MassScale(f) | LinkChange::InertiaScale(f) => {
+                    let Some(a) = l.inertia.as_mut() else {
+                        return Err(ModelError::NothingToScale(l.name.clone()));
+                    };
+                    *a = match change {
+                        _ if f == 1.0 => *a,
+                        LinkChange::MassScale(_) => Inertia { m: a.m * f, h: a.h * f, i: a.i * f },
+                        _ => scale_about_com(a, f),
+                    };
+                }
+                LinkChange::Payload(_) => {}
+            }
+        }
+        for &(link, change) in changes {
+            if let LinkChange::Payload(p) = change {
+                let l = &mut out.links[link];
+                l.inertia = Some(l.inertia.map_or(p, |a| a.add(&p)));
+            }
+        }
+        Ok(out)
+    }
 }
 
 /// One actuated joint with the body it moves (that body's own link and everything fixed to it).
@@ -242,3 +313,7 @@ impl Model {
         self.bodies.iter().map(|b| b.inertia.m).sum()
     }
 }
+
+#[cfg(test)]
+#[path = "mismatch_tests.rs"]
+mod mismatch_tests;
