@@ -12,6 +12,7 @@ use std::sync::{Arc, OnceLock};
 use foftsim_urdf::{BUILTIN, Urdf, builtin, parse};
 use nalgebra::Vector3;
 
+use crate::sim::rigid::model::LinkChange;
 use crate::sim::rigid::{JointKind, Limits, Model};
 
 /// Where a model came from.
@@ -82,6 +83,32 @@ impl ResolvedModel {
         } else {
             self.urdf.model_locked(&locked).map_err(|e| self.invalid(e.to_string()))?
         };
+        Ok(model.with_gravity(gravity))
+    }
+
+    /// The simulated plant of a model mismatch: [`ResolvedModel::model`] with the named links' inertias changed
+    /// (scales of the link's own inertial, payloads in the link's frame; a link merged into its parent body is
+    /// carried into the body's frame exactly). Without changes, exactly [`ResolvedModel::model`].
+    pub fn model_with(
+        &self,
+        locked: &[(String, f64)],
+        gravity: Vector3<f64>,
+        changes: &[(String, LinkChange)],
+    ) -> Result<Model, ModelError> {
+        if changes.is_empty() {
+            return self.model(locked, gravity);
+        }
+        let links = self.links();
+        let mut indexed = Vec::with_capacity(changes.len());
+        for (link, change) in changes {
+            let Some(k) = links.iter().position(|l| l == link) else {
+                return Err(self.invalid(format!("no link `{link}` (links: {})", links.join(", "))));
+            };
+            indexed.push((k, *change));
+        }
+        let tree = self.urdf.tree.changed(&indexed).map_err(|e| self.invalid(e.to_string()))?;
+        let locked: Vec<(&str, f64)> = locked.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+        let model = Model::from_tree(&tree, &locked).map_err(|e| self.invalid(e.to_string()))?;
         Ok(model.with_gravity(gravity))
     }
 
@@ -247,6 +274,63 @@ mod tests {
             panda.link_body(&panda.default_locked).expect("map").into_iter().collect();
         // With the fingers locked they belong to the last arm body (joint 7).
         assert_eq!(map["panda_leftfinger"], Some(6));
+    }
+
+    /// A point payload at the double pendulum's second link changes G(q) by m·g times its lever arm about each
+    /// joint (joints about x, gravity −z: the potential m g z of the payload, z = 0.035 + 0.1 cos q₁ + c_y sin q₁₂ +
+    /// c_z cos q₁₂ in the URDF's frames).
+    #[test]
+    fn a_payload_on_the_double_pendulum_adds_m_g_lever_arm_to_gravity() {
+        let dp = Builtins.resolve("double_pendulum").expect("dp");
+        let g = Model::DEFAULT_GRAVITY;
+        let (m, c) = (1.5, Vector3::new(0.01, 0.02, 0.2));
+        let payload = crate::sim::rigid::Inertia::from_com(m, c, nalgebra::Matrix3::zeros());
+        let nominal = dp.model(&[], g).expect("nominal");
+        let actual = dp.model_with(&[], g, &[("link2".into(), LinkChange::Payload(payload))]).expect("actual");
+        let (mut ws0, mut ws1) =
+            (crate::sim::rigid::Workspace::new(&nominal), crate::sim::rigid::Workspace::new(&actual));
+        for q in [[0.0, 0.0], [0.3, -1.2], [2.0, 0.7], [-2.5, 3.0]] {
+            let (mut g0, mut g1) = ([0.0; 2], [0.0; 2]);
+            nominal.gravity(&mut ws0, &q, &mut g0);
+            actual.gravity(&mut ws1, &q, &mut g1);
+            let q12 = q[0] + q[1];
+            let arm2 = c.y * q12.cos() - c.z * q12.sin();
+            let expected = [m * 9.81 * (-0.1 * q[0].sin() + arm2), m * 9.81 * arm2];
+            for j in 0..2 {
+                assert!(
+                    (g1[j] - g0[j] - expected[j]).abs() < 1e-12,
+                    "q {q:?} joint {j}: {} vs {}",
+                    g1[j] - g0[j],
+                    expected[j]
+                );
+            }
+        }
+    }
+
+    /// Without changes, or with factors of 1 only, the simulated plant has the nominal model's bits; a payload at
+    /// `tool0` (fixed to `wrist_3_link`) adds its mass to the last body; an unknown link is named.
+    #[test]
+    fn model_with_changes_only_what_it_names() {
+        let ur5 = Builtins.resolve("ur5").expect("ur5");
+        let g = Vector3::new(0.0, 0.0, -9.81);
+        let nominal = ur5.model(&[], g).expect("nominal");
+        let bits = |m: &Model| format!("{m:?}");
+        assert_eq!(bits(&ur5.model_with(&[], g, &[]).expect("same")), bits(&nominal));
+        let ones: Vec<(String, LinkChange)> = ["shoulder_link", "forearm_link", "wrist_3_link"]
+            .iter()
+            .flat_map(|l| [(l.to_string(), LinkChange::MassScale(1.0)), (l.to_string(), LinkChange::InertiaScale(1.0))])
+            .collect();
+        assert_eq!(bits(&ur5.model_with(&[], g, &ones).expect("ones")), bits(&nominal));
+        let payload = crate::sim::rigid::Inertia::from_com(2.0, Vector3::zeros(), nalgebra::Matrix3::zeros());
+        let heavy = ur5.model_with(&[], g, &[("tool0".into(), LinkChange::Payload(payload))]).expect("payload");
+        assert!((heavy.bodies[5].inertia.m - nominal.bodies[5].inertia.m - 2.0).abs() < 1e-15);
+        assert_eq!(
+            bits(&Model { bodies: heavy.bodies[..5].to_vec(), ..heavy.clone() }),
+            bits(&Model { bodies: nominal.bodies[..5].to_vec(), ..nominal.clone() }),
+            "bodies 1–5 untouched"
+        );
+        let e = ur5.model_with(&[], g, &[("hand".into(), LinkChange::MassScale(2.0))]).expect_err("unknown");
+        assert!(e.to_string().contains("no link `hand` (links: base_link, shoulder_link"), "{e}");
     }
 
     #[test]

@@ -34,8 +34,8 @@ pub use controllers::{ControllerSpec, FoftntsmSpec, FractionalDefinition, FtsmcS
 pub use parse::{JsonError, SpecError, parse, parse_checked, parse_checked_with, parse_json};
 pub use plant::{InertiaModel, PlantFactors, PlantOverrides, PlantParams, PlantSpec};
 pub use robot::{
-    FromUrdf, JointGains, LockedJoint, PerJoint, RobotDisturbance, RobotInitialState, RobotNoise, RobotReference,
-    RobotSpec, TorqueLimit,
+    FromUrdf, JointGains, LockedJoint, MismatchFactor, MismatchPayload, PerJoint, RobotDisturbance, RobotInitialState,
+    RobotMismatch, RobotNoise, RobotReference, RobotSpec, TorqueLimit,
 };
 pub use run::{FractionalMethod, MetricsSpec, OutputSpec, SolverSpec};
 pub use signals::{DisturbanceSpec, InitialState, NoiseSpec, ReferenceSpec, Sinusoid};
@@ -247,7 +247,7 @@ impl ExperimentSpec {
         let robot = self.robot.clone().unwrap_or_default();
         let core = robot.to_core(&r, &self.controller);
         Ok(sim::ndof::NScenario {
-            actual: r.nominal.clone(),
+            actual: r.actual,
             nominal: r.nominal,
             controller: core.controller,
             q0: core.q0,

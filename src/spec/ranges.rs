@@ -231,7 +231,18 @@ pub const FIELDS: &[Field] = &[
     per_joint("RobotNoise", "position_std", Range::closed(0.0, 10.0)),
     per_joint("RobotNoise", "velocity_std", Range::closed(0.0, 100.0)),
     num("RobotNoise", "seed", SEED),
+    // Model mismatch (`robot.mismatch`): the simulated plant's links and payload.
+    num("MismatchFactor", "factor", FACTOR),
+    num("MismatchPayload", "mass", PHYSICAL),
+    Field { schema: "MismatchPayload", field: "com", rule: Rule::Exactly { range: PAYLOAD_COM, len: 3 } },
+    Field { schema: "MismatchPayload", field: "inertia", rule: Rule::Exactly { range: PAYLOAD_INERTIA, len: 6 } },
 ];
+
+/// Each coordinate of a payload's centre of mass in its link's frame, m.
+pub const PAYLOAD_COM: Range = Range::closed(-10.0, 10.0);
+/// Each entry of a payload's rotational inertia about its centre of mass, kg·m² (products of inertia may be
+/// negative; the inertia as a whole must also be physically valid, a rule of the payload).
+pub const PAYLOAD_INERTIA: Range = Range::closed(-1e6, 1e6);
 
 /// Each component of a gravity vector in m/s².
 pub const GRAVITY_COMPONENT: Range = Range::closed(-1e3, 1e3);

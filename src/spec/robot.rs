@@ -1,18 +1,24 @@
 //! The n-joint part of a spec: the `model` a run simulates (a built-in URDF or a registered one) and the `robot`
 //! section of per-joint settings, their rules against the model (vector lengths name the joint count and the
 //! joints), and the conversion into the core's [`sim::ndof::NScenario`]. Ranges are in [`super::ranges`].
+//!
+//! `robot.mismatch` makes the simulated plant differ from the nominal model the controller uses: per-link mass and
+//! inertia scales and a payload at a named link, checked against the model's links (a link merged into its parent
+//! by a fixed joint, such as the UR5's `tool0`, is a valid link; one fixed to the world is not, since nothing
+//! there acts on the joints).
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::check::Problems;
 use super::controllers::ControllerSpec;
 use super::signals::Sinusoid;
-use crate::models::{JointSummary, ModelSource};
+use crate::models::{JointSummary, ModelSource, ResolvedModel};
 use crate::sim;
 use crate::sim::ndof::{NControllerConfig, NFoftntsmParams, NFtsmcParams};
-use crate::sim::rigid::{JointKind, Model};
+use crate::sim::rigid::model::LinkChange;
+use crate::sim::rigid::{Inertia, JointKind, Model};
 
 /// One number for every joint, or one per joint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -161,6 +167,60 @@ impl Default for RobotNoise {
     }
 }
 
+/// A factor applied to one link of the simulated plant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MismatchFactor {
+    /// A link of the model by its URDF name (a link fixed to its parent, such as the UR5's `tool0`, included;
+    /// not one fixed to the world). Each link at most once per list.
+    pub link: String,
+    /// The factor on the nominal value.
+    pub factor: f64,
+}
+
+fn zeros3() -> Vec<f64> {
+    vec![0.0; 3]
+}
+
+fn zeros6() -> Vec<f64> {
+    vec![0.0; 6]
+}
+
+/// A rigid payload fixed to a link of the simulated plant, unknown to the controller.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MismatchPayload {
+    /// The link it is fixed to, by its URDF name (a link fixed to its parent, such as the UR5's `tool0`, included;
+    /// not one fixed to the world).
+    pub link: String,
+    /// Its mass in kg.
+    pub mass: f64,
+    /// Its centre of mass in the link's frame, m.
+    #[serde(default = "zeros3")]
+    #[schema(default = zeros3)]
+    pub com: Vec<f64>,
+    /// Its rotational inertia about its centre of mass in the link's axes, `[ixx, iyy, izz, ixy, ixz, iyz]` in
+    /// kg·m² (URDF's order of the diagonal, then the products); zero: a point mass. It must be physically valid:
+    /// principal moments ≥ 0, each at most the sum of the other two.
+    #[serde(default = "zeros6")]
+    #[schema(default = zeros6)]
+    pub inertia: Vec<f64>,
+}
+
+/// How the simulated plant differs from the nominal model, which the controller always uses.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotMismatch {
+    /// Links whose mass and rotational inertia are scaled together (a change of density: the link's whole spatial
+    /// inertia × factor, its centre of mass kept).
+    pub mass_scale: Vec<MismatchFactor>,
+    /// Links whose rotational inertia about their centre of mass is scaled (mass and centre of mass kept). A link
+    /// may have both scales; they apply to the link's own inertial, never to a payload.
+    pub inertia_scale: Vec<MismatchFactor>,
+    /// `null` (default): no payload.
+    pub payload: Option<MismatchPayload>,
+}
+
 /// Per-joint settings of a run on a `model`. Every field optional.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
@@ -180,6 +240,10 @@ pub struct RobotSpec {
     /// of 0 or none means no limit (URDF tools read 0 as "not given": the double pendulum says `effort="0"`).
     /// `null`: no limit.
     pub torque_limit: Option<TorqueLimit>,
+    /// The simulated plant differs from the nominal model the controller uses (mass and inertia scales per link,
+    /// a payload). Absent or `null` (default): the plant is the nominal model.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mismatch: Option<RobotMismatch>,
 }
 
 impl Default for RobotSpec {
@@ -193,6 +257,7 @@ impl Default for RobotSpec {
             disturbance: RobotDisturbance::None,
             noise: None,
             torque_limit: None,
+            mismatch: None,
         }
     }
 }
@@ -200,7 +265,129 @@ impl Default for RobotSpec {
 /// The model and its joints as a checked spec uses them.
 pub(super) struct Resolved {
     pub joints: Vec<JointSummary>,
+    /// What the controller uses.
     pub nominal: Model,
+    /// What is simulated: the nominal model unless `mismatch` changes it.
+    pub actual: Model,
+}
+
+/// The problem with a payload's rotational inertia `[ixx, iyy, izz, ixy, ixz, iyz]` about its centre of mass, if
+/// it is not one a rigid body can have: a symmetric matrix whose principal moments are ≥ 0 and each at most the
+/// sum of the other two (each moment is ∫ of the squared distances to two axes). Round-off of 1e-12 of the trace is
+/// allowed, so a thin rod (λ₁ = 0, λ₂ = λ₃) passes.
+fn inertia_problem(v: &[f64]) -> Option<String> {
+    let [ixx, iyy, izz, ixy, ixz, iyz] = *v else { return None };
+    let m = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+    let mut l: Vec<f64> = m.symmetric_eigenvalues().iter().copied().collect();
+    l.sort_by(f64::total_cmp);
+    let tol = 1e-12 * (ixx.abs() + iyy.abs() + izz.abs());
+    if l[0] >= -tol && l[2] <= l[0] + l[1] + tol {
+        return None;
+    }
+    Some(format!(
+        "must be a physically valid rotational inertia about the centre of mass, [ixx, iyy, izz, ixy, ixz, iyz] in \
+         kg·m²: principal moments ≥ 0 and each at most the sum of the other two; got principal moments {:.4e}, \
+         {:.4e}, {:.4e}",
+        l[0], l[1], l[2]
+    ))
+}
+
+impl RobotMismatch {
+    /// Checks the links against the model (with its `locked` joints merged) and the payload's inertia; returns
+    /// the changes to build the simulated plant with (scales first, in the spec's order, then the payload).
+    fn check(
+        &self,
+        name: &str,
+        model: &ResolvedModel,
+        locked: &[(String, f64)],
+        c: &mut Problems,
+    ) -> Vec<(String, LinkChange)> {
+        let Ok(link_body) = model.link_body(locked) else { return Vec::new() };
+        let all: Vec<&str> = link_body.iter().map(|(l, _)| l.as_str()).collect();
+        let moving: Vec<&str> = link_body.iter().filter(|(_, b)| b.is_some()).map(|(l, _)| l.as_str()).collect();
+        // Something to scale: an inertial with a mass or a rotational inertia (the UR5's `tool0` has a zero one).
+        let has_inertial = |link: &str| {
+            model
+                .urdf
+                .tree
+                .links
+                .iter()
+                .any(|l| l.name == link && l.inertia.is_some_and(|a| a.m != 0.0 || a.i.iter().any(|x| *x != 0.0)))
+        };
+        // A link's problem, if any: unknown, or fixed to the world.
+        let place = |pointer: &str, link: &str, c: &mut Problems| -> bool {
+            match link_body.iter().find(|(l, _)| l == link) {
+                None => {
+                    c.fail(pointer, format!("must name a link of model `{name}` ({}), got `{link}`", all.join(", ")));
+                    false
+                }
+                Some((_, None)) => {
+                    c.fail(
+                        pointer,
+                        format!(
+                            "link `{link}` is fixed to the world, so a change there acts on no joint; links that move: \
+                             {}",
+                            moving.join(", ")
+                        ),
+                    );
+                    false
+                }
+                Some(_) => true,
+            }
+        };
+        let mut changes = Vec::new();
+        for (list, items) in [("mass_scale", &self.mass_scale), ("inertia_scale", &self.inertia_scale)] {
+            for (k, item) in items.iter().enumerate() {
+                let pointer = format!("/robot/mismatch/{list}/{k}/link");
+                if let Some(first) = items[..k].iter().position(|o| o.link == item.link) {
+                    c.fail(
+                        pointer,
+                        format!(
+                            "names link `{}` a second time (first at /robot/mismatch/{list}/{first}/link): give each \
+                             link once",
+                            item.link
+                        ),
+                    );
+                    continue;
+                }
+                if !place(&pointer, &item.link, c) {
+                    continue;
+                }
+                if !has_inertial(&item.link) {
+                    c.fail(
+                        pointer,
+                        format!(
+                            "link `{}` has no mass or inertia to scale (a payload may be fixed there: \
+                             /robot/mismatch/payload)",
+                            item.link
+                        ),
+                    );
+                    continue;
+                }
+                let change = if list == "mass_scale" {
+                    LinkChange::MassScale(item.factor)
+                } else {
+                    LinkChange::InertiaScale(item.factor)
+                };
+                changes.push((item.link.clone(), change));
+            }
+        }
+        if let Some(p) = &self.payload {
+            let placed = place("/robot/mismatch/payload/link", &p.link, c);
+            let problem = inertia_problem(&p.inertia);
+            if let Some(message) = &problem {
+                c.fail("/robot/mismatch/payload/inertia", message.clone());
+            }
+            if let (true, None, [x, y, z], [ixx, iyy, izz, ixy, ixz, iyz]) =
+                (placed, problem, p.com.as_slice(), p.inertia.as_slice())
+            {
+                let i_com = Matrix3::new(*ixx, *ixy, *ixz, *ixy, *iyy, *iyz, *ixz, *iyz, *izz);
+                let inertia = Inertia::from_com(p.mass, Vector3::new(*x, *y, *z), i_com);
+                changes.push((p.link.clone(), LinkChange::Payload(inertia)));
+            }
+        }
+        changes
+    }
 }
 
 /// "6 joints of model `ur5`: shoulder_pan_joint, …"
@@ -377,7 +564,22 @@ impl RobotSpec {
             Some(TorqueLimit::Each(v)) => length(c, "/robot/torque_limit", v.len(), name, j),
             Some(TorqueLimit::All(_) | TorqueLimit::Urdf(_)) | None => {}
         }
-        Some(Resolved { joints, nominal })
+        let changes = match &self.mismatch {
+            Some(m) if !c.has_prefix("/robot/mismatch") => m.check(name, &model, &locked, c),
+            _ => Vec::new(),
+        };
+        let actual = if changes.is_empty() {
+            nominal.clone()
+        } else {
+            match model.model_with(&locked, gravity, &changes) {
+                Ok(m) => m,
+                Err(e) => {
+                    c.fail("/robot/mismatch", e.to_string());
+                    return None;
+                }
+            }
+        };
+        Some(Resolved { joints, nominal, actual })
     }
 
     /// The core's scenario parts for a checked spec: (controller, q0, dq0, reference, disturbance, noise, torque

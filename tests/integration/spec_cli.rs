@@ -461,6 +461,68 @@ fn n_joint_specs_are_checked_against_the_model() {
             "7 joints of model `panda`: panda_joint1",
         ),
         (r#"{"model": "ur5", "robot": {"noise": {"position_std": [0.1]}}}"#, "/robot/noise/position_std", "6 entries"),
+        // Model mismatch: links of the model, each once, that move and have something to scale; a valid payload.
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"payload": {"link": "hand", "mass": 2}}}}"#,
+            "/robot/mismatch/payload/link",
+            "must name a link of model `ur5` (base_link, shoulder_link, upper_arm_link, forearm_link, wrist_1_link, wrist_2_link, wrist_3_link, ee_link, base, tool0, world), got `hand`",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"mass_scale": [{"link": "forearm_link", "factor": 2}, {"link": "forearm_link", "factor": 3}]}}}"#,
+            "/robot/mismatch/mass_scale/1/link",
+            "names link `forearm_link` a second time (first at /robot/mismatch/mass_scale/0/link)",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"mass_scale": [{"link": "base_link", "factor": 2}]}}}"#,
+            "/robot/mismatch/mass_scale/0/link",
+            "link `base_link` is fixed to the world, so a change there acts on no joint; links that move: shoulder_link",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"inertia_scale": [{"link": "tool0", "factor": 2}]}}}"#,
+            "/robot/mismatch/inertia_scale/0/link",
+            "link `tool0` has no mass or inertia to scale",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"mass_scale": [{"link": "forearm_link", "factor": 0}]}}}"#,
+            "/robot/mismatch/mass_scale/0/factor",
+            "must be in (0, 1000], got 0",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"inertia_scale": [{"link": "forearm_link", "factor": 1001}]}}}"#,
+            "/robot/mismatch/inertia_scale/0/factor",
+            "must be in (0, 1000], got 1001",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"mass_scale": [{"factor": 2}]}}}"#,
+            "/robot/mismatch/mass_scale/0/link",
+            "is required",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"payload": {"link": "tool0", "mass": 0}}}}"#,
+            "/robot/mismatch/payload/mass",
+            "must be in (0, 1000000], got 0",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"payload": {"link": "tool0", "mass": 2, "com": [0, 0]}}}}"#,
+            "/robot/mismatch/payload/com",
+            "exactly 3 entries",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"payload": {"link": "tool0", "mass": 2, "inertia": [1, 1, 3, 0, 0, 0]}}}}"#,
+            "/robot/mismatch/payload/inertia",
+            "principal moments ≥ 0 and each at most the sum of the other two; got principal moments 1.0000e0, 1.0000e0, 3.0000e0",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"payload": {"link": "tool0", "mass": 2, "inertia": [1, 1, 1, 2, 0, 0]}}}}"#,
+            "/robot/mismatch/payload/inertia",
+            "got principal moments -1.0000e0, 1.0000e0, 3.0000e0",
+        ),
+        (
+            r#"{"model": "ur5", "robot": {"mismatch": {"payload": {"link": "world", "mass": 2}}}}"#,
+            "/robot/mismatch/payload/link",
+            "link `world` is fixed to the world",
+        ),
+        (r#"{"model": "ur5", "robot": {"mismatch": {"payloads": []}}}"#, "/robot/mismatch/payloads", "unknown field"),
     ];
     for (text, pointer, fragment) in cases {
         let errors = match spec::parse_checked(text.as_bytes(), &Limits::default()) {
@@ -476,6 +538,67 @@ fn n_joint_specs_are_checked_against_the_model() {
     let panda = r#"{"model": "panda", "solver": {"duration": 0.01}, "robot": {"locked": []}}"#;
     let s = spec::parse_checked(panda.as_bytes(), &Limits::default()).expect("valid");
     assert_eq!(run_spec(&s, &Limits::default(), &mut NoObserver).expect("runs").metrics.iae.len(), 9);
+}
+
+/// Model mismatch end to end through `foftsim simulate`: a 2 kg payload at the UR5's `tool0` (fixed to the last
+/// link) that the controller does not know of makes the tracking error larger, most on the wrist joints, but it
+/// stays bounded; the normalised spec echoes the mismatch with its defaults.
+#[test]
+fn simulate_runs_the_ur5_with_an_unknown_payload() {
+    let run = |robot: &str| {
+        let spec = format!(
+            r#"{{"model": "ur5", "solver": {{"duration": 4}}, "output": {{"every": 100}},
+                 "metrics": {{"transient_time": 3}}{robot}}}"#
+        );
+        let out = simulate(&spec, &[]);
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).expect("json")
+    };
+    let nominal = run("");
+    let loaded = run(r#", "robot": {"mismatch": {"payload": {"link": "tool0", "mass": 2}}}"#);
+    assert!(nominal["spec"]["robot"].get("mismatch").is_none(), "no mismatch, no key: {}", nominal["spec"]);
+    assert_eq!(
+        loaded["spec"]["robot"]["mismatch"],
+        serde_json::json!({"mass_scale": [], "inertia_scale": [],
+                           "payload": {"link": "tool0", "mass": 2.0, "com": [0.0, 0.0, 0.0],
+                                       "inertia": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]}})
+    );
+    let steady = |v: &serde_json::Value| -> Vec<f64> {
+        v["metrics"]["max_abs_error_after_transient"]
+            .as_array()
+            .expect("array")
+            .iter()
+            .map(|e| e.as_f64().expect("number"))
+            .collect()
+    };
+    let (a, b) = (steady(&nominal), steady(&loaded));
+    // The payload pulls on every joint that carries the tool; the largest error grows tenfold and more.
+    let worst = |v: &[f64]| v.iter().copied().fold(0.0, f64::max);
+    assert!(worst(&b) > 10.0 * worst(&a), "nominal {a:?}, with the payload {b:?}");
+    assert!(b[2..].iter().zip(&a[2..]).all(|(x, y)| x > y), "elbow and wrists: {a:?} vs {b:?}");
+    // Bounded: the robust term keeps the error within 0.05 rad, and no joint leaves its limits.
+    assert!(worst(&b) < 0.05, "{b:?}");
+    assert!(loaded["metrics"]["joint_limit_violation"].is_null());
+}
+
+/// A mismatch that changes nothing (factors of 1) runs the nominal bits: the simulated plant is rebuilt from the
+/// description, and its model is the nominal one to the last bit.
+#[test]
+fn a_mismatch_of_factors_one_gives_the_nominal_bits() {
+    let run = |robot: &str| {
+        let text = format!(r#"{{"model": "ur5", "solver": {{"duration": 0.3}}{robot}}}"#);
+        let s = spec::parse_checked(text.as_bytes(), &Limits::default()).expect("valid");
+        run_spec(&s, &Limits::default(), &mut NoObserver).expect("runs")
+    };
+    let bits = |o: &foftsim::runner::RunOutcome| -> Vec<u64> {
+        o.columns.iter().flat_map(|(_, c)| c.iter().map(|x| x.to_bits())).collect()
+    };
+    let nominal = run("");
+    let ones = run(r#", "robot": {"mismatch": {"mass_scale": [{"link": "forearm_link", "factor": 1}],
+                                    "inertia_scale": [{"link": "wrist_3_link", "factor": 1}]}}"#);
+    assert_eq!(bits(&ones), bits(&nominal));
+    let changed = run(r#", "robot": {"mismatch": {"mass_scale": [{"link": "forearm_link", "factor": 1.2}]}}"#);
+    assert_ne!(bits(&changed), bits(&nominal));
 }
 
 /// `foftsim simulate` takes a URDF file path as the spec's `model` (as well as a built-in name); a bad file is a

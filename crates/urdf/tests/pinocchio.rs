@@ -104,3 +104,97 @@ fn dynamics_agree_with_pinocchio() {
     }
     assert!(failures.is_empty(), "above {TOLERANCE:e}: {failures:?}");
 }
+
+/// The simulated plant of a model mismatch (`TreeDesc::changed`) against Pinocchio's model with the same changes
+/// (`scripts/pinocchio_mismatch.py`: `appendBodyToJoint` at the link's frame for a payload, the joint body's inertia
+/// scaled): a payload with an offset centre of mass and a full inertia at the UR5's `tool0` (a fixed child of
+/// `wrist_3_link`) together with a mass and an inertia scale; a payload at the Panda's `panda_hand` (two fixed
+/// joints below `panda_link7`). To ≤ 1e-10 relative, as the nominal models.
+#[test]
+fn mismatch_agrees_with_pinocchio() {
+    use foftsim_sim::rigid::model::LinkChange;
+    use foftsim_sim::rigid::{Inertia, Model};
+    use nalgebra::{Matrix3, Vector3};
+    let Some(python) = std::env::var_os("FOFTSIM_PINOCCHIO_PYTHON") else {
+        assert!(std::env::var("CI").as_deref() != Ok("true"), "FOFTSIM_PINOCCHIO_PYTHON is not set under CI=true");
+        eprintln!("skipped: FOFTSIM_PINOCCHIO_PYTHON is not set (scripts/test sets it; see scripts/pinocchio-venv.sh)");
+        return;
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    // (model, payload (link, mass, com, [ixx, iyy, izz, ixy, ixz, iyz]), scales (link, mass?, factor)).
+    type Case<'a> = (&'a str, (&'a str, f64, [f64; 3], [f64; 6]), &'a [(&'a str, bool, f64)]);
+    let cases: [Case; 2] = [
+        (
+            "ur5",
+            ("tool0", 2.0, [0.01, -0.02, 0.05], [0.004, 0.003, 0.002, 0.0005, -0.0002, 0.0001]),
+            &[("forearm_link", true, 1.3), ("wrist_1_link", false, 2.5), ("wrist_3_link", true, 0.7)],
+        ),
+        ("panda", ("panda_hand", 1.2, [0.0, 0.03, 0.08], [0.002, 0.002, 0.001, 0.0, 0.0, 0.0003]), &[]),
+    ];
+    let csv = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
+    for (name, (link, mass, com, inertia), scales) in cases {
+        let path = root.join(format!("models/{name}.urdf"));
+        let mut cmd = Command::new(&python);
+        cmd.arg(root.join("scripts/pinocchio_mismatch.py")).arg(&path).args(["--states", "10"]);
+        cmd.arg("--payload").arg(format!("{link}:{mass}:{}:{}", csv(&com), csv(&inertia)));
+        for (l, m, f) in scales {
+            cmd.arg("--scale").arg(format!("{l}:{}:{f}", if *m { "mass" } else { "inertia" }));
+        }
+        let output = cmd.output().expect("the Pinocchio mismatch script runs");
+        assert!(output.status.success(), "pinocchio_mismatch.py: {}", String::from_utf8_lossy(&output.stderr));
+        let reference: Value = serde_json::from_slice(&output.stdout).expect("JSON from the script");
+        let urdf = parse(&std::fs::read_to_string(&path).expect("model file")).expect("valid URDF");
+        let index = |l: &str| urdf.tree.links.iter().position(|x| x.name == l).expect("a link of the model");
+        let [ixx, iyy, izz, ixy, ixz, iyz] = inertia;
+        let i_com = Matrix3::new(ixx, ixy, ixz, ixy, iyy, iyz, ixz, iyz, izz);
+        let mut changes: Vec<(usize, LinkChange)> = scales
+            .iter()
+            .map(|(l, m, f)| (index(l), if *m { LinkChange::MassScale(*f) } else { LinkChange::InertiaScale(*f) }))
+            .collect();
+        changes.push((index(link), LinkChange::Payload(Inertia::from_com(mass, Vector3::from(com), i_com))));
+        let model = Model::from_tree(&urdf.tree.changed(&changes).expect("changes"), &[]).expect("model");
+        if scales.is_empty() {
+            assert!(
+                (model.moving_mass() - urdf.model.moving_mass() - mass).abs() < 1e-12,
+                "{name}: the payload's mass"
+            );
+        }
+        let n = model.dof();
+        let pin_names: Vec<&str> =
+            reference["joints"].as_array().expect("names").iter().filter_map(Value::as_str).collect();
+        let perm: Vec<usize> =
+            model.joint_names().iter().map(|j| pin_names.iter().position(|p| p == j).expect("joint")).collect();
+        let ours = |v: &Value| -> Vec<f64> {
+            let v = vector(v);
+            perm.iter().map(|&k| v[k]).collect()
+        };
+        let mut ws = Workspace::new(&model);
+        let mut worst = [0.0f64; 5];
+        for s in reference["states"].as_array().expect("states") {
+            let (q, dq, ddq, tau) = (ours(&s["q"]), ours(&s["dq"]), ours(&s["ddq"]), ours(&s["tau"]));
+            let mut out = vec![0.0; n];
+            model.rnea(&mut ws, &q, &dq, &ddq, &mut out);
+            worst[0] = worst[0].max(rel(&out, &ours(&s["rnea"])));
+            let rows: Vec<Vec<f64>> = s["crba"].as_array().expect("rows").iter().map(vector).collect();
+            let pin_m: Vec<f64> = (0..n * n).map(|k| rows[perm[k / n]][perm[k % n]]).collect();
+            let mut m = DMatrix::zeros(n, n);
+            model.crba(&mut ws, &q, &mut m);
+            worst[1] = worst[1].max(rel(&(0..n * n).map(|k| m[(k / n, k % n)]).collect::<Vec<_>>(), &pin_m));
+            model.nonlinear_effects(&mut ws, &q, &dq, &mut out);
+            worst[2] = worst[2].max(rel(&out, &ours(&s["nle"])));
+            model.gravity(&mut ws, &q, &mut out);
+            worst[3] = worst[3].max(rel(&out, &ours(&s["gravity"])));
+            model.aba(&mut ws, &q, &dq, &tau, &mut out);
+            worst[4] = worst[4].max(rel(&out, &ours(&s["aba"])));
+        }
+        let line: Vec<String> =
+            ["rnea", "crba", "nle", "gravity", "aba"].iter().zip(worst).map(|(l, w)| format!("{l} {w:.1e}")).collect();
+        println!("{name} with its mismatch: worst relative ∞-norm: {}", line.join(", "));
+        assert!(worst.iter().all(|w| *w <= TOLERANCE), "{name}: {line:?} above {TOLERANCE:e}");
+        // And the mismatch matters: the nominal model is far from Pinocchio's changed one.
+        let s = &reference["states"][0];
+        let mut g = vec![0.0; n];
+        urdf.model.gravity(&mut Workspace::new(&urdf.model), &ours(&s["q"]), &mut g);
+        assert!(rel(&g, &ours(&s["gravity"])) > 1e-3, "{name}: the nominal gravity is not the changed one");
+    }
+}
