@@ -267,10 +267,8 @@ pub fn spawn(backend: &Backend, opts: WorkerOptions, shutdown: CancellationToken
     }
     let stats = Arc::new(Stats::default());
     let name = opts.name.clone();
-    let models: Arc<dyn crate::models::ModelSource> = Arc::new(crate::models::Chain(
-        crate::registry::ModelRegistry::new(backend.clone()),
-        crate::models::Builtins,
-    ));
+    let models: Arc<dyn crate::models::ModelSource> =
+        Arc::new(crate::models::Chain(crate::registry::ModelRegistry::new(backend.clone()), crate::models::Builtins));
     let shared = Arc::new(Shared {
         store: store.clone(),
         models,

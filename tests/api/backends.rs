@@ -422,8 +422,9 @@ async fn postgres_serve_with_in_process_workers_runs_submissions() {
     assert_eq!(res.status(), 201);
     let model_id = res.json::<Value>().await.expect("json")["id"].as_str().expect("id").to_owned();
     let paper = app.submit_ok(&short_spec()).await;
-    let uploaded =
-        app.submit_ok(&json!({"model": model_id, "solver": {"duration": 0.2}, "metrics": {"transient_time": 0.1}})).await;
+    let uploaded = app
+        .submit_ok(&json!({"model": model_id, "solver": {"duration": 0.2}, "metrics": {"transient_time": 0.1}}))
+        .await;
     for exp in [&paper, &uploaded] {
         let id = id_of(exp);
         let deadline = Instant::now() + Duration::from_secs(60);
