@@ -58,8 +58,9 @@ const MIGRATIONS: &[(i64, &str, &str)] = &[
 #[derive(Debug, Clone)]
 pub struct PgStore {
     pool: PgPool,
-    /// What the pool connects with: readiness opens one connection of its own to tell why the pool cannot.
-    options: PgConnectOptions,
+    /// What the pool connects with: readiness opens one connection of its own to tell why the pool cannot (shared:
+    /// the options are a few hundred bytes, and `Backend` is passed by value).
+    options: std::sync::Arc<PgConnectOptions>,
     /// Turns for full-resolution trajectory reads (`--max-full-reads`), as on SQLite.
     full_reads: std::sync::Arc<tokio::sync::Semaphore>,
     /// Where trajectory blobs go (`--blob-store`); `None`: in the database.
@@ -99,7 +100,7 @@ impl PgStore {
         MIGRATOR.run(&pool).await?;
         let full_reads =
             std::sync::Arc::new(tokio::sync::Semaphore::new(usize::from(crate::store::DEFAULT_MAX_FULL_READS)));
-        Ok(Self { pool, options, full_reads, blobs: None })
+        Ok(Self { pool, options: std::sync::Arc::new(options), full_reads, blobs: None })
     }
 
     /// The underlying pool (tests use it to stage states).
