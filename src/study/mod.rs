@@ -276,10 +276,29 @@ pub enum ParseError {
     Invalid(Vec<crate::spec::FieldError>),
 }
 
+/// The JSON type of `v`, as a message names it.
+fn json_type(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
 /// Parses a study spec (shape only; [`Plan::new`] and [`Plan::check_children`] check the rest). Shared by
 /// `POST /studies` and `foftsim study`.
 pub fn parse(text: &[u8]) -> Result<StudySpec, ParseError> {
     let value: Value = serde_json::from_slice(text).map_err(|e| ParseError::NotJson(e.into()))?;
+    // serde's derived structs also read arrays (fields by position): `[]` would be a study of every default.
+    if !value.is_object() {
+        return Err(ParseError::Invalid(vec![crate::spec::FieldError {
+            pointer: String::new(),
+            message: format!("a study spec must be a JSON object, got {}", json_type(&value)),
+        }]));
+    }
     serde_path_to_error::deserialize(value).map_err(|err| {
         let pointer: String = err
             .path()
@@ -292,4 +311,26 @@ pub fn parse(text: &[u8]) -> Result<StudySpec, ParseError> {
             .collect();
         ParseError::Invalid(vec![crate::spec::FieldError { pointer, message: err.into_inner().to_string() }])
     })
+}
+
+#[cfg(test)]
+mod parse_tests {
+    use super::{ParseError, parse};
+
+    /// serde's derived structs read arrays too: a study spec that is not an object is a 422 at the root, never a
+    /// study of every default (schemathesis found `POST /studies` with `[]` accepted).
+    #[test]
+    fn a_study_spec_that_is_not_an_object_is_refused_at_the_root() {
+        for (text, kind) in [("[]", "an array"), ("[{}]", "an array"), ("3", "a number"), ("null", "null")] {
+            match parse(text.as_bytes()) {
+                Err(ParseError::Invalid(errors)) => {
+                    assert_eq!(errors.len(), 1, "{text}");
+                    assert_eq!(errors[0].pointer, "", "{text}");
+                    assert!(errors[0].message.contains(kind), "{text}: {}", errors[0].message);
+                }
+                other => panic!("{text}: {other:?}"),
+            }
+        }
+        assert!(parse(b"{}").is_ok());
+    }
 }
