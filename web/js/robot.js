@@ -104,8 +104,8 @@ export class RobotView {
       btn('Orbit right', '⟳', () => this.orbit(STEP, 0)),
       btn('Orbit up', '▲', () => this.orbit(0, STEP)),
       btn('Orbit down', '▼', () => this.orbit(0, -STEP)),
-      btn('Zoom in on the arm', '+', () => this.zoomBy(1.25)),
-      btn('Zoom out of the arm', '−', () => this.zoomBy(0.8)),
+      btn('Magnify the arm', '+', () => this.zoomBy(1.25)),
+      btn('Shrink the arm', '−', () => this.zoomBy(0.8)),
       h('button', { type: 'button', class: 'small robot-reset', onclick: () => this.resetView() }, 'Reset view'));
     this.root.replaceChildren(
       h('div', { class: 'panel-head' }, this.heading),
