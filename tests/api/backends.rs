@@ -211,8 +211,16 @@ async fn progress_and_cancel_of_a_running_run(db: Db) {
         tokio::time::sleep(Duration::from_millis(50)).await;
     };
     assert!(progress < 1.0);
-    let row = app.state.store.get_experiment(id.parse().expect("uuid")).await.expect("read").expect("row");
-    assert!(row.progress > 0.0, "the progress is in the database: {}", row.progress);
+    // The row follows within a few progress intervals (GET may answer from the live registry first).
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let row = app.state.store.get_experiment(id.parse().expect("uuid")).await.expect("read").expect("row");
+        if row.progress > 0.0 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "the progress never reached the database: {}", row.progress);
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     let cancelled_at = Instant::now();
     let res = post(&app, &format!("/experiments/{id}/cancel")).await;
     assert_eq!(res.status(), 200);
