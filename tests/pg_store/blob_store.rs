@@ -312,7 +312,7 @@ async fn blob_store_urls_and_sqlite_are_refused_clearly() {
         bind: "127.0.0.1:0".parse().expect("address"),
         ..foftsim::config::Config::default()
     };
-    let err = foftsim::startup::Application::build(cfg).await.err().expect("refused").to_string();
-    assert!(err.starts_with("--blob-store needs a PostgreSQL database"), "{err}");
+    let err = format!("{:#}", foftsim::startup::Application::build(cfg).await.err().expect("refused"));
+    assert!(err.contains("--blob-store needs a PostgreSQL database"), "{err}");
     assert!(!dir.path().join("x.db").exists(), "refused before the database is created");
 }

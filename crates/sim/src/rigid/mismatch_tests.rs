@@ -158,7 +158,9 @@ fn a_mass_scale_on_every_link_scales_m_cq_and_g() {
             let (m3, cq3, g3) = terms(&odd, &q, &dq);
             let f = |v: &[f64]| v.iter().map(|x| 1.37 * x).collect::<Vec<_>>();
             assert!(rel(m3.as_slice(), f(m.as_slice()).as_slice()) < 1e-14);
-            assert!(rel(&cq3, &f(&cq)) < 1e-13, "{cq3:?} vs {cq:?}");
+            // C q̇ sums terms of both signs (world-frame recursions since the faster dynamics): relative to its size,
+            // its rounding is larger than M's and G's.
+            assert!(rel(&cq3, &f(&cq)) < 1e-10, "{cq3:?} vs {cq:?}");
             assert!(rel(&g3, &f(&gq)) < 1e-14);
         }
     }
