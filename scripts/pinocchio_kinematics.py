@@ -11,24 +11,14 @@ Usage: pinocchio_kinematics.py [--states K] [--seed S] MODEL.urdf[@JOINT=VALUE,.
 """
 import argparse
 import json
+import os
 import sys
 
 import numpy as np
 import pinocchio as pin
 
-
-def angles_to_q(model, theta):
-    """Pinocchio's configuration for joint angles/positions theta (one per velocity coordinate)."""
-    q = np.zeros(model.nq)
-    for j in range(1, model.njoints):
-        jm = model.joints[j]
-        if jm.nq == 2 and jm.nv == 1:  # continuous: (cos, sin)
-            q[jm.idx_q], q[jm.idx_q + 1] = np.cos(theta[jm.idx_v]), np.sin(theta[jm.idx_v])
-        elif jm.nq == 1 and jm.nv == 1:
-            q[jm.idx_q] = theta[jm.idx_v]
-        else:
-            sys.exit(f"joint {model.names[j]}: unsupported shortname {jm.shortname()}")
-    return q
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from pinocchio_reference import angles_to_q  # noqa: E402
 
 
 def placement(m):
