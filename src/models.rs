@@ -63,16 +63,22 @@ pub struct ResolvedModel {
 /// The Panda's fingers are locked half open by default: they are not part of the arm a controller tracks with.
 const PANDA_FINGERS: [(&str, f64); 2] = [("panda_finger_joint1", 0.02), ("panda_finger_joint2", 0.02)];
 
+/// The joints a model locks unless a spec's `robot.locked` says otherwise, (joint, value) in URDF order: the
+/// built-in Panda's fingers; none for any other model. The one place this is decided: the resolver applies it and
+/// the registry publishes it in the model's summary (`locked` of `GET /models`), which the dashboard shows.
+pub fn default_locked(id: &str, origin: ModelOrigin) -> Vec<(String, f64)> {
+    if origin == ModelOrigin::Builtin && id == "panda" {
+        PANDA_FINGERS.iter().map(|(n, v)| (n.to_string(), *v)).collect()
+    } else {
+        Vec::new()
+    }
+}
+
 impl ResolvedModel {
     /// Parses and checks `text` (a URDF document).
     pub fn from_urdf_text(id: &str, origin: ModelOrigin, text: &str) -> Result<Self, ModelError> {
         let urdf = parse(text).map_err(|e| ModelError::Invalid { name: id.to_string(), message: e.to_string() })?;
-        let default_locked = if origin == ModelOrigin::Builtin && id == "panda" {
-            PANDA_FINGERS.iter().map(|(n, v)| (n.to_string(), *v)).collect()
-        } else {
-            Vec::new()
-        };
-        Ok(Self { id: id.to_string(), origin, urdf, default_locked })
+        Ok(Self { id: id.to_string(), origin, urdf, default_locked: default_locked(id, origin) })
     }
 
     /// The rigid-body model with the given joints locked and the given gravity (m/s², world frame).

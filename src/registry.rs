@@ -78,6 +78,12 @@ pub struct ModelSummary {
     /// The sum of every link's mass, kg (links fixed to the world included).
     #[schema(minimum = 0.0)]
     pub total_mass: f64,
+    /// The joints a run on this model locks unless its spec's `robot.locked` says otherwise (the built-in Panda's
+    /// fingers at 0.02 m; none for other models), in URDF order; `joints` lists them too. A run's joints are
+    /// `joints` without these.
+    // Summaries stored before this field existed (uploaded models, which lock nothing) read as none.
+    #[serde(default)]
+    pub locked: Vec<crate::spec::LockedJoint>,
 }
 
 /// Why a URDF cannot be registered.
@@ -130,6 +136,7 @@ fn summary_of(urdf: &foftsim_urdf::Urdf) -> Result<ModelSummary, InvalidModel> {
         fixed_joints: u32::try_from(fixed).unwrap_or(u32::MAX),
         link_count: u32::try_from(urdf.tree.links.len()).unwrap_or(u32::MAX),
         total_mass: urdf.total_mass,
+        locked: Vec::new(),
     })
 }
 
@@ -140,7 +147,13 @@ pub fn builtin_summaries() -> &'static [(&'static str, ModelSummary)] {
         foftsim_urdf::BUILTIN
             .iter()
             .filter_map(|(name, text)| match summarize(text) {
-                Ok((_, s)) => Some((*name, s)),
+                Ok((_, mut s)) => {
+                    s.locked = crate::models::default_locked(name, ModelOrigin::Builtin)
+                        .into_iter()
+                        .map(|(joint, value)| crate::spec::LockedJoint { joint, value })
+                        .collect();
+                    Some((*name, s))
+                }
                 // A test parses every built-in model: this cannot happen in a tested build.
                 Err(e) => {
                     tracing::error!(model = name, error = %e, "a built-in model does not parse");

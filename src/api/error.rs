@@ -189,6 +189,10 @@ impl ApiError {
     pub fn problem(&self) -> Problem {
         let (kind, title) = self.kind_and_title();
         let detail = match self {
+            // A URDF sent as XML has no JSON pointer: its error names the element and its line.
+            Self::InvalidModel(errors) if errors.len() == 1 && errors[0].pointer.is_empty() => {
+                errors[0].message.clone()
+            }
             Self::InvalidSpec(errors) | Self::InvalidStudy(errors) | Self::InvalidModel(errors) => {
                 match errors.as_slice() {
                     [one] => format!("{one}"),

@@ -56,14 +56,23 @@ impl Default for PlantParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlantOverrides {
+    /// m₁ of the simulated plant in kg. Default: `null`, the nominal `params.m1`.
     pub m1: Option<f64>,
+    /// m₂ of the simulated plant in kg. Default: `null`, the nominal `params.m2`.
     pub m2: Option<f64>,
+    /// r₁ of the simulated plant in m. Default: `null`, the nominal `params.r1`.
     pub r1: Option<f64>,
+    /// r₂ of the simulated plant in m. Default: `null`, the nominal `params.r2`.
     pub r2: Option<f64>,
+    /// l₁ of the simulated plant in m. Default: `null`, the nominal `params.l1`.
     pub l1: Option<f64>,
+    /// l₂ of the simulated plant in m. Default: `null`, the nominal `params.l2`.
     pub l2: Option<f64>,
+    /// J₁ of the simulated plant in kg·m². Default: `null`, the nominal `params.j1`.
     pub j1: Option<f64>,
+    /// J₂ of the simulated plant in kg·m². Default: `null`, the nominal `params.j2`.
     pub j2: Option<f64>,
+    /// g of the simulated plant in m/s². Default: `null`, the nominal `params.g`.
     pub g: Option<f64>,
 }
 
@@ -72,14 +81,23 @@ pub struct PlantOverrides {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlantFactors {
+    /// Factor on the nominal m₁. Default: `null`, the nominal value (a factor of 1).
     pub m1: Option<f64>,
+    /// Factor on the nominal m₂. Default: `null`, the nominal value (a factor of 1).
     pub m2: Option<f64>,
+    /// Factor on the nominal r₁. Default: `null`, the nominal value (a factor of 1).
     pub r1: Option<f64>,
+    /// Factor on the nominal r₂. Default: `null`, the nominal value (a factor of 1).
     pub r2: Option<f64>,
+    /// Factor on the nominal l₁. Default: `null`, the nominal value (a factor of 1).
     pub l1: Option<f64>,
+    /// Factor on the nominal l₂. Default: `null`, the nominal value (a factor of 1).
     pub l2: Option<f64>,
+    /// Factor on the nominal J₁. Default: `null`, the nominal value (a factor of 1).
     pub j1: Option<f64>,
+    /// Factor on the nominal J₂. Default: `null`, the nominal value (a factor of 1).
     pub j2: Option<f64>,
+    /// Factor on the nominal g. Default: `null`, the nominal value (a factor of 1).
     pub g: Option<f64>,
 }
 
@@ -97,7 +115,7 @@ pub struct PlantSpec {
     /// Factors applied to nominal parameters for the simulated plant. A parameter may not appear in both
     /// `actual` and `actual_scale`, and a scaled value must stay in the range of its nominal parameter.
     pub actual_scale: Option<PlantFactors>,
-    /// Actuator torque limit in N·m per joint: τᵢ is clipped to [−limitᵢ, limitᵢ]. `null`: no limit.
+    /// Actuator torque limit in N·m per joint: τᵢ is clipped to [−limitᵢ, limitᵢ]. Default: `null`, no limit.
     pub torque_limit: Option<Vec<f64>>,
 }
 

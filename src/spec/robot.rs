@@ -76,24 +76,34 @@ pub struct LockedJoint {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct JointGains {
+    /// k₁ per joint. Default: `null`, the controller's `k1` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub k1: Option<PerJoint>,
+    /// k₂ per joint. Default: `null`, the controller's `k2` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub k2: Option<PerJoint>,
+    /// k̄₁ per joint. Default: `null`, the controller's `kbar1` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kbar1: Option<PerJoint>,
+    /// k̄₂ per joint. Default: `null`, the controller's `kbar2` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kbar2: Option<PerJoint>,
+    /// K₁ per joint. Default: `null`, the controller's `big_k1` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub big_k1: Option<PerJoint>,
+    /// K₂ per joint. Default: `null`, the controller's `big_k2` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub big_k2: Option<PerJoint>,
+    /// ζ per joint. Default: `null`, the controller's `zeta` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub zeta: Option<PerJoint>,
+    /// a per joint. Default: `null`, the controller's `a` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub a: Option<PerJoint>,
+    /// b per joint. Default: `null`, the controller's `b` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub b: Option<PerJoint>,
+    /// η per joint. Default: `null`, the controller's `eta` for every joint.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub eta: Option<PerJoint>,
 }
@@ -142,10 +152,10 @@ pub enum RobotDisturbance {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema, Default)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotInitialState {
-    /// q(0) in rad or m; `null`: the reference at t = 0 plus 0.1 rad (0.01 m for a prismatic joint), kept inside
-    /// the joint's limits, as the paper starts 0.1 rad off.
+    /// q(0) in rad or m. Default: `null`, the reference at t = 0 plus 0.1 rad (0.01 m for a prismatic joint),
+    /// kept inside the joint's limits, as the paper starts 0.1 rad off.
     pub q: Option<Vec<f64>>,
-    /// q̇(0); `null`: zero.
+    /// q̇(0) in rad/s or m/s. Default: `null`, zero for every joint.
     pub dq: Option<Vec<f64>>,
 }
 
@@ -153,9 +163,9 @@ pub struct RobotInitialState {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotNoise {
-    /// Standard deviation on measured q.
+    /// Standard deviation on measured q in rad or m.
     pub position_std: PerJoint,
-    /// Standard deviation on measured q̇.
+    /// Standard deviation on measured q̇ in rad/s or m/s.
     pub velocity_std: PerJoint,
     /// Seed of the noise stream.
     pub seed: u64,
@@ -227,7 +237,8 @@ pub struct RobotMismatch {
 pub struct RobotSpec {
     /// Gravity in the world frame in m/s² (URDF convention: z up).
     pub gravity: Vec<f64>,
-    /// Joints held at a value. `null`: the model's default (the Panda's fingers at 0.02 m; none otherwise).
+    /// Joints held at a value. Default: `null`, the model's default locks (its summary's `locked` in
+    /// `GET /models/{id}`: the Panda's fingers at 0.02 m; none otherwise).
     pub locked: Option<Vec<LockedJoint>>,
     /// Per-joint values of the controller's gains.
     pub gains: JointGains,
@@ -238,7 +249,7 @@ pub struct RobotSpec {
     pub noise: Option<RobotNoise>,
     /// Actuator limits: τᵢ is clipped to [−limitᵢ, limitᵢ]. `urdf`: each joint's `<limit effort>`, where an effort
     /// of 0 or none means no limit (URDF tools read 0 as "not given": the double pendulum says `effort="0"`).
-    /// `null`: no limit.
+    /// Default: `null`, no limit.
     pub torque_limit: Option<TorqueLimit>,
     /// The simulated plant differs from the nominal model the controller uses (mass and inertia scales per link,
     /// a payload). Absent or `null` (default): the plant is the nominal model.

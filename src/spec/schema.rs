@@ -160,9 +160,14 @@ fn apply(p: &mut Value, rule: Rule) {
                 items.push(json!({"type": "null"}));
             }
             let description = p.get("description").or_else(|| p.pointer("/oneOf/0/description")).cloned();
+            // The derived default (the `Default` impl's value, e.g. `RobotNoise`'s 0.001) is kept.
+            let default = p.get("default").cloned();
             *p = json!({ "oneOf": items });
             if let Some(d) = description {
                 p["description"] = d;
+            }
+            if let Some(d) = default {
+                p["default"] = d;
             }
             if urdf {
                 format!("Allowed: `urdf`, one number for all joints, or one per joint, each in {range}.")

@@ -121,8 +121,10 @@ pub enum Distribution {
     Normal {
         mean: f64,
         std: f64,
+        /// Lower truncation bound. Default: `null`, none.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         low: Option<f64>,
+        /// Upper truncation bound. Default: `null`, none.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         high: Option<f64>,
     },

@@ -136,6 +136,57 @@ async fn an_uploaded_urdf_is_summarised_listed_after_the_builtins_and_read_back(
     assert_eq!(joints, ["shoulder", "elbow"]);
 }
 
+/// The summary says which joints a run locks when its spec does not say (`robot.locked` absent): the Panda's
+/// fingers, none for the others; the dashboard shows these, and they are the resolver's (a run's joints are the
+/// summary's joints without them).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_summary_names_the_joints_locked_by_default_and_their_values() {
+    let app = spawn_app().await;
+    let uploaded = created(post_xml(&app, &two_link("arm2")).await, 201).await;
+    assert_eq!(uploaded["summary"]["locked"], json!([]));
+    let (_, panda) = app.get_json("/models/panda").await;
+    assert_eq!(
+        panda["summary"]["locked"],
+        json!([{"joint": "panda_finger_joint1", "value": 0.02}, {"joint": "panda_finger_joint2", "value": 0.02}])
+    );
+    let (_, list) = app.get_json("/models").await;
+    let items = list["items"].as_array().expect("items");
+    assert_eq!(items.len(), 5);
+    for m in items {
+        let name = m["id"].as_str().expect("id").to_owned();
+        let summary = m["summary"].clone();
+        let locked: Vec<(String, f64)> = summary["locked"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{name}: no `locked` in {summary}"))
+            .iter()
+            .map(|l| (l["joint"].as_str().expect("joint").to_owned(), l["value"].as_f64().expect("value")))
+            .collect();
+        assert_eq!(locked.is_empty(), name != "panda", "{name}: {locked:?}");
+        let all: Vec<String> = summary["joints"]
+            .as_array()
+            .expect("joints")
+            .iter()
+            .map(|j| j["name"].as_str().expect("n").into())
+            .collect();
+        let free: Vec<String> = all.iter().filter(|j| !locked.iter().any(|(l, _)| l == *j)).cloned().collect();
+        let models = app.state.jobs.models().clone();
+        let (resolved_locks, run_joints) = tokio::task::spawn_blocking(move || {
+            use foftsim::models::ModelSource as _;
+            let spec = foftsim::spec::ExperimentSpec { model: Some(name.clone()), ..Default::default() };
+            let resolved =
+                foftsim::models::Chain(models.clone(), foftsim::models::Builtins).resolve(&name).expect("resolves");
+            (
+                resolved.default_locked.clone(),
+                spec.joint_names(&foftsim::models::Chain(models, foftsim::models::Builtins)),
+            )
+        })
+        .await
+        .expect("join");
+        assert_eq!(locked, resolved_locks, "the summary's locks are the resolver's");
+        assert_eq!(run_joints, Some(free), "a run's joints are the summary's without the locked ones");
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_same_text_and_name_is_the_same_model_and_pages_follow_the_cursor() {
     let app = spawn_app().await;
@@ -182,9 +233,15 @@ async fn every_refusal_is_a_problem_naming_what_is_wrong() {
     assert_eq!(p["errors"][0]["pointer"], "");
     let msg = p["errors"][0]["message"].as_str().expect("message");
     assert!(msg.contains("<joint name=\"elbow\"> (line 17)") && msg.contains("unknown joint type \"ball\""), "{msg}");
+    // An XML body has no JSON pointer: the detail names the element and its line, not `/: …`.
+    assert_eq!(p["detail"].as_str(), Some(msg), "{p}");
+    assert!(msg.starts_with("<joint name=\"elbow\"> (line 17)"), "{msg}");
     let p = assert_problem(post_json(&app, &json!({"urdf": "<robot"})).await, 422).await;
     assert_eq!(p["errors"][0]["pointer"], "/urdf");
-    assert!(p["detail"].as_str().is_some_and(|d| d.contains("not XML")), "{p}");
+    assert!(p["detail"].as_str().is_some_and(|d| d.starts_with("/urdf: ") && d.contains("not XML")), "{p}");
+    let p = assert_problem(post_xml(&app, "<robot").await, 422).await;
+    let d = p["detail"].as_str().expect("detail");
+    assert!(d.contains("not XML") && !d.starts_with('/'), "{p}");
     let no_inertial = two_link("r").replace(
         "<inertial><origin xyz=\"0 0 0.15\"/><mass value=\"0.75\"/><inertia ixx=\"0.01\" ixy=\"0\" ixz=\"0\" iyy=\"0.01\" iyz=\"0\" izz=\"0.001\"/></inertial>",
         "",

@@ -3,6 +3,7 @@
 //! README, "Build and test times"). One module per former file: `cargo test --release --test integration flags::`
 //! runs one of them.
 
+mod defaults;
 mod dynamics_cli;
 mod flags;
 mod options;
