@@ -3,7 +3,8 @@
 // section with a field per joint named after the model's joints, ranges and defaults as /openapi.json publishes them;
 // one k₁ per joint; a short FoFtNTSM run; the charts per joint (4 quantities × 6 joints, named), a joint switched off
 // and on again; the metrics per joint with the joint-limit row; the CSV and SVG exports with the per-joint columns
-// and panels; a 422 on a per-joint field shown next to that field; axe-core clean; no console error and no request
+// and panels; a 422 on a per-joint field shown next to that field; the Panda's default locks taken from GET /models
+// (shown, sent, run); axe-core clean; no console error and no request
 // off the origin. With UPDATE_SCREENSHOTS=1 it writes docs/screenshot-ndof.png (the UR5 charts).
 
 import { after, before, test } from 'node:test';
@@ -279,6 +280,61 @@ test('runs on different models share the charts of the joints they have in commo
   const k1 = page.locator('.per-joint[data-pointer="/robot/gains/k1"]').first();
   assert.equal(await k1.isVisible(), true);
   assert.deepEqual(await k1.locator('input').evaluateAll((is) => is.map((i) => Number(i.value))), K1);
+});
+
+test('the Panda\'s locked fingers come from GET /models: the form shows and sends the summary\'s locks', { timeout: 30_000 }, async () => {
+  const { summary } = await (await fetch(`${base}/models/panda`)).json();
+  assert.deepEqual(summary.locked, [{ joint: 'panda_finger_joint1', value: 0.02 }, { joint: 'panda_finger_joint2', value: 0.02 }]);
+  const locks = () => page.$$eval('.lock-row', (rows) => rows.filter((r) => r.querySelector('input[type=checkbox]').checked)
+    .map((r) => [r.dataset.joint, r.querySelector('input[data-lock-value]').value]));
+  const qFields = () => page.$$eval('.robot-initial [data-vector="/robot/initial_state/q"]', (is) => is.length);
+  // Whatever GET /models says is what the form shows: here one finger at 0.015 m (the response changed in flight).
+  const patch = async (route) => {
+    const res = await route.fetch();
+    const body = await res.json();
+    for (const m of body.items ?? [body]) if (m.id === 'panda') m.summary.locked = [{ joint: 'panda_finger_joint2', value: 0.015 }];
+    await route.fulfill({ response: res, json: body });
+  };
+  const models = (url) => url.pathname === '/models' || url.pathname === '/models/panda';
+  await page.route(models, patch);
+  await page.goto(`${base}/`);
+  await page.locator('#model-select option[value="panda"]').waitFor({ state: 'attached' });
+  await page.selectOption('#model-select', 'panda');
+  await page.locator('.group-robot:not([hidden])').waitFor();
+  assert.deepEqual(await locks(), [['panda_finger_joint2', '0.015']]);
+  assert.equal(await qFields(), 8);
+  await page.unroute(models, patch);
+  // The service's own summary: both fingers at 0.02 m, 7 joints; freeing one gives 8, ticking it again starts it at
+  // its default value.
+  await page.goto(`${base}/`);
+  await page.locator('#model-select option[value="panda"]').waitFor({ state: 'attached' });
+  await page.selectOption('#model-select', 'panda');
+  await page.locator('.group-robot:not([hidden])').waitFor();
+  assert.deepEqual(await locks(), summary.locked.map((l) => [l.joint, String(l.value)]));
+  assert.equal(await qFields(), 7);
+  assert.match(await page.textContent('.group-robot > summary'), /\(7 joints\)/);
+  await page.uncheck('input[data-lock-joint="panda_finger_joint1"]');
+  assert.equal(await qFields(), 8);
+  await page.check('input[data-lock-joint="panda_finger_joint1"]');
+  assert.equal(await page.inputValue('input[data-lock-value="panda_finger_joint1"]'), '0.02');
+  // Run sends those locks, and the run has the 7 joints of the service's default.
+  await page.fill('#spec-form input[name="/solver/duration"]', '0.2');
+  const [req] = await Promise.all([
+    page.waitForRequest((r) => r.method() === 'POST' && new URL(r.url()).pathname === '/experiments'),
+    page.getByRole('button', { name: 'Run', exact: true }).click(),
+  ]);
+  const sent = req.postDataJSON();
+  assert.equal(sent.model, 'panda');
+  assert.deepEqual(sent.robot.locked, summary.locked);
+  const res = await req.response();
+  const created = await res.json();
+  let e = created;
+  for (let i = 0; i < 100 && !['succeeded', 'failed', 'cancelled'].includes(e.status); i++) {
+    await new Promise((r) => setTimeout(r, 100));
+    e = await (await fetch(`${base}/experiments/${created.id}`)).json();
+  }
+  assert.equal(e.status, 'succeeded', JSON.stringify(e.error));
+  assert.equal(e.metrics.joints.length, 7);
 });
 
 test('the n-joint form and charts are accessible, nothing left the origin, and the paper arm comes back unchanged', async () => {

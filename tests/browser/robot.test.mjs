@@ -1,12 +1,15 @@
 // The robot view (issue 8) in a real browser, against the real service (scripts/test-browser.sh sets FOFTSIM_URL):
 // the UR5's URDF uploaded through the file input as a person would, FoFtNTSM run on it (POST /experiments) and opened by its permalink, its charts
 // drawn, and the robot view: the canvas drawn (the arm's colour on it), the time slider moving the pose (the image
-// changes and the readout follows), Play advancing time, the orbit buttons turning the view; axe-core clean; no
+// changes and the readout follows), Play advancing time, the orbit buttons turning the view, the view following the
+// charts' time cursor (hover a chart) and its slider moving every chart's cursor; axe-core clean; no
 // console error and no request off the origin. UPDATE_SCREENSHOTS=1 writes docs/screenshot-robot.png.
 
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
 import { join } from 'node:path';
+import { fmt } from '../../web/js/format.js';
+import { frameAt } from '../../web/js/robot.js';
 import { ARTIFACTS, axeViolations, launch, ROOT, serviceUrl } from './harness.mjs';
 
 let base;
@@ -103,6 +106,41 @@ test('a URDF uploaded, FoFtNTSM run on it, its charts and the robot view drawn a
   assert.notEqual((await canvasState()).url, first.url, 'the view turns');
   await page.getByRole('button', { name: 'Reset view' }).click();
   assert.equal((await canvasState()).url, first.url, 'reset view');
+
+  // The robot view follows the charts' time cursor: hovering a chart at 3/4 of its width shows the pose at that time.
+  const over = page.locator('#charts .chart-card .u-over').first();
+  await over.scrollIntoViewIfNeeded();
+  const box = await over.boundingBox();
+  const card = await page.$eval('#charts .chart-card', (c) => ({ min: Number(c.dataset.xMin), max: Number(c.dataset.xMax) }));
+  const expectedT = card.min + 0.75 * (card.max - card.min);
+  await page.mouse.move(box.x + 0.75 * box.width, box.y + box.height / 2);
+  await page.waitForFunction(([want, tol]) => Math.abs(Number(document.querySelector('#charts').dataset.cursorT) - want) < tol,
+    [expectedT, 0.02 * (card.max - card.min)]);
+  const hovered = Number(await page.getAttribute('#charts', 'data-cursor-t'));
+  const followed = await canvasState();
+  assert.equal(followed.frame, frameAt(poses.t, hovered), 'the robot view shows the pose at the cursor\'s time');
+  assert.equal(await page.textContent('#robot-view .robot-time'), `t = ${fmt(poses.t[followed.frame])} s / 2 s`);
+  // Moving along the chart moves the arm.
+  await page.mouse.move(box.x + 0.25 * box.width, box.y + box.height / 2);
+  await page.waitForFunction((t) => Number(document.querySelector('#charts').dataset.cursorT) !== t, hovered);
+  const earlier = await canvasState();
+  assert.ok(earlier.frame < followed.frame, `hovering earlier goes back in time (${earlier.frame} < ${followed.frame})`);
+  assert.notEqual(earlier.url, followed.url);
+  // And the robot view's slider moves every chart's cursor to its time.
+  await page.mouse.move(0, 0);
+  const k = Math.round(poses.t.length * 0.4);
+  await slider.fill(String(k));
+  assert.equal(Number(await page.getAttribute('#charts', 'data-cursor-t')), poses.t[k]);
+  const lines = await page.$$eval('#charts .chart-card', (cs) => cs.map((c) => {
+    const over = c.querySelector('.u-over').getBoundingClientRect();
+    const line = c.querySelector('.u-cursor-x').getBoundingClientRect();
+    return { at: (line.left - over.left) / over.width, min: Number(c.dataset.xMin), max: Number(c.dataset.xMax) };
+  }));
+  assert.ok(lines.length >= 4, `${lines.length} charts`);
+  for (const l of lines) {
+    const want = (poses.t[k] - l.min) / (l.max - l.min);
+    assert.ok(Math.abs(l.at - want) < 0.01, `a chart's cursor line at ${l.at} of its width, expected ${want}`);
+  }
 
   await page.evaluate(() => { document.querySelector('#toast').hidden = true; document.querySelector('.topbar').style.position = 'static'; });
   await slider.fill(String(Math.round(poses.t.length * 0.6)));

@@ -2,7 +2,8 @@
 // FOFTSIM_URL): the renderers first, on known inputs (band plot, box plot, heatmap, the comparison in words, the
 // composer's body), then a small Monte Carlo composed as a person would (the Scenario 2 study preset, 10 seeds × 2
 // controllers, T = 2 s), watched to the end, its bands, comparison, runs table and CSV read against the API; axe-core
-// clean; no console error and no request off the origin.
+// clean; no console error and no request off the origin. On a URDF model, "vary" offers the robot section's fields
+// (a per-joint gain varied over the robot's noise seeds, end to end).
 
 import { after, before, test } from 'node:test';
 import assert from 'node:assert/strict';
@@ -348,6 +349,74 @@ test('accessibility: axe-core finds no serious or critical violation in study mo
   await page.waitForTimeout(300);
   assert.deepEqual(await axeViolations(page), [], 'phone');
   await page.setViewportSize({ width: 1440, height: 960 });
+});
+
+test('study mode on a URDF model: "vary" offers the robot fields; a per-joint gain varied over noise seeds, end to end', { timeout: 60_000 }, async () => {
+  await page.goto(`${base}/`);
+  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  await page.getByLabel('Study (sweep, Monte Carlo)').check();
+  await page.locator('#model-select option[value="ur5"]').waitFor({ state: 'attached' });
+  await page.selectOption('#model-select', 'ur5');
+  await page.locator('.group-robot:not([hidden])').waitFor();
+  const visibleKeys = () => page.$$eval('button.vary', (bs) => bs.filter((b) => b.checkVisibility()).map((b) => b.dataset.varyKey));
+  const keys = await visibleKeys();
+  for (const k of ['/robot/gravity/2', '/robot/initial_state/q/0', '/robot/initial_state/dq/5']) assert.ok(keys.includes(k), `${k} in ${keys}`);
+  assert.ok(!keys.some((k) => k.startsWith('/plant/') || k.startsWith('/initial_state/')), `no paper-arm field is offered: ${keys}`);
+  // A per-joint gain: "k₁ per joint" gives one k₁ per joint, each with its vary control.
+  await page.getByRole('button', { name: 'k₁ per joint', exact: true }).click();
+  assert.ok((await visibleKeys()).includes('foftntsm:/robot/gains/k1/2'));
+  await page.getByRole('button', { name: 'Vary k₁ elbow_joint (FoFtNTSM)' }).click();
+  await page.getByLabel('values of k₁ elbow_joint (FoFtNTSM)').fill('20, 40');
+  // Noise on: its seed is what the replicates vary, and its fields have vary controls too.
+  await page.locator('[data-role="robot-noise-toggle"]').check();
+  assert.deepEqual(await page.$$eval('#study-fields select option[value$="/noise/seed"]', (os) => os.map((o) => o.value)), ['/robot/noise/seed']);
+  const noiseKeys = await visibleKeys();
+  for (const k of ['/robot/noise/seed', '/robot/noise/position_std']) assert.ok(noiseKeys.includes(k), `${k} in ${noiseKeys}`);
+  // Torque limit per joint: each joint's limit can be varied.
+  await page.locator('[data-role="robot-torque-mode"]').selectOption('each');
+  assert.ok((await visibleKeys()).includes('/robot/torque_limit/5'));
+  await page.locator('[data-role="robot-torque-mode"]').selectOption('none');
+  // Model mismatch: a payload at the last link, its mass varied.
+  assert.ok(!(await visibleKeys()).includes('/robot/mismatch/payload/mass'), 'no payload, nothing to vary');
+  await page.locator('[data-role="robot-payload-toggle"]').check();
+  assert.equal(await page.locator('[data-role="robot-payload-link"]').inputValue(), 'wrist_3_link');
+  await page.fill('#spec-form input[name="/robot/mismatch/payload/mass"]', '1');
+  await page.getByRole('button', { name: 'Vary m_p', exact: true }).click();
+  assert.equal(await page.getByLabel('values of m_p', { exact: true }).inputValue(), '0.8, 1, 1.2', 'around the form\'s value');
+  await page.getByLabel('values of m_p', { exact: true }).fill('0.5, 2');
+  // FoFtNTSM alone (k₁ is its gain), 2 seeds, a short run.
+  await page.locator('.study-variants label', { hasText: 'FTSMC' }).locator('input').uncheck();
+  await page.getByLabel('count', { exact: true }).fill('2');
+  await page.getByLabel('T simulated time').fill('0.5');
+  assert.match(await page.locator('#study-count').textContent(), /^8 runs = 4 cells × 1 controller × 2 replicates/);
+  const [req] = await Promise.all([
+    page.waitForRequest((r) => r.method() === 'POST' && new URL(r.url()).pathname === '/studies', { timeout: 10_000 }),
+    page.getByRole('button', { name: 'Run study' }).click(),
+  ]);
+  const body = req.postDataJSON();
+  assert.equal(body.base.model, 'ur5');
+  assert.deepEqual(body.axes, [{ pointer: '/robot/gains/k1/2', values: [20, 40] }, { pointer: '/robot/mismatch/payload/mass', values: [0.5, 2] }]);
+  assert.equal(body.base.robot.mismatch.payload.link, 'wrist_3_link');
+  assert.equal(body.replicates.pointer, '/robot/noise/seed');
+  assert.equal(body.base.robot.gains.k1.length, 6);
+  await page.locator('#study-panel[data-id]').waitFor({ timeout: 10_000 });
+  const id = await page.locator('#study-panel').getAttribute('data-id');
+  await page.waitForFunction(() => document.querySelector('#study-panel')?.dataset.ready === 'true', null, { timeout: 40_000 });
+  const st = await api(`/studies/${id}`);
+  assert.equal(st.status, 'succeeded');
+  assert.equal(st.total, 8);
+  // Every child ran with its cell's k₁ at the elbow and payload mass, the other joints' k₁ as the form had them.
+  const runs = (await api(`/studies/${id}/runs?limit=100`)).items;
+  assert.equal(runs.length, 8);
+  for (const r of runs) {
+    const e = await api(`/experiments/${r.experiment_id}`);
+    assert.equal(e.spec.model, 'ur5');
+    assert.equal(e.spec.robot.gains.k1[2], r.axes['/robot/gains/k1/2']);
+    assert.equal(e.spec.robot.mismatch.payload.mass, r.axes['/robot/mismatch/payload/mass']);
+    assert.deepEqual(e.spec.robot.gains.k1.filter((_, j) => j !== 2), body.base.robot.gains.k1.filter((_, j) => j !== 2));
+    assert.equal(e.spec.robot.noise.seed, r.seed);
+  }
+  assert.deepEqual([...new Set(runs.map((r) => r.axes['/robot/gains/k1/2']))].sort((a, b) => a - b), [20, 40]);
 });
 
 test('no console errors and no request left the origin', () => {

@@ -533,7 +533,7 @@ export class ChartGrid {
             setScale: [(u, key) => this.onSetScale(u, key)],
             setSelect: [(u) => this.onSelect(u, rec)],
             setSeries: [(u, sidx, o) => this.onSetSeries(u, sidx, o)],
-            setCursor: [(u) => { if (u.cursor.idx === null || u.cursor.idx === undefined) restLegend(u); }],
+            setCursor: [(u) => { if (u.cursor.idx === null || u.cursor.idx === undefined) restLegend(u); else this.onCursor(u); }],
             draw: [(u) => {
               this.drawMarks(u, rec);
               restLegend(u);
@@ -572,6 +572,33 @@ export class ChartGrid {
       const u = this.charts[i];
       if (Math.abs(u.width - w) > 2) u.setSize({ width: w, height: this.height ?? CHART_HEIGHT });
     });
+  }
+
+  /** The time under the (synced) cursor, once per move for all charts, to `opts.onCursor` (e.g. the robot view). */
+  onCursor(u) {
+    const left = u.cursor.left;
+    if (this.cursorFromOutside || !(left >= 0)) return;
+    const t = u.posToVal(left, 'x');
+    if (!Number.isFinite(t) || t === this.cursorT) return;
+    this.cursorT = t;
+    this.root.dataset.cursorT = String(t);
+    this.opts.onCursor?.(t);
+  }
+
+  /** Moves every chart's cursor to time `t` (s), e.g. from the robot view's slider; nothing when `t` is out of view. */
+  showTime(t) {
+    const u = this.charts[0];
+    if (!u || !Number.isFinite(t)) return;
+    const left = u.valToPos(t, 'x');
+    if (!(left >= 0 && left <= u.over.clientWidth)) return;
+    this.cursorFromOutside = true;
+    try {
+      u.setCursor({ left, top: u.over.clientHeight / 2 }, true, true);
+    } finally {
+      this.cursorFromOutside = false;
+    }
+    this.cursorT = t;
+    this.root.dataset.cursorT = String(t);
   }
 
   onSetScale(u, key) {

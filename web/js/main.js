@@ -43,10 +43,11 @@ const maxStudyRuns = await fetch('/healthz').then((r) => r.json()).then((b) => b
 const composer = new StudyComposer(form, $('#study-fields'), { maxRuns: maxStudyRuns });
 const studyView = new StudyView($('#study-panel'), { symbolOf: (p) => form.symbolOf(p), say: (...a) => say(...a) });
 const refetchSoon = debounce(onXRange, 250);
-const robotView = new RobotView($('#robot-view'));
+const robotView = new RobotView($('#robot-view'), { onTime: (t) => charts.showTime(t) });
 const charts = new ChartGrid($('#charts'), {
   onXRange: (min, max, ext) => { showRange(min, max); refetchSoon(min, max, ext); },
   onExport: (indices, kind) => exportFigure(indices, kind),
+  onCursor: (t) => robotView.setTime(t),
 });
 
 // ------------------------------------------------------------------ helpers

@@ -1,5 +1,6 @@
 // The form for n joints (issue 8): with a URDF model picked, the paper arm's plant sections give way to the `robot`
-// section of the spec — gravity, locked joints, reference, initial state, disturbance, noise and torque limit, each
+// section of the spec — gravity, locked joints (the model's default locks from GET /models), reference, initial
+// state, disturbance, noise, torque limit and a payload the controller does not know of (model mismatch), each
 // per joint and labelled with the model's joint names — and every gain of the controller groups that the service
 // accepts per joint (the `JointGains` schema) gets a “per joint” toggle. Ranges and defaults come from the service's
 // OpenAPI document (schema.js), as for the rest of the form; 422 errors land next to the per-joint field their JSON
@@ -11,6 +12,10 @@ import { rangeText } from './schema.js';
 const unitOf = (joint, revolute, prismatic) => (joint?.type === 'prismatic' ? prismatic : revolute);
 
 let uid = 0;
+
+/** The joints a run on `model` locks unless its spec says otherwise (the summary's `locked` of GET /models): name →
+ * the text of its value. */
+const defaultLocks = (model) => new Map((model?.summary?.locked ?? []).map((l) => [l.joint, String(l.value)]));
 
 /** A schema description as plain text: its `code` spans without the backticks. */
 const plain = (text) => String(text ?? '').replace(/`([^`]*)`/g, '$1');
@@ -80,7 +85,7 @@ export class RobotSection {
   /** Shows the robot section for `model` (null: back to the paper arm's form). */
   setModel(model) {
     this.model = model;
-    this.locks = new Map();
+    this.locks = defaultLocks(model);
     for (const row of this.gainRows.values()) {
       row.button.hidden = !model;
       if (!model) this.setGainMode(row.ctl, row.key, false);
@@ -123,7 +128,8 @@ export class RobotSection {
       return { type, terms: new Map(terms.map((t, j) => [names[j], t])) };
     };
     return { reference: signal('reference'), disturbance: signal('disturbance'), noise: this.noiseToggle?.checked,
-      noiseModes: this.noiseParts?.map((p) => p.on()), torque: this.torqueMode?.value };
+      noiseModes: this.noiseParts?.map((p) => p.on()), torque: this.torqueMode?.value,
+      payload: this.payloadToggle?.checked, payloadLink: this.payloadLink?.value };
   }
 
   /** Puts back what `capture` kept, for the joints there are now (a joint freed again gets one default term). */
@@ -140,6 +146,8 @@ export class RobotSection {
     keep.noiseModes?.forEach((on, i) => this.noiseParts[i].setMode(on));
     this.restore(snap);
     if (keep.torque) this.torqueMode.value = keep.torque;
+    if (keep.payload !== undefined) this.payloadToggle.checked = keep.payload;
+    if (keep.payloadLink && [...this.payloadLink.options].some((o) => o.value === keep.payloadLink)) this.payloadLink.value = keep.payloadLink;
     this.sync();
   }
 
@@ -177,7 +185,7 @@ export class RobotSection {
     const snap = this.snapshot();
     this.forget('/robot/');
     for (const key of [...this.form.fields.keys()]) if (/^(foftntsm|ftsmc):\/robot\//.test(key)) this.form.fields.delete(key);
-    if (!model) { g.replaceChildren(); return; }
+    if (!model) { g.replaceChildren(); this.rendered(); return; }
     const joints = this.joints();
     const s = this.schema;
     const rs = (key) => s.prop('RobotSpec', key);
@@ -210,7 +218,9 @@ export class RobotSection {
       const on = this.locks.has(joint.name);
       const box = h('input', { type: 'checkbox', id, checked: on, dataset: { lockJoint: joint.name }, onchange: () => {
         const keep = this.capture();
-        if (box.checked) this.locks.set(joint.name, value.value); else this.locks.delete(joint.name);
+        // A joint the model locks by default starts at its default value.
+        if (box.checked) this.locks.set(joint.name, value.value || (defaultLocks(this.model).get(joint.name) ?? ''));
+        else this.locks.delete(joint.name);
         this.render();
         this.release(keep);
         this.group.querySelector(`input[data-lock-joint="${CSS.escape(joint.name)}"]`)?.focus();
@@ -301,13 +311,36 @@ export class RobotSection {
       h('p', { class: 'group-note', id: `${tid}-hint` }, plain(tl.description)),
       h('div', { class: 'field wide' }, h('label', { for: tid }, 'Actuator limit'), this.torqueMode), tlAll, this.torqueEach);
 
+    // Model mismatch: a point payload at a link, unknown to the controller (the spec's robot.mismatch.payload).
+    const payloadSchema = s.schemas.MismatchPayload;
+    this.payloadToggle = h('input', { type: 'checkbox', id: `n${++uid}`, dataset: { role: 'robot-payload-toggle' }, onchange: () => this.sync() });
+    const pid = `n${++uid}`;
+    // The links that move: each joint's child (a link fixed to one of them, such as a tool, is valid too).
+    const links = [...new Set(model.summary.joints.map((j) => j.child).filter(Boolean))];
+    this.payloadLink = h('select', { id: pid, dataset: { role: 'robot-payload-link' } },
+      links.map((l, i) => h('option', { value: l, selected: i === links.length - 1 }, l)));
+    const payloadMass = this.form.descField(this.form.from('MismatchPayload', { kind: 'num', sym: 'm_p', desc: 'payload mass', unit: 'kg' }, 'mass'),
+      '/robot/mismatch/payload/mass');
+    this.payloadBox = h('div', { class: 'fields payload-box' },
+      h('div', { class: 'field' }, h('label', { for: pid }, 'link'), h('div', { class: 'input-row' }, this.payloadLink)), payloadMass);
+    const mismatch = payloadSchema ? h('fieldset', { class: 'robot-mismatch', dataset: { pointer: '/robot/mismatch' } }, h('legend', {}, 'Model mismatch'),
+      h('div', { class: 'toggle-row' }, this.payloadToggle, h('label', { for: this.payloadToggle.id }, 'Add a payload the controller does not know of')),
+      h('p', { class: 'group-note' }, `${plain(payloadSchema.description)} A point mass at the link's origin.`),
+      this.payloadBox) : null;
+
     g.replaceChildren(title, note,
       h('fieldset', { class: 'robot-gravity', dataset: { pointer: '/robot/gravity' } }, h('legend', {}, 'Gravity'),
         h('p', { class: 'group-note' }, plain(rs('gravity').description)), gravity),
-      lockBox, reference, initial, disturbance, noise, torque);
+      lockBox, reference, initial, disturbance, noise, torque, mismatch);
     for (const inp of g.querySelectorAll('input[name]:not([data-joint-name]):not([data-lock-value])')) inp.value = inp.dataset.default ?? '';
     this.restore(snap);
     this.sync();
+    this.rendered();
+  }
+
+  /** Tells the form's listeners (the study composer's "vary" controls) that the robot section's fields changed. */
+  rendered() {
+    this.form.root.dispatchEvent(new CustomEvent('robot-fields', { detail: { model: this.model } }));
   }
 
   /** The symbol of a pointer of the robot section ("k₁", "q(0)", "τ̄ shoulder_pan_joint"); undefined for others. */
@@ -390,6 +423,9 @@ export class RobotSection {
     const noise = this.noiseToggle.checked;
     this.noiseBox.hidden = !noise;
     this.noiseBox.querySelectorAll('input, button').forEach((i) => { i.disabled = !noise; });
+    const payload = this.payloadToggle.checked;
+    this.payloadBox.hidden = !payload;
+    this.payloadBox.querySelectorAll('input, select, button').forEach((i) => { i.disabled = !payload; });
     const mode = this.torqueMode.value;
     this.torqueAll.hidden = mode !== 'all';
     this.torqueEach.hidden = mode !== 'each';
@@ -405,11 +441,12 @@ export class RobotSection {
   apply(spec) {
     if (!this.model) return;
     const r = spec.robot ?? {};
-    // Locks first: they decide the joints of every other vector.
-    this.locks = new Map((r.locked ?? []).map((l) => [l.joint, String(l.value)]));
+    // Locks first: they decide the joints of every other vector. `locked` absent or null: the model's default.
+    this.locks = r.locked ? new Map(r.locked.map((l) => [l.joint, String(l.value)])) : defaultLocks(this.model);
     for (const row of this.gainRows.values()) this.setGainMode(row.ctl, row.key, false);
     this.render();
-    for (const inp of this.group.querySelectorAll('input[data-kind]')) inp.value = inp.dataset.default ?? '';
+    // The lock values are the locks' own (set by render from `this.locks`).
+    for (const inp of this.group.querySelectorAll('input[data-kind]:not([data-lock-value])')) inp.value = inp.dataset.default ?? '';
     const set = (pointer, v, ctl) => {
       const inp = this.form.input(pointer, ctl);
       if (inp && v !== undefined && v !== null) inp.value = String(v);
@@ -437,6 +474,13 @@ export class RobotSection {
     this.torqueMode.value = tl === null || tl === undefined ? 'none' : tl === 'urdf' ? 'urdf' : Array.isArray(tl) ? 'each' : 'all';
     if (Array.isArray(tl)) tl.forEach((v, j) => set(`/robot/torque_limit/${j}`, v));
     else if (typeof tl === 'number') set('/robot/torque_limit', tl);
+    const payload = r.mismatch?.payload;
+    this.payloadToggle.checked = !!payload;
+    if (payload) {
+      if (![...this.payloadLink.options].some((o) => o.value === payload.link)) this.payloadLink.append(h('option', { value: payload.link }, payload.link));
+      this.payloadLink.value = payload.link;
+      set('/robot/mismatch/payload/mass', payload.mass);
+    }
     this.sync();
   }
 
@@ -496,6 +540,9 @@ export class RobotSection {
     const mode = this.torqueMode.value;
     robot.torque_limit = mode === 'none' ? null : mode === 'urdf' ? 'urdf' : mode === 'all' ? num('/robot/torque_limit')
       : joints.map((_, j) => num(`/robot/torque_limit/${j}`));
+    if (this.payloadToggle.checked) {
+      robot.mismatch = { payload: { link: this.payloadLink.value, mass: num('/robot/mismatch/payload/mass') } };
+    }
     return robot;
   }
 }

@@ -2,7 +2,8 @@
 // segments between joint frames with a dot at each joint, the reference pose q_d as a faint ghost, the world axes
 // and a floor grid (the z = 0 plane); 3-D by an orthographic projection of our own on a 2-D canvas: drag to orbit,
 // wheel to zoom, or the buttons (keyboard). A time slider and play/pause (at ×1 real time, or the speed chosen)
-// animate it along the run. No library, no request but the service's.
+// animate it along the run; the view follows the charts' time cursor (hover or scrub a chart) and its slider moves
+// the charts' cursor (main.js wires the two). No library, no request but the service's.
 
 import { fmt, h } from './format.js';
 
@@ -72,10 +73,14 @@ export function gridStep(span, n = 8) {
 }
 
 export class RobotView {
-  /** `root`: the (empty) section the view lives in; hidden until a run is shown. */
-  constructor(root) {
+  /**
+   * `root`: the (empty) section the view lives in; hidden until a run is shown. `opts.onTime(t)`: the view's own
+   * time changed (its slider or Play), e.g. to move the charts' cursor; `setTime` (from the charts) does not call it.
+   */
+  constructor(root, opts = {}) {
     addStyle();
     this.root = root;
+    this.opts = opts;
     this.root.classList.add('robot-view');
     this.view = { ...VIEW };
     this.exp = null;
@@ -94,7 +99,7 @@ export class RobotView {
     this.canvas = h('canvas', { role: 'img', 'aria-label': 'The arm', width: '760', height: '420' });
     this.play = h('button', { type: 'button', class: 'small robot-play', 'aria-pressed': 'false', onclick: () => this.toggle() }, 'Play');
     this.slider = h('input', { type: 'range', id: 'robot-time', min: '0', max: '0', step: '1', value: '0',
-      oninput: () => { this.pause(); this.setFrame(Number(this.slider.value)); } });
+      oninput: () => { this.pause(); this.setFrame(Number(this.slider.value)); this.opts.onTime?.(this.time); } });
     this.readout = h('output', { class: 'robot-time', for: 'robot-time', 'aria-live': 'off' }, 't = 0 s');
     this.speedSel = h('select', { id: 'robot-speed', onchange: () => { this.speed = Number(this.speedSel.value); } },
       [0.25, 0.5, 1, 2, 4].map((s) => h('option', { value: String(s), selected: s === 1 }, `×${s}`)));
@@ -208,9 +213,11 @@ export class RobotView {
     this.draw();
   }
 
-  /** Shows the pose at time `t` (s), e.g. from a chart's cursor. */
+  /** Shows the pose at time `t` (s), e.g. from a chart's cursor (hovering a chart while playing pauses). */
   setTime(t) {
-    if (this.poses) this.setFrame(frameAt(this.poses.t, t));
+    if (!this.poses) return;
+    this.pause();
+    this.setFrame(frameAt(this.poses.t, t));
   }
 
   toggle() {
@@ -230,7 +237,9 @@ export class RobotView {
       clock += ((now - last) / 1000) * this.speed;
       last = now;
       const end = this.poses.t.at(-1);
+      const before = this.frame;
       this.setFrame(frameAt(this.poses.t, Math.min(clock, end)));
+      if (this.frame !== before) this.opts.onTime?.(this.time);
       if (clock >= end) { this.pause(); return; }
       this.raf = requestAnimationFrame(tick);
     };

@@ -1,7 +1,9 @@
 // The study composer (issue 9): a study is the experiment form's spec plus the fields to vary (picked with a "vary"
-// control next to each numeric field of the form, never by typing a JSON pointer), their values or distribution,
-// the design, the replicates and the controllers compared paired (variants). It shows the number of runs before
-// anything is submitted, and the service's cap on it. Reads back into the POST /studies body (STUDY_API.md).
+// control next to each numeric field of the form, never by typing a JSON pointer — the paper arm's or, with a URDF
+// model, the robot section's: per-joint gains, gravity, initial state, noise, torque limits, lock values, the
+// payload's mass), their values or distribution, the design, the replicates and the controllers compared paired
+// (variants). It shows the number of runs before anything is submitted, and the service's cap on it. Reads back
+// into the POST /studies body (STUDY_API.md).
 
 import { fmt, h } from './format.js';
 
@@ -89,13 +91,39 @@ export class StudyComposer {
     this.attach();
     this.build();
     this.update();
+    // The robot section of an n-joint model builds its fields when a model is picked (and again when joints are
+    // locked): their "vary" controls follow, and the replicates vary the robot's noise seed.
+    form.root.addEventListener('robot-fields', () => this.refresh());
+  }
+
+  /** After the form's fields changed: drops the controls and axes of fields that are gone, adds the new ones. */
+  refresh() {
+    // A control whose field was rebuilt (or removed) goes with the old field.
+    for (const [key, btn] of [...this.buttons]) if (!this.form.fields.get(key)?.field?.contains(btn)) this.buttons.delete(key);
+    // An axis on a field that is gone, or in a section the spec leaves out (the paper arm's plant with a model).
+    for (const key of [...this.axes.keys()]) {
+      const f = this.form.fields.get(key);
+      if (!f || f.field?.closest('details.group')?.hidden) this.axes.delete(key);
+    }
+    this.attach();
+    for (const [key, btn] of this.buttons) {
+      btn.setAttribute('aria-pressed', String(this.axes.has(key)));
+      btn.closest('.field, .cell-field')?.classList.toggle('varied', this.axes.has(key));
+    }
+    const seed = this.form.model ? '/robot/noise/seed' : '/noise/seed';
+    if (this.repPointer.value !== seed) {
+      this.repPointer.replaceChildren(h('option', { value: seed }, `noise seed (${seed})`));
+    }
+    this.renderAxes();
+    this.update();
   }
 
   /** A "vary" toggle next to each numeric field of the form. */
   attach() {
     for (const [key, f] of this.form.fields) {
       const kind = f.input?.dataset.kind;
-      if (!VARIABLE.has(kind) || key.includes('/joints/') || this.buttons.has(key)) continue;
+      // Not the sinusoid editors' terms, nor a per-joint gain's box (its joints' fields are the variables).
+      if (!VARIABLE.has(kind) || key.includes('/joints/') || /\/robot\/gains\/[^/]+$/.test(key) || this.buttons.has(key)) continue;
       const sym = this.symbol(key);
       const btn = h('button', {
         type: 'button', class: 'vary tiny', 'aria-pressed': 'false', title: `Vary ${sym} in the study`,
@@ -316,8 +344,9 @@ export class StudyComposer {
       if (part && !base.plant?.[part]) base.plant = { ...base.plant, [part]: {} };
     }
     // The seed varied must exist in the base spec: replicates over the noise seed need the noise on.
-    if (replicates.pointer === '/noise/seed' && !base.noise && replicates.count > 1) {
-      return { errors: [{ pointer: '/noise', message: 'replicates vary the noise seed: switch the measurement noise on' }] };
+    const noiseOn = replicates.pointer === '/robot/noise/seed' ? base.robot?.noise : base.noise;
+    if (/\/noise\/seed$/.test(replicates.pointer) && !noiseOn && replicates.count > 1) {
+      return { errors: [{ pointer: replicates.pointer.replace(/\/seed$/, ''), message: 'replicates vary the noise seed: switch the measurement noise on' }] };
     }
     const n = runCount(st);
     if (this.maxRuns && n > this.maxRuns) {
