@@ -9,7 +9,7 @@
 //! inertias are summed onto the parent as they are. The derivative of a world-frame subspace is vᵢ ×ₘ Sᵢ, so the
 //! velocity-product term of body i is vᵢ ×ₘ Sᵢq̇ᵢ as in body coordinates.
 
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::{DMatrix, Matrix3, SMatrix, SVector, Vector3};
 
 use super::model::{Body, JointKind, Model, joint_transform};
 use super::spatial::{Force, Inertia, Motion, SymInertia6, Transform, axis_angle};
@@ -404,6 +404,310 @@ pub fn cholesky_solve_in_place(m: &mut DMatrix<f64>, b: &mut [f64]) {
         }
         b[i] = s / m[(i, i)];
     }
+}
+
+/// A body of a [`FixedModel`]: its joint re-framed so that it turns about (or slides along) its own z axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FixedBody {
+    /// The parent body's index, or [`FixedModel::WORLD`].
+    parent: usize,
+    prismatic: bool,
+    /// The joint frame's rotation into the parent's frame (joint → parent coordinates), None when it is exactly the
+    /// identity (then no 3×3 product is formed).
+    rot: Option<Matrix3<f64>>,
+    /// The joint frame's origin in the parent's coordinates.
+    pos: Vector3<f64>,
+    /// The body's spatial inertia in its own (re-framed) coordinates: mass, first moment m·c, rotational inertia
+    /// about the body frame's origin.
+    inertia: Inertia,
+}
+
+/// One body's quantities in a [`FixedModel`] call (world coordinates).
+#[derive(Debug, Clone, Copy)]
+struct BodyState {
+    /// Rotation body → world and the body frame's origin.
+    r: Matrix3<f64>,
+    p: Vector3<f64>,
+    s: Motion,
+    /// The body's inertia, then its composite inertia.
+    y: Inertia,
+    v: Motion,
+    a: Motion,
+    f: Force,
+}
+
+impl BodyState {
+    const ZERO: BodyState = BodyState {
+        r: Matrix3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        p: Vector3::new(0.0, 0.0, 0.0),
+        s: Motion::ZERO,
+        y: Inertia::ZERO,
+        v: Motion::ZERO,
+        a: Motion::ZERO,
+        f: Force::ZERO,
+    };
+}
+
+/// The buffers of a [`FixedModel`]'s calls, built once (zeroing them per call would cost more than the call's
+/// bookkeeping).
+#[derive(Debug, Clone)]
+pub struct FixedWorkspace<const N: usize>([BodyState; N]);
+
+impl<const N: usize> FixedWorkspace<N> {
+    pub fn new() -> Self {
+        Self([BodyState::ZERO; N])
+    }
+}
+
+impl<const N: usize> Default for FixedWorkspace<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// A model of N joints laid out for the integrator's hot loop ([`super::RigidPlant`]): its bodies in an array of
+/// N, each joint's frame turned once, at construction, so that its axis is its z axis (for a joint about ±x, ±y or
+/// ±z a signed permutation of the coordinates, so the model's numbers are carried exactly), so that the rotation by
+/// q mixes two columns of the placement and the motion subspace is a column of it. Everything a call needs lives
+/// on the stack: no workspace, no slices, no bounds to check beyond the parents'.
+///
+/// [`FixedModel::terms`] gives M (CRBA), C q̇ + G (RNEA with q̈ = 0) and G (from the composite inertias) in one
+/// forward and one backward pass, in world coordinates as [`Model`]'s algorithms; forward dynamics solves with M's
+/// Cholesky factor (at n ≤ 9 fewer operations than ABA: `benches/dynamics.rs` prints both).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FixedModel<const N: usize> {
+    bodies: [FixedBody; N],
+    /// The base's spatial acceleration's linear part, −g.
+    a0: Vector3<f64>,
+}
+
+/// M, C q̇ + G and G of a [`FixedModel`] (M column-major, full and symmetric).
+pub type FixedTerms<const N: usize> = (SMatrix<f64, N, N>, SVector<f64, N>, SVector<f64, N>);
+
+/// A rotation A with A e_z = a for the unit axis a: for ±x, ±y, ±z a signed permutation (its columns a coordinate
+/// axis u, a × u and a), else u the coordinate axis least along a, made normal to a.
+fn z_to_axis(a: &Vector3<f64>) -> Matrix3<f64> {
+    let u = if a.x == 0.0 && a.y == 0.0 {
+        Vector3::x()
+    } else if a.y == 0.0 && a.z == 0.0 {
+        Vector3::y()
+    } else if a.x == 0.0 && a.z == 0.0 {
+        Vector3::z()
+    } else {
+        let k = a.iamin();
+        let mut e = Vector3::zeros();
+        e[k] = 1.0;
+        (e - a * a.dot(&e)).normalize()
+    };
+    let v = a.cross(&u);
+    Matrix3::from_columns(&[u, v, *a])
+}
+
+/// Aᵀ X A for a 3×3 X.
+fn conjugate(a: &Matrix3<f64>, x: &Matrix3<f64>) -> Matrix3<f64> {
+    a.tr_mul(&(x * a))
+}
+
+impl<const N: usize> FixedModel<N> {
+    const WORLD: usize = usize::MAX;
+
+    /// The model's bodies re-framed; None when the model has not N joints.
+    pub fn new(model: &Model) -> Option<Self> {
+        if model.dof() != N {
+            return None;
+        }
+        let frames: Vec<Matrix3<f64>> = model.bodies.iter().map(|b| z_to_axis(&b.axis)).collect();
+        let bodies = std::array::from_fn(|i| {
+            let b = &model.bodies[i];
+            let a = &frames[i];
+            // The parent's re-framed coordinates are its frame's times Aₚ: x_parent = Aₚ x_parent'.
+            let ap = b.parent.map_or(Matrix3::identity(), |p| frames[p]);
+            let rot = ap.tr_mul(&(b.x_tree.e.transpose() * a));
+            let inertia = &b.inertia;
+            FixedBody {
+                parent: b.parent.unwrap_or(Self::WORLD),
+                prismatic: b.kind == JointKind::Prismatic,
+                rot: (rot != Matrix3::identity()).then_some(rot),
+                pos: ap.tr_mul(&b.x_tree.r),
+                inertia: Inertia { m: inertia.m, h: a.tr_mul(&inertia.h), i: conjugate(a, &inertia.i) },
+            }
+        });
+        Some(Self { bodies, a0: -model.gravity })
+    }
+
+    /// World placement (rotation body → world, origin) of body i, its motion subspace and its inertia in world
+    /// coordinates, from its parent's placement.
+    #[inline(always)]
+    fn place(
+        &self,
+        i: usize,
+        q: f64,
+        parent: Option<(&Matrix3<f64>, &Vector3<f64>)>,
+    ) -> (Matrix3<f64>, Vector3<f64>, Motion, Inertia) {
+        let b = &self.bodies[i];
+        let (mut r, mut p) = match (parent, &b.rot) {
+            (Some((rp, pp)), Some(rot)) => (rp * rot, pp + rp * b.pos),
+            (Some((rp, pp)), None) => (*rp, pp + rp * b.pos),
+            (None, Some(rot)) => (*rot, b.pos),
+            (None, None) => (Matrix3::identity(), b.pos),
+        };
+        let z = Vector3::new(r[(0, 2)], r[(1, 2)], r[(2, 2)]);
+        let s = if b.prismatic {
+            p += z * q;
+            Motion::new(Vector3::zeros(), z)
+        } else {
+            // R Rz(q): the first two columns turn.
+            let (sn, cs) = libm::sincos(q);
+            for k in 0..3 {
+                let (x, y) = (r[(k, 0)], r[(k, 1)]);
+                r[(k, 0)] = cs * x + sn * y;
+                r[(k, 1)] = cs * y - sn * x;
+            }
+            Motion::new(z, p.cross(&z))
+        };
+        // The inertia about the world origin in world coordinates: R i Rᵀ − [p]×[R h]× − [R h + m p]×[p]×.
+        let y = &b.inertia;
+        let m = y.m;
+        let h = r * y.h;
+        let ha = h + p * m;
+        let ri = r * y.i;
+        let diag = p.dot(&h) + ha.dot(&p);
+        let entry = |j: usize, k: usize| {
+            ri[(j, 0)] * r[(k, 0)] + ri[(j, 1)] * r[(k, 1)] + ri[(j, 2)] * r[(k, 2)] - h[j] * p[k] - p[j] * ha[k]
+        };
+        let (i01, i02, i12) = (entry(0, 1), entry(0, 2), entry(1, 2));
+        let i = Matrix3::new(entry(0, 0) + diag, i01, i02, i01, entry(1, 1) + diag, i12, i02, i12, entry(2, 2) + diag);
+        (r, p, s, Inertia { m, h: ha, i })
+    }
+
+    /// M(q), C(q, q̇) q̇ + G(q) and G(q) from one forward pass (placements, velocities, RNEA's forces at q̈ = 0) and
+    /// one backward pass (forces and composite inertias onto the parents, M's column and G of each body).
+    pub fn terms(&self, ws: &mut FixedWorkspace<N>, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> FixedTerms<N> {
+        self.passes::<true>(ws, q, dq)
+    }
+
+    /// [`FixedModel::terms`], G left zero unless `GRAVITY` (forward dynamics needs only M and C q̇ + G).
+    #[inline(always)]
+    fn passes<const GRAVITY: bool>(
+        &self,
+        ws: &mut FixedWorkspace<N>,
+        q: &SVector<f64, N>,
+        dq: &SVector<f64, N>,
+    ) -> FixedTerms<N> {
+        let st = &mut ws.0;
+        for i in 0..N {
+            let p = self.bodies[i].parent;
+            let (done, rest) = st.split_at_mut(i);
+            let parent = done.get(p);
+            let (r, x, si, yi) = self.place(i, q[i], parent.map(|b| (&b.r, &b.p)));
+            let vj = si.scale(dq[i]);
+            let (vi, ai) = match parent {
+                Some(b) => (b.v.add(&vj), b.a.add(&b.v.cross_motion(&vj))),
+                None => (vj, Motion::new(Vector3::zeros(), self.a0)),
+            };
+            let fi = yi.apply(&ai).add(&vi.cross_force(&yi.apply(&vi)));
+            rest[0] = BodyState { r, p: x, s: si, y: yi, v: vi, a: ai, f: fi };
+        }
+        let mut m = SMatrix::<f64, N, N>::zeros();
+        let mut bias = SVector::<f64, N>::zeros();
+        let mut g = SVector::<f64, N>::zeros();
+        for i in (0..N).rev() {
+            let (done, rest) = st.split_at_mut(i);
+            let b = &rest[0];
+            let si = &b.s;
+            bias[i] = si.dot(&b.f);
+            let yc = &b.y;
+            if GRAVITY {
+                // Gᵢ = Sᵢ · Yᶜᵢ (0; −g) with Y (0; a) = (h × a; m a).
+                g[i] = si.w.dot(&yc.h.cross(&self.a0)) + si.v.dot(&(self.a0 * yc.m));
+            }
+            let fi = yc.apply(si);
+            m[(i, i)] = si.dot(&fi);
+            let mut j = self.bodies[i].parent;
+            while let Some(a) = done.get(j) {
+                let mij = a.s.dot(&fi);
+                m[(i, j)] = mij;
+                m[(j, i)] = mij;
+                j = self.bodies[j].parent;
+            }
+            if let Some(pb) = done.get_mut(self.bodies[i].parent) {
+                pb.f = pb.f.add(&b.f);
+                pb.y = pb.y.add(yc);
+            }
+        }
+        (m, bias, g)
+    }
+
+    /// Forward dynamics q̈ = M⁻¹(τ − C q̇ − G) by [`FixedModel::terms`] and [`solve_spd`].
+    pub fn forward_dynamics(
+        &self,
+        ws: &mut FixedWorkspace<N>,
+        q: &SVector<f64, N>,
+        dq: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> SVector<f64, N> {
+        let (m, bias, _) = self.passes::<false>(ws, q, dq);
+        solve_spd(&m, tau - bias)
+    }
+
+    /// Potential energy −Σ mᵢ g·cᵢ (world positions of the centres of mass).
+    pub fn potential_energy(&self, ws: &mut FixedWorkspace<N>, q: &SVector<f64, N>) -> f64 {
+        let st = &mut ws.0;
+        let mut e = 0.0;
+        for i in 0..N {
+            let (done, rest) = st.split_at_mut(i);
+            let parent = done.get(self.bodies[i].parent).map(|b| (&b.r, &b.p));
+            let (r, x, _, y) = self.place(i, q[i], parent);
+            e += self.a0.dot(&y.h);
+            (rest[0].r, rest[0].p) = (r, x);
+        }
+        e
+    }
+}
+
+/// x = M⁻¹ b for a symmetric positive definite M (N × N, on the stack) by its Cholesky factor; non-finite when M is
+/// not positive definite.
+#[inline]
+pub fn solve_spd<const N: usize>(m: &SMatrix<f64, N, N>, mut b: SVector<f64, N>) -> SVector<f64, N> {
+    // The lower triangle of L (M = L Lᵀ) over a copy of M, column j below the diagonal from column j of M.
+    let mut l = *m;
+    for j in 0..N {
+        let (done, rest) = l.as_mut_slice().split_at_mut(j * N);
+        let col = &mut rest[..N];
+        for k in 0..j {
+            let lk = &done[k * N..k * N + N];
+            let ljk = lk[j];
+            for i in j..N {
+                col[i] -= lk[i] * ljk;
+            }
+        }
+        let d = col[j];
+        let d = if d > 0.0 { d.sqrt() } else { f64::NAN };
+        col[j] = d;
+        let inv = 1.0 / d;
+        for x in &mut col[j + 1..] {
+            *x *= inv;
+        }
+    }
+    let l = l.as_slice();
+    // L y = b, then Lᵀ x = y.
+    for j in 0..N {
+        let col = &l[j * N..j * N + N];
+        let x = b[j] / col[j];
+        b[j] = x;
+        for i in j + 1..N {
+            b[i] -= col[i] * x;
+        }
+    }
+    for j in (0..N).rev() {
+        let col = &l[j * N..j * N + N];
+        let mut x = b[j];
+        for i in j + 1..N {
+            x -= col[i] * b[i];
+        }
+        b[j] = x / col[j];
+    }
+    b
 }
 
 #[cfg(test)]

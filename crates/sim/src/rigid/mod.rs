@@ -8,7 +8,7 @@ pub mod model;
 pub mod plant;
 pub mod spatial;
 
-pub use algorithms::{Workspace, cholesky_solve_in_place};
+pub use algorithms::{FixedModel, FixedWorkspace, Workspace, cholesky_solve_in_place, solve_spd};
 pub use model::{Body, JointDesc, JointKind, Limits, LinkDesc, Model, ModelError, TreeDesc};
 pub use plant::{JointCountMismatch, RigidPlant};
 pub use spatial::{Force, Inertia, Motion, Transform};

@@ -311,3 +311,70 @@ fn bad_trees_are_refused_with_names() {
         assert!(err.contains(message), "{err:?} should contain {message:?}");
     }
 }
+
+/// The branched tree with its joint axes along signed coordinate axes (the URDF common case, re-framed by signed
+/// permutations in [`FixedModel`]) instead of general ones.
+fn coordinate_axes(mut tree: TreeDesc) -> TreeDesc {
+    let axes = [Vector3::z(), -Vector3::y(), Vector3::x(), -Vector3::z(), Vector3::y(), -Vector3::x()];
+    for (k, j) in tree.joints.iter_mut().enumerate() {
+        j.axis = axes[k % axes.len()];
+    }
+    tree
+}
+
+fn fixed_layout_case<const N: usize>(model: &Model, seed: u64) -> [f64; 4] {
+    let fixed = FixedModel::<N>::new(model).expect("N joints");
+    let mut fws = FixedWorkspace::<N>::new();
+    let mut ws = Workspace::new(model);
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    let mut worst = [0.0f64; 4];
+    for _ in 0..20 {
+        let q = SVector::<f64, N>::from_fn(|_, _| rigid(&mut r, -3.0, 3.0));
+        let dq = SVector::<f64, N>::from_fn(|_, _| rigid(&mut r, -2.0, 2.0));
+        let tau = SVector::<f64, N>::from_fn(|_, _| rigid(&mut r, -10.0, 10.0));
+        let (m, bias, g) = fixed.terms(&mut fws, &q, &dq);
+        let mut m_ref = DMatrix::zeros(N, N);
+        model.crba(&mut ws, q.as_slice(), &mut m_ref);
+        let mut bias_ref = vec![0.0; N];
+        model.nonlinear_effects(&mut ws, q.as_slice(), dq.as_slice(), &mut bias_ref);
+        let mut g_ref = vec![0.0; N];
+        model.gravity(&mut ws, q.as_slice(), &mut g_ref);
+        let mut ddq_ref = vec![0.0; N];
+        model.aba(&mut ws, q.as_slice(), dq.as_slice(), tau.as_slice(), &mut ddq_ref);
+        let ddq = fixed.forward_dynamics(&mut fws, &q, &dq, &tau);
+        let v = |x: &[f64]| DVector::from_column_slice(x);
+        let errs = [
+            rel(&v(m.as_slice()), &v(m_ref.as_slice())),
+            rel(&v(bias.as_slice()), &v(&bias_ref)),
+            rel(&v(g.as_slice()), &v(&g_ref)),
+            rel(&v(ddq.as_slice()), &v(&ddq_ref)),
+        ];
+        for (w, e) in worst.iter_mut().zip(errs) {
+            *w = w.max(e);
+        }
+        assert_eq!(m, m.transpose(), "M symmetric");
+        let pe = fixed.potential_energy(&mut fws, &q);
+        let pe_ref = model.potential_energy(&mut ws, q.as_slice());
+        assert!((pe - pe_ref).abs() <= 1e-13 * (1.0 + pe_ref.abs()), "P {pe} vs {pe_ref}");
+    }
+    worst
+}
+
+/// The fixed layout of the hot loop (`FixedModel`: joints re-framed about z, arrays of N) gives the slice
+/// algorithms' M, C q̇ + G, G and q̈ (ABA) to rounding, on the branched tree with revolute, prismatic and continuous
+/// joints about general axes and about signed coordinate axes, and on the paper arm's tree.
+#[test]
+fn the_fixed_layout_agrees_with_the_slice_algorithms() {
+    for seed in 0..4 {
+        for tree in [branched_tree(seed), coordinate_axes(branched_tree(seed))] {
+            let model = Model::from_tree(&tree, &[("j_g", 0.4)]).expect("valid");
+            let worst = fixed_layout_case::<5>(&model, 200 + seed);
+            assert!(worst.iter().all(|&w| w < 1e-11), "seed {seed}: M, C q̇ + G, G, q̈: {worst:?}");
+        }
+    }
+    let p = TwoLinkParams::default();
+    let model = Model::from_tree(&paper_arm_tree(&p), &[]).expect("valid").with_gravity(Vector3::new(0.0, -p.g, 0.0));
+    let worst = fixed_layout_case::<2>(&model, 300);
+    assert!(worst.iter().all(|&w| w < 1e-13), "paper arm: {worst:?}");
+    assert!(FixedModel::<3>::new(&model).is_none(), "a layout of another joint count");
+}
