@@ -73,6 +73,8 @@ fn dynamics_agree_with_pinocchio() {
         };
         let mut ws = Workspace::new(model);
         let mut worst = [0.0f64; 6];
+        // The hot loop's layout (`RigidPlant<N>`: `FixedModel<N>`): M, C q̇ + G, G and q̈ (Cholesky).
+        let mut worst_fixed = [0.0f64; 4];
         for s in entry["states"].as_array().expect("states") {
             let (q, dq, ddq, tau) = (ours(&s["q"]), ours(&s["dq"]), ours(&s["ddq"]), ours(&s["tau"]));
             let mut out = vec![0.0; n];
@@ -92,17 +94,45 @@ fn dynamics_agree_with_pinocchio() {
             worst[4] = worst[4].max(rel(&out, &ours(&s["aba"])));
             model.forward_dynamics_cholesky(&mut ws, &q, &dq, &tau, &mut out);
             worst[5] = worst[5].max(rel(&out, &ours(&s["aba"])));
+            let fixed = match n {
+                2 => fixed_plant::<2>(model, &q, &dq, &tau),
+                6 => fixed_plant::<6>(model, &q, &dq, &tau),
+                9 => fixed_plant::<9>(model, &q, &dq, &tau),
+                n => panic!("no fixed-layout instance for {n} joints"),
+            };
+            let expected = [pin_m.clone(), ours(&s["nle"]), ours(&s["gravity"]), ours(&s["aba"])];
+            for (w, (got, want)) in worst_fixed.iter_mut().zip(fixed.iter().zip(&expected)) {
+                *w = w.max(rel(got, want));
+            }
         }
         let labels = ["rnea", "crba", "nle", "gravity", "aba", "cholesky fd"];
         let line: Vec<String> = labels.iter().zip(worst).map(|(l, w)| format!("{l} {w:.1e}")).collect();
         println!("{:16} ({n} joints) worst relative ∞-norm: {}", urdf.name, line.join(", "));
-        for (l, w) in labels.iter().zip(worst) {
+        let fixed_labels = ["fixed crba", "fixed nle", "fixed gravity", "fixed cholesky fd"];
+        let line: Vec<String> = fixed_labels.iter().zip(worst_fixed).map(|(l, w)| format!("{l} {w:.1e}")).collect();
+        println!("{:16} ({n} joints) the hot loop's layout: {}", urdf.name, line.join(", "));
+        for (l, &w) in labels.iter().chain(&fixed_labels).zip(worst.iter().chain(&worst_fixed)) {
             if w.is_nan() || w > TOLERANCE {
                 failures.push(format!("{}: {l} {w:e}", urdf.name));
             }
         }
     }
     assert!(failures.is_empty(), "above {TOLERANCE:e}: {failures:?}");
+}
+
+/// M (row-major), C q̇ + G, G and q̈ = M⁻¹(τ − C q̇ − G) from the integrator's plant (`RigidPlant<N>`, the fixed
+/// layout), at one state given in our joint order.
+fn fixed_plant<const N: usize>(model: &foftsim_sim::rigid::Model, q: &[f64], dq: &[f64], tau: &[f64]) -> [Vec<f64>; 4] {
+    use foftsim_sim::plant::Plant;
+    use foftsim_sim::rigid::RigidPlant;
+    use nalgebra::SVector;
+    let plant = RigidPlant::<N>::new(model.clone()).expect("N joints");
+    let (q, dq, tau) =
+        (SVector::<f64, N>::from_column_slice(q), SVector::from_column_slice(dq), SVector::from_column_slice(tau));
+    let (m, cq, g) = plant.terms(&q, &dq);
+    let ddq = plant.acceleration(&q, &dq, &tau);
+    let rows = (0..N * N).map(|k| m[(k / N, k % N)]).collect();
+    [rows, (cq + g).as_slice().to_vec(), g.as_slice().to_vec(), ddq.as_slice().to_vec()]
 }
 
 /// The simulated plant of a model mismatch (`TreeDesc::changed`) against Pinocchio's model with the same changes
@@ -169,7 +199,7 @@ fn mismatch_agrees_with_pinocchio() {
             perm.iter().map(|&k| v[k]).collect()
         };
         let mut ws = Workspace::new(&model);
-        let mut worst = [0.0f64; 5];
+        let mut worst = [0.0f64; 9];
         for s in reference["states"].as_array().expect("states") {
             let (q, dq, ddq, tau) = (ours(&s["q"]), ours(&s["dq"]), ours(&s["ddq"]), ours(&s["tau"]));
             let mut out = vec![0.0; n];
@@ -180,15 +210,30 @@ fn mismatch_agrees_with_pinocchio() {
             let mut m = DMatrix::zeros(n, n);
             model.crba(&mut ws, &q, &mut m);
             worst[1] = worst[1].max(rel(&(0..n * n).map(|k| m[(k / n, k % n)]).collect::<Vec<_>>(), &pin_m));
+            let pin_m = pin_m.clone();
             model.nonlinear_effects(&mut ws, &q, &dq, &mut out);
             worst[2] = worst[2].max(rel(&out, &ours(&s["nle"])));
             model.gravity(&mut ws, &q, &mut out);
             worst[3] = worst[3].max(rel(&out, &ours(&s["gravity"])));
             model.aba(&mut ws, &q, &dq, &tau, &mut out);
             worst[4] = worst[4].max(rel(&out, &ours(&s["aba"])));
+            // The integrator's plant (the fixed layout) of the changed model.
+            let fixed = match n {
+                6 => fixed_plant::<6>(&model, &q, &dq, &tau),
+                9 => fixed_plant::<9>(&model, &q, &dq, &tau),
+                n => panic!("no fixed-layout instance for {n} joints"),
+            };
+            let expected = [pin_m, ours(&s["nle"]), ours(&s["gravity"]), ours(&s["aba"])];
+            for (w, (got, want)) in worst[5..].iter_mut().zip(fixed.iter().zip(&expected)) {
+                *w = w.max(rel(got, want));
+            }
         }
         let line: Vec<String> =
-            ["rnea", "crba", "nle", "gravity", "aba"].iter().zip(worst).map(|(l, w)| format!("{l} {w:.1e}")).collect();
+            ["rnea", "crba", "nle", "gravity", "aba", "fixed crba", "fixed nle", "fixed gravity", "fixed fd"]
+                .iter()
+                .zip(worst)
+                .map(|(l, w)| format!("{l} {w:.1e}"))
+                .collect();
         println!("{name} with its mismatch: worst relative ∞-norm: {}", line.join(", "));
         assert!(worst.iter().all(|w| *w <= TOLERANCE), "{name}: {line:?} above {TOLERANCE:e}");
         // And the mismatch matters: the nominal model is far from Pinocchio's changed one.
