@@ -11,7 +11,11 @@ Usage: pinocchio_reference.py [--states K] [--seed S] [--timeit] MODEL.urdf[@JOI
 `@JOINT,...` locks those joints at 0 (pin.buildReducedModel). With --timeit, per model the µs per call of rnea,
 crba, nle, aba and crba + Cholesky solve (timeit, best of 40 windows of 1000 calls), and in "overhead_us" the same calls on a
 one-joint model built here: the cost of a call from Python (argument conversion, binding), which the benchmark
-subtracts to estimate Pinocchio's C++ time per call.
+subtracts to estimate Pinocchio's C++ time per call (biased low by Pinocchio's own fixed cost per call and one joint's cost);
+and in "per_copy_us" the slope of the time per call over a chain of the model's joints repeated once and twice
+(t₂ − t₁: the Python cost and Pinocchio's fixed cost per call cancel, so it estimates the C++ cost of the model's
+joints, low by the fixed cost; for CRBA and the Cholesky solve high by the part that grows with n², the second copy's
+entries of M coupling it to the first).
 """
 import argparse
 import json
@@ -76,6 +80,46 @@ def one_joint_calls():
     }
 
 
+def repeated(model, k):
+    """The model's joints k times in series (each copy's root joints on the previous copy's last joint), bodies and
+    placements as they are, gravity the same."""
+    r = pin.Model()
+    r.gravity = model.gravity
+    last = 0
+    for c in range(k):
+        ids = {0: last}
+        for j in range(1, model.njoints):
+            jid = r.addJoint(ids[model.parents[j]], model.joints[j], model.jointPlacements[j], f"{model.names[j]}_{c}")
+            r.appendBodyToJoint(jid, model.inertias[j], pin.SE3.Identity())
+            ids[j] = jid
+        last = jid
+    return r
+
+
+def model_calls(model, data, q, dq, ddq, tau):
+    def chol():
+        pin.crba(model, data, q)
+        pin.cholesky.decompose(model, data)
+        return pin.cholesky.solve(model, data, tau - pin.nonLinearEffects(model, data, q, dq))
+
+    return {
+        "rnea": lambda: pin.rnea(model, data, q, dq, ddq),
+        "crba": lambda: pin.crba(model, data, q),
+        "nle": lambda: pin.nonLinearEffects(model, data, q, dq),
+        "aba": lambda: pin.aba(model, data, q, dq, tau),
+        "cholesky_fd": chol,
+    }
+
+
+def per_copy(model, q, dq, ddq, tau):
+    """t₂ − t₁ per call, t_k the time per call on the model repeated k times."""
+    times = []
+    for k in (1, 2):
+        r = repeated(model, k)
+        times.append(time_calls(model_calls(r, r.createData(), *(np.tile(x, k) for x in (q, dq, ddq, tau)))))
+    return {key: times[1][key] - times[0][key] for key in times[0]}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--states", type=int, default=20)
@@ -127,20 +171,10 @@ def main():
             q = angles_to_q(model, np.array(s["q"]))
             dq, ddq, tau = (np.array(s[k]) for k in ("dq", "ddq", "tau"))
 
-            def chol():
-                pin.crba(model, data, q)
-                pin.cholesky.decompose(model, data)
-                return pin.cholesky.solve(model, data, tau - pin.nonLinearEffects(model, data, q, dq))
-
-            calls = {
-                "rnea": lambda: pin.rnea(model, data, q, dq, ddq),
-                "crba": lambda: pin.crba(model, data, q),
-                "nle": lambda: pin.nonLinearEffects(model, data, q, dq),
-                "aba": lambda: pin.aba(model, data, q, dq, tau),
-                "cholesky_fd": chol,
-            }
+            calls = model_calls(model, data, q, dq, ddq, tau)
             entry["timing_us"] = time_calls(calls)
             entry["overhead_us"] = time_calls(one_joint_calls())
+            entry["per_copy_us"] = per_copy(model, q, dq, ddq, tau)
         out["models"].append(entry)
     json.dump(out, sys.stdout)
     sys.stdout.write("\n")

@@ -2,26 +2,110 @@
 //! joints) and the Panda (7 joints, fingers locked), and in the same run the paper's 2-joint arm through its own
 //! path (`sim::run`) and through the n-joint path on its URDF (`models/paper_arm.urdf`), with the ratio of each
 //! model's cost per joint to the paper arm's, and the target line (≤ 2× the paper arm per joint: met or not). What
-//! bounds it is printed beside: the rigid-body dynamics per step (controller: M, C q̇ + G and G from one kinematics
-//! pass; RK4: one Cholesky solve from those terms + 3 ABA) measured alone.
+//! bounds it is printed beside: the rigid-body dynamics per step measured alone (the integrator's plant,
+//! `RigidPlant<N>` on the fixed layout `FixedModel<N>`: the controller's M, C q̇ + G and G from one pass, RK4's first
+//! stage solved from them by Cholesky, its 3 other stages M and C q̇ + G and a Cholesky solve each), and the same run
+//! on the plant as it was before the fixed layout (`SlicePlant` below: the slice algorithms with a `Workspace`, the
+//! controller's terms from `Model::mass_bias_gravity`, RK4's stages by ABA), with the largest difference of the two
+//! runs' trajectories (the fixed layout rounds differently: the last bits move).
 //!
 //! `cargo bench -p foftsim-urdf --bench ndof`. Best of 3 runs each (a loaded machine disturbs some); panics if a
 //! run fails. FOFTSIM_BENCH_SECONDS shortens the runs (default 20). Instructions per step, independent of the load:
 //! `FOFTSIM_BENCH_FIXED=1 FOFTSIM_BENCH_ONLY=ur5 FOFTSIM_BENCH_SECONDS=S valgrind --tool=callgrind …/ndof-…` at two
-//! durations S, the difference of the totals divided by the difference of the step counts.
+//! durations S, the difference of the totals divided by the difference of the step counts (ONLY=ur5_slice or
+//! panda_slice: the run on `SlicePlant`).
 
+use std::cell::RefCell;
 use std::time::Instant;
 
 use foftsim_sim::control::FoftntsmParams;
 use foftsim_sim::fractional::Method;
 use foftsim_sim::metrics::MetricsConfig;
-use foftsim_sim::ndof::{NControllerConfig, NFoftntsmParams, NScenario, run_model};
-use foftsim_sim::plant::Plant;
-use foftsim_sim::rigid::{Model, RigidPlant};
+use foftsim_sim::ndof::{NControllerConfig, NFoftntsmParams, NRunOutput, NScenario, run_model, run_plant};
+use foftsim_sim::plant::{Plant, Terms};
+use foftsim_sim::rigid::{Model, RigidPlant, Workspace};
 use foftsim_sim::run::{NoObserver, Scenario};
 use foftsim_sim::signals::Sinusoid;
 use foftsim_urdf::{builtin, parse};
-use nalgebra::{SVector, Vector3};
+use nalgebra::{SMatrix, SVector, Vector3};
+
+/// The integrator's plant before the fixed layout: the slice algorithms in a `Workspace`, M, C q̇ + G and G from
+/// `Model::mass_bias_gravity`, forward dynamics by ABA.
+struct SlicePlant<const N: usize> {
+    model: Model,
+    ws: RefCell<Workspace>,
+}
+
+impl<const N: usize> SlicePlant<N> {
+    fn new(model: &Model) -> Self {
+        assert_eq!(model.dof(), N);
+        Self { model: model.clone(), ws: RefCell::new(Workspace::new(model)) }
+    }
+}
+
+impl<const N: usize> PartialEq for SlicePlant<N> {
+    fn eq(&self, other: &Self) -> bool {
+        self.model == other.model
+    }
+}
+
+impl<const N: usize> Plant<N> for SlicePlant<N> {
+    fn terms(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>) -> Terms<N> {
+        let (mut m, mut bias, mut g) =
+            (SMatrix::<f64, N, N>::zeros(), SVector::<f64, N>::zeros(), SVector::<f64, N>::zeros());
+        self.model.mass_bias_gravity(
+            &mut self.ws.borrow_mut(),
+            q.as_slice(),
+            dq.as_slice(),
+            m.as_mut_slice(),
+            bias.as_mut_slice(),
+            g.as_mut_slice(),
+        );
+        (m, bias - g, g)
+    }
+
+    fn acceleration_from(&self, (m, cq, g): &Terms<N>, f: &SVector<f64, N>) -> SVector<f64, N> {
+        m.cholesky().map_or(SVector::repeat(f64::NAN), |c| c.solve(&(f - cq - g)))
+    }
+
+    fn acceleration(&self, q: &SVector<f64, N>, dq: &SVector<f64, N>, f: &SVector<f64, N>) -> SVector<f64, N> {
+        let mut ddq = SVector::<f64, N>::zeros();
+        self.model.aba(&mut self.ws.borrow_mut(), q.as_slice(), dq.as_slice(), f.as_slice(), ddq.as_mut_slice());
+        ddq
+    }
+
+    fn potential_energy(&self, q: &SVector<f64, N>) -> f64 {
+        self.model.potential_energy(&mut self.ws.borrow_mut(), q.as_slice())
+    }
+}
+
+fn slice_run(sc: &NScenario) -> NRunOutput {
+    fn run<const N: usize>(sc: &NScenario) -> NRunOutput {
+        run_plant(sc, SlicePlant::<N>::new(&sc.nominal), &SlicePlant::<N>::new(&sc.actual), &mut NoObserver)
+            .expect("n-joint run on the slice plant")
+    }
+    match sc.nominal.dof() {
+        2 => run::<2>(sc),
+        6 => run::<6>(sc),
+        7 => run::<7>(sc),
+        n => panic!("no slice-plant instance for {n} joints"),
+    }
+}
+
+/// The largest |a − b| / max(|b|, 1e-12) over the trajectories' q columns and over the metrics' IAE per joint.
+fn largest_difference(a: &NRunOutput, b: &NRunOutput) -> (f64, f64) {
+    let mut q = 0.0f64;
+    for (ca, cb) in a.trajectory.q.iter().zip(&b.trajectory.q) {
+        for (x, y) in ca.iter().zip(cb) {
+            q = q.max((x - y).abs() / y.abs().max(1e-12));
+        }
+    }
+    let mut iae = 0.0f64;
+    for (x, y) in a.metrics.iae.iter().zip(&b.metrics.iae) {
+        iae = iae.max((x - y).abs() / y.abs().max(1e-12));
+    }
+    (q, iae)
+}
 
 fn scenario(model: Model, seconds: f64) -> NScenario {
     let n = model.dof();
@@ -85,7 +169,7 @@ fn dynamics_per_step<const N: usize>(model: &Model) -> f64 {
 fn main() {
     let seconds: f64 = std::env::var("FOFTSIM_BENCH_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20.0);
     let steps = (seconds / 1e-3).round() as usize;
-    // FOFTSIM_BENCH_ONLY=paper|paper_arm|ur5|panda: that run alone, without the dynamics-alone figure (for callgrind:
+    // FOFTSIM_BENCH_ONLY=paper|paper_arm|ur5|panda|ur5_slice|panda_slice: that run alone, without the dynamics-alone figure (for callgrind:
     // the instructions of two durations, differenced, per step).
     let only = std::env::var("FOFTSIM_BENCH_ONLY").ok();
     let wanted = |label: &str| only.as_deref().is_none_or(|o| o == label);
@@ -113,7 +197,8 @@ fn main() {
         ("ur5", "ur5 (6 joints)", ur5),
         ("panda", "panda (7 joints, fingers locked)", panda),
     ] {
-        if !wanted(label) {
+        let slice_label = format!("{label}_slice");
+        if !wanted(label) && only.as_deref() != Some(slice_label.as_str()) {
             continue;
         }
         let n = model.dof();
@@ -125,8 +210,16 @@ fn main() {
             (true, n) => panic!("no bench instance for {n} joints"),
         };
         let sc = scenario(model, seconds);
+        if only.as_deref() == Some(slice_label.as_str()) {
+            let us = best(steps, || {
+                slice_run(&sc);
+            });
+            println!("{name:<38} {us:8.3} µs/step on the slice plant (before the fixed layout)");
+            continue;
+        }
+        let mut out = None;
         let us = best(steps, || {
-            run_model(&sc, &mut NoObserver).expect("n-joint run");
+            out = Some(run_model(&sc, &mut NoObserver).expect("n-joint run"));
         });
         let ratio = (us / n as f64) / (paper_us / 2.0);
         if label != "paper_arm" {
@@ -137,6 +230,18 @@ fn main() {
             us / n as f64,
             100.0 * dyn_us / us
         );
+        if only.is_none() {
+            let mut before = None;
+            let us_before = best(steps, || {
+                before = Some(slice_run(&sc));
+            });
+            let (dq, diae) = largest_difference(out.as_ref().expect("ran"), before.as_ref().expect("ran"));
+            println!(
+                "{:<38} {us_before:8.3} µs/step on the slice plant before the fixed layout ({:.2}× now); largest relative difference of the runs: q {dq:.1e}, IAE {diae:.1e}",
+                "",
+                us_before / us
+            );
+        }
     }
     if only.is_none() {
         let verdict = if worst_ratio <= 2.0 { "met" } else { "not met" };
