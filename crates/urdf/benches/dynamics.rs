@@ -5,8 +5,8 @@
 //! its C++ time: "C++ ≈ (−1 joint)", the figure minus the same call on a one-joint model (biased low by Pinocchio's
 //! fixed cost per call and one joint's cost: at n = 2 that is most of the call), and "C++ ≈ (per copy)", the time per
 //! call on the model's joints repeated twice minus once (the Python cost and the fixed cost cancel; low by the fixed
-//! cost, and for CRBA and Cholesky high by the coupling of the two copies in M). The target line uses the per-copy
-//! estimate. Below the table, the integrator's plant (`RigidPlant<N>`, the fixed layout `FixedModel<N>`): its
+//! cost, and for CRBA and Cholesky high by the coupling of the two copies in M, and far off where the longer chain's
+//! numbers slow Pinocchio down: the Panda's ABA). The target line uses the smaller of the two per call. Below the table, the integrator's plant (`RigidPlant<N>`, the fixed layout `FixedModel<N>`): its
 //! M, C q̇ + G, G from one pass ("plant terms") and its forward dynamics (those and a Cholesky solve, "plant fd"), and
 //! per RK4 step of the closed loop the combinations of calls a step can use (instructions: run under callgrind with
 //! FOFTSIM_BENCH_FIXED).
@@ -167,8 +167,10 @@ fn main() {
                     t[c] / one_joint,
                     t[c] / cpp
                 );
-                // A non-positive estimate (the call overhead measured above the call) counts as not met.
-                let ratio = if cpp > 0.0 { t[c] / cpp } else { f64::INFINITY };
+                // The smaller estimate (the larger ratio, the conservative verdict); a non-positive estimate (the call
+                // overhead measured above the call) counts as not met.
+                let low = cpp.min(one_joint);
+                let ratio = if low > 0.0 { t[c] / low } else { f64::INFINITY };
                 if *n <= 7 && ["rnea", "crba", "aba"].contains(call) && worst.is_none_or(|w| ratio > w.0) {
                     worst = Some((ratio, label, call));
                 }
@@ -194,7 +196,7 @@ fn main() {
     if let Some((ratio, label, call)) = worst {
         let verdict = if ratio <= 2.0 { "met" } else { "not met" };
         println!(
-            "target: RNEA, CRBA, ABA within 2× of Pinocchio's C++ estimate per call for n ≤ 7: {verdict} (worst {ratio:.2}×: {call} on {label}; the estimate is noisy on a loaded machine)"
+            "target: RNEA, CRBA, ABA within 2× of Pinocchio's C++ estimate per call (the smaller of the two) for n ≤ 7: {verdict} (worst {ratio:.2}×: {call} on {label}; the estimates are noisy on a loaded machine)"
         );
     }
 }
