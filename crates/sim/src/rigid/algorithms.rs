@@ -468,8 +468,8 @@ impl<const N: usize> Default for FixedWorkspace<N> {
 /// A model of N joints laid out for the integrator's hot loop ([`super::RigidPlant`]): its bodies in an array of
 /// N, each joint's frame turned once, at construction, so that its axis is its z axis (for a joint about ±x, ±y or
 /// ±z a signed permutation of the coordinates, so the model's numbers are carried exactly), so that the rotation by
-/// q mixes two columns of the placement and the motion subspace is a column of it. Everything a call needs lives
-/// on the stack: no workspace, no slices, no bounds to check beyond the parents'.
+/// q mixes two columns of the placement and the motion subspace is a column of it. A call's buffers are a
+/// [`FixedWorkspace`] of N bodies built once; results come back on the stack (SMatrix, SVector), nothing allocates.
 ///
 /// [`FixedModel::terms`] gives M (CRBA), C q̇ + G (RNEA with q̈ = 0) and G (from the composite inertias) in one
 /// forward and one backward pass, in world coordinates as [`Model`]'s algorithms; forward dynamics solves with M's
