@@ -11,6 +11,8 @@ import time
 
 from foftsim_client import AuthenticatedClient, Client
 from foftsim_client.api.experiments import (
+    cancel_experiment,
+    delete_experiment,
     get_experiment,
     get_trajectory,
     list_experiments,
@@ -88,12 +90,39 @@ def main() -> int:
 
     study = run_study(client, anonymous)
     model = run_models(client, anonymous)
+    cancelled = run_cancel(client, anonymous)
 
     print(
-        f"client smoke: model {model} uploaded, read and deleted; study {study} succeeded; experiment {exp.id} succeeded; IAE = {metrics.iae}; "
+        f"client smoke: model {model} uploaded, read and deleted; study {study} succeeded; {cancelled}; experiment {exp.id} succeeded; IAE = {metrics.iae}; "
         f"{len(traj.t)} samples, {len(small.t)} after decimation"
     )
     return 0
+
+
+def run_cancel(client: AuthenticatedClient, anonymous: Client) -> str:
+    """Cancels a 20 s run at once through the generated `cancel_experiment`: it is `cancelled` and stays so (the
+    run, wherever it was, does not overwrite it), then deletes it. A run that finished first is a 409."""
+    spec = ExperimentSpec(name="client smoke cancel", solver=SolverSpec(duration=20.0))
+    created = submit_experiment.sync_detailed(client=client, body=spec)
+    assert created.status_code == 202, (created.status_code, created.content)
+    exp_id = created.parsed.id
+    assert cancel_experiment.sync_detailed(client=anonymous, id=exp_id).status_code == 401
+    answer = cancel_experiment.sync_detailed(client=client, id=exp_id)
+    if answer.status_code == 409:
+        outcome = "cancel too late (the run had finished)"
+        assert get_experiment.sync(client=anonymous, id=exp_id).status == Status.SUCCEEDED
+    else:
+        assert answer.status_code == 200, (answer.status_code, answer.content)
+        assert answer.parsed.status == Status.CANCELLED, answer.parsed
+        assert answer.parsed.error.message == "cancelled by request", answer.parsed.error
+        time.sleep(1.0)
+        again = get_experiment.sync(client=anonymous, id=exp_id)
+        assert again.status == Status.CANCELLED and again.metrics is None, again
+        outcome = f"experiment {exp_id} cancelled"
+        assert cancel_experiment.sync_detailed(client=client, id=exp_id).status_code == 409
+    assert delete_experiment.sync_detailed(client=client, id=exp_id).status_code == 204
+    assert get_experiment.sync_detailed(client=anonymous, id=exp_id).status_code == 404
+    return outcome
 
 
 TWO_LINK = """<robot name="smoke_arm">
