@@ -10,7 +10,8 @@ import { chromium } from 'playwright-core';
 
 const AXE = createRequire(import.meta.url).resolve('axe-core/axe.min.js');
 export const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-export const ARTIFACTS = join(ROOT, 'artifacts');
+/** Where screenshots go: FOFTSIM_ARTIFACTS (scripts/test-browser.sh's PostgreSQL pass: artifacts/postgres), else artifacts/. */
+export const ARTIFACTS = process.env.FOFTSIM_ARTIFACTS || join(ROOT, 'artifacts');
 const EXECUTABLE = process.env.CHROMIUM ?? '/usr/bin/chromium';
 
 /** The service's URL (FOFTSIM_URL, set by scripts/test-browser.sh), without a trailing slash. */
