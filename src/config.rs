@@ -116,19 +116,10 @@ pub struct ServeArgs {
     #[arg(long, env = "FOFTSIM_QUEUE_CAPACITY", default_value_t = 1024,
         value_parser = RangedU64ValueParser::<usize>::new().range(1..=1_000_000))]
     pub queue_capacity: usize,
-    /// Most time steps (duration / dt) in one experiment, 1 to 10⁹.
-    #[arg(long, env = "FOFTSIM_MAX_STEPS", default_value_t = Limits::default().max_steps,
-        value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
-    pub max_steps: u64,
-    /// Most time steps of an experiment with `fractional_method: exact` (its cost grows with the square), 1 to
-    /// 10⁷.
-    #[arg(long, env = "FOFTSIM_MAX_EXACT_STEPS", default_value_t = Limits::default().max_exact_steps,
-        value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
-    pub max_exact_steps: u64,
-    /// Most trajectory rows kept by one experiment, 2 to 10⁸.
-    #[arg(long, env = "FOFTSIM_MAX_OUTPUT_POINTS", default_value_t = Limits::default().max_output_points,
-        value_parser = clap::value_parser!(u64).range(2..=100_000_000))]
-    pub max_output_points: u64,
+    /// The limits of a run, its progress writes, its attempts and the shutdown grace: the same flags as
+    /// `foftsim worker`'s.
+    #[command(flatten)]
+    pub run: RunArgs,
     /// Largest request body in bytes, 1024 to 1 GiB; larger bodies get 413.
     #[arg(long, env = "FOFTSIM_BODY_LIMIT", default_value_t = 1024 * 1024,
         value_parser = RangedU64ValueParser::<usize>::new().range(1024..=1 << 30))]
@@ -144,20 +135,6 @@ pub struct ServeArgs {
     /// Origin allowed by CORS (repeat or comma-separate for several; `*` for any). Unset: CORS off.
     #[arg(long, env = "FOFTSIM_CORS_ORIGIN", value_delimiter = ',')]
     pub cors_origin: Vec<String>,
-    /// Seconds that running experiments may take to finish after SIGINT/SIGTERM before they are put back in
-    /// the queue for the next start; 0 to 86400.
-    #[arg(long, env = "FOFTSIM_SHUTDOWN_GRACE", default_value_t = 10.0, value_parser = seconds(0.0, false, 86_400.0))]
-    pub shutdown_grace: f64,
-    /// Milliseconds between progress writes to the database for one running experiment, 10 to 3 600 000 (live
-    /// progress for SSE and GET is updated more often, in memory).
-    #[arg(long, env = "FOFTSIM_PROGRESS_INTERVAL_MS", default_value_t = 500,
-        value_parser = clap::value_parser!(u64).range(10..=3_600_000))]
-    pub progress_interval_ms: u64,
-    /// How often an experiment that was interrupted by a crash is run again before it is marked `failed`
-    /// with reason `interrupted`, 1 to 100.
-    #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3,
-        value_parser = RangedU64ValueParser::<u32>::new().range(1..=100))]
-    pub max_attempts: u32,
     /// Most runs (cells × variants × replicates) in one study, 1 to 10 000 000; a larger study is refused (422).
     #[arg(long, env = "FOFTSIM_MAX_STUDY_RUNS", default_value_t = crate::study::DEFAULT_MAX_RUNS,
         value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
@@ -187,6 +164,68 @@ pub struct ServeArgs {
     /// repository's `web/` when it was built).
     #[arg(long, env = "FOFTSIM_WEB_DIR")]
     pub web_dir: Option<std::path::PathBuf>,
+}
+
+/// The options `foftsim serve` and `foftsim worker` share, flattened into both, so that their flag names,
+/// environment fallbacks, defaults and ranges are written once: what one run may cost, how often its progress is
+/// written, how often an interrupted run is retried, and the shutdown grace. (`--database` and `--blob-store` are
+/// not here: `serve` defaults to a SQLite file where `worker` requires a PostgreSQL URL, and `worker` checks the
+/// blob store's form while parsing.)
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Most time steps (duration / dt) in one experiment, 1 to 10⁹.
+    #[arg(long, env = "FOFTSIM_MAX_STEPS", default_value_t = Limits::default().max_steps,
+        value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
+    pub max_steps: u64,
+    /// Most time steps of an experiment with `fractional_method: exact` (its cost grows with the square), 1 to
+    /// 10⁷.
+    #[arg(long, env = "FOFTSIM_MAX_EXACT_STEPS", default_value_t = Limits::default().max_exact_steps,
+        value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
+    pub max_exact_steps: u64,
+    /// Most trajectory rows kept by one experiment, 2 to 10⁸.
+    #[arg(long, env = "FOFTSIM_MAX_OUTPUT_POINTS", default_value_t = Limits::default().max_output_points,
+        value_parser = clap::value_parser!(u64).range(2..=100_000_000))]
+    pub max_output_points: u64,
+    /// Seconds that running experiments may take to finish after SIGINT/SIGTERM before they are put back in
+    /// the queue (for the next start, or for another worker); 0 to 86400.
+    #[arg(long, env = "FOFTSIM_SHUTDOWN_GRACE", default_value_t = 10.0, value_parser = seconds(0.0, false, 86_400.0))]
+    pub shutdown_grace: f64,
+    /// Milliseconds between progress writes to the database for one running experiment, 10 to 3 600 000 (with
+    /// SQLite, live progress for SSE and GET is updated more often, in memory).
+    #[arg(long, env = "FOFTSIM_PROGRESS_INTERVAL_MS", default_value_t = 500,
+        value_parser = clap::value_parser!(u64).range(10..=3_600_000))]
+    pub progress_interval_ms: u64,
+    /// How often an experiment that was interrupted (by a crash, or on PostgreSQL by the expiry of its lease) is
+    /// run again before it is marked `failed` with reason `interrupted`, 1 to 100.
+    #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3,
+        value_parser = RangedU64ValueParser::<u32>::new().range(1..=100))]
+    pub max_attempts: u32,
+}
+
+impl RunArgs {
+    /// The limits of one run.
+    pub fn limits(&self) -> Limits {
+        Limits {
+            max_steps: self.max_steps,
+            max_exact_steps: self.max_exact_steps,
+            max_output_points: self.max_output_points,
+        }
+    }
+
+    /// `--shutdown-grace`.
+    pub fn shutdown_grace(&self) -> Duration {
+        Duration::from_secs_f64(self.shutdown_grace.max(0.0))
+    }
+
+    /// `--progress-interval-ms`.
+    pub fn progress_interval(&self) -> Duration {
+        Duration::from_millis(self.progress_interval_ms.max(10))
+    }
+
+    /// `--max-attempts`.
+    pub fn max_attempts(&self) -> u32 {
+        self.max_attempts.max(1)
+    }
 }
 
 impl ServeArgs {
@@ -290,18 +329,14 @@ impl From<ServeArgs> for Config {
             blob_store: a.blob_store.filter(|u| !u.is_empty()),
             workers: a.workers.unwrap_or_else(default_workers),
             queue_capacity: a.queue_capacity.max(1),
-            limits: Limits {
-                max_steps: a.max_steps,
-                max_exact_steps: a.max_exact_steps,
-                max_output_points: a.max_output_points,
-            },
+            limits: a.run.limits(),
             body_limit: a.body_limit,
             api_token: a.api_token.filter(|t| !t.is_empty()),
             cors_origins: a.cors_origin.into_iter().map(|o| o.trim().to_owned()).filter(|o| !o.is_empty()).collect(),
             allowed_hosts: a.allowed_hosts.into_iter().map(|h| h.trim().to_owned()).filter(|h| !h.is_empty()).collect(),
-            shutdown_grace: Duration::from_secs_f64(a.shutdown_grace.max(0.0)),
-            progress_interval: Duration::from_millis(a.progress_interval_ms.max(10)),
-            max_attempts: a.max_attempts.max(1),
+            shutdown_grace: a.run.shutdown_grace(),
+            progress_interval: a.run.progress_interval(),
+            max_attempts: a.run.max_attempts(),
             max_study_runs: a.max_study_runs,
             max_full_reads: usize::from(a.max_full_reads.max(1)),
             header_timeout: Duration::from_secs_f64(a.header_timeout),
@@ -376,6 +411,73 @@ mod tests {
         assert_eq!(serve(&["--workers", "1"]).check(), Ok(()));
         assert_eq!(serve(&[]).check(), Ok(()), "the default stays valid");
         assert!(Cli::try_parse_from(["foftsim", "--workers", "1025"]).is_err());
+    }
+
+    /// `serve` and `worker` read the shared flags alike: the same arguments (or none) give the same limits,
+    /// grace, progress interval and attempts, and each shared flag has the same environment variable, default and
+    /// help in both commands (so a copy that drifts from the other fails here).
+    #[test]
+    fn serve_and_worker_share_the_run_flags() {
+        let serve = |extra: &[&str]| {
+            let args = [&["foftsim", "serve"][..], extra].concat();
+            let Command::Serve(a) = Cli::try_parse_from(args).expect("serve parses").into_command() else { panic!() };
+            Config::from(a)
+        };
+        let worker = |extra: &[&str]| {
+            let args = [&["foftsim", "worker", "--database", "postgres:///x?host=/tmp"][..], extra].concat();
+            let Command::Worker(w) = Cli::try_parse_from(args).expect("worker parses").into_command() else { panic!() };
+            w.options().expect("valid worker options")
+        };
+        let flags = [
+            "--max-steps",
+            "12345",
+            "--max-exact-steps",
+            "2345",
+            "--max-output-points",
+            "3456",
+            "--shutdown-grace",
+            "2.5",
+            "--progress-interval-ms",
+            "77",
+            "--max-attempts",
+            "5",
+        ];
+        for args in [&flags[..], &[]] {
+            let (s, w) = (serve(args), worker(args));
+            assert_eq!(
+                (s.limits, s.shutdown_grace, s.progress_interval, s.max_attempts),
+                (w.limits, w.shutdown_grace, w.progress_interval, w.max_attempts),
+                "{args:?}"
+            );
+        }
+        let given = serve(&flags);
+        assert_eq!(
+            (given.limits.max_steps, given.limits.max_exact_steps, given.limits.max_output_points),
+            (12345, 2345, 3456)
+        );
+        assert_eq!(
+            (given.shutdown_grace, given.progress_interval, given.max_attempts),
+            (Duration::from_millis(2500), Duration::from_millis(77), 5)
+        );
+        assert_ne!(given.limits, Config::default().limits, "the flags are read, not the defaults");
+
+        use clap::CommandFactory as _;
+        let cli = Cli::command();
+        let sub = |name: &str| cli.find_subcommand(name).expect("subcommand").clone();
+        let (serve_cmd, worker_cmd) = (sub("serve"), sub("worker"));
+        let shared = RunArgs::augment_args(clap::Command::new("run"));
+        for arg in shared.get_arguments() {
+            let describe = |cmd: &clap::Command| {
+                let a = cmd.get_arguments().find(|a| a.get_id() == arg.get_id()).expect("the shared flag");
+                let env = a.get_env().map(|e| e.to_string_lossy().into_owned());
+                let defaults: Vec<_> =
+                    a.get_default_values().iter().map(|d| d.to_string_lossy().into_owned()).collect();
+                (a.get_long().map(str::to_owned), env, defaults, a.get_help().map(ToString::to_string))
+            };
+            assert_eq!(describe(&serve_cmd), describe(&worker_cmd), "{}", arg.get_id());
+            assert!(describe(&serve_cmd).1.is_some(), "{} has an environment fallback", arg.get_id());
+        }
+        assert_eq!(shared.get_arguments().count(), 6);
     }
 
     #[test]

@@ -190,8 +190,9 @@ impl Inner {
     }
 }
 
-/// How a run on the blocking pool ended.
-enum Done {
+/// How a run on the blocking pool ended ([`run_blocking`]): the one outcome of the in-process jobs and of the
+/// worker processes (`crate::worker`), each mapping it to its store's calls.
+pub(crate) enum Done {
     Succeeded {
         metrics_json: String,
         /// `None` for a study child that does not keep its trajectory.
@@ -203,11 +204,19 @@ enum Done {
         message: String,
         sim_time: Option<f64>,
     },
-    Cancelled {
+    /// Stopped by its observer: cancelled (in process), or its claim lost (a cancel, a rescue, a re-claim) in a
+    /// worker process.
+    Stopped {
         sim_time: f64,
     },
-    /// Stopped by shutdown: goes back to the queue.
+    /// Stopped by the end of a shutdown's grace: goes back to the queue.
     Interrupted,
+}
+
+/// The observer of a run on the blocking pool: says whether it stopped the run because a shutdown's grace was
+/// over ([`Done::Interrupted`]) rather than for a cancel or a lost claim ([`Done::Stopped`]).
+pub(crate) trait RunObserver: Observer {
+    fn interrupted(&self) -> bool;
 }
 
 impl Jobs {
@@ -477,7 +486,7 @@ impl Jobs {
                 store.finish_succeeded(&claim, &metrics_json, trajectory.as_ref(), buckets.as_deref(), now).await
             }
             Done::Failed { message, sim_time } => store.finish_failed(&claim, &message, sim_time, now).await,
-            Done::Cancelled { sim_time } => store.set_cancel_time(id, sim_time).await.map(|()| false),
+            Done::Stopped { sim_time } => store.set_cancel_time(id, sim_time).await.map(|()| false),
             Done::Interrupted => Ok(false),
         };
         // The row says how it ended (a cancel or a rescue may have won); a row back in the queue is forgotten here.
@@ -581,7 +590,7 @@ impl Jobs {
                 ChildOutcome::Succeeded { metrics_json, trajectory, buckets }
             }
             Done::Failed { message, sim_time } => ChildOutcome::Failed { message, sim_time },
-            Done::Cancelled { sim_time } => {
+            Done::Stopped { sim_time } => {
                 tracing::info!(sim_time, "experiment cancelled");
                 let res = self
                     .retry("record the cancel time", None, &inner.abort, move || store.set_cancel_time(id, sim_time))
@@ -797,9 +806,13 @@ impl Jobs {
         };
         let limits = inner.cfg.limits;
         let models = inner.models.clone();
-        let done = tokio::task::spawn_blocking(move || run_blocking(&spec_text, &limits, &models, observer, child))
-            .await
-            .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
+        let keep_trajectory = child.map(|c| c.keep_trajectory);
+        let done = tokio::task::spawn_blocking(move || {
+            let models = crate::models::Chain(models, crate::models::Builtins);
+            run_blocking(&spec_text, &limits, &models, observer, keep_trajectory)
+        })
+        .await
+        .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
         (done, started.elapsed())
     }
 
@@ -839,7 +852,7 @@ impl Jobs {
                 tracing::info!(%message, "experiment failed");
                 self.fail(id, &message, sim_time).await
             }
-            Done::Cancelled { sim_time } => {
+            Done::Stopped { sim_time } => {
                 tracing::info!(sim_time, "experiment cancelled");
                 self.retry("record the cancel time", None, abort, move || store.set_cancel_time(id, sim_time))
                     .await
@@ -983,15 +996,16 @@ struct ChildInfo {
     keep_trajectory: bool,
 }
 
-/// Runs the simulation and encodes its result, on a blocking thread. Never panics. A study child runs at full
+/// Runs the simulation of `spec_text` and encodes its result, on a blocking thread; the in-process jobs and the
+/// worker processes both run theirs here. Never panics. A study child (`keep_trajectory = Some(keep)`) runs at full
 /// output resolution (when the limits allow it) for its bucket summary; a kept trajectory is then thinned to the
 /// spec's `output.every` (the core keeps rows n with n % every = 0, so the rows are the same).
-fn run_blocking(
+pub(crate) fn run_blocking(
     spec_text: &str,
     limits: &Limits,
-    models: &crate::registry::ModelRegistry,
-    mut observer: JobObserver,
-    child: Option<ChildInfo>,
+    models: &dyn crate::models::ModelSource,
+    mut observer: impl RunObserver,
+    keep_trajectory: Option<bool>,
 ) -> Done {
     let mut spec = match spec::parse_json(spec_text) {
         Ok(spec) => spec,
@@ -1001,17 +1015,16 @@ fn run_blocking(
     };
     let every = spec.output.every.max(1);
     let steps = (spec.solver.duration / spec.solver.dt).round().max(1.0) as u64;
-    let thin = child.is_some() && every > 1 && steps < limits.max_output_points;
+    let thin = keep_trajectory.is_some() && every > 1 && steps < limits.max_output_points;
     if thin {
         spec.output.every = 1;
     }
-    let run = std::panic::catch_unwind(AssertUnwindSafe(|| {
-        let models = crate::models::Chain(models.clone(), crate::models::Builtins);
-        runner::run_spec_with(&spec, limits, &models, &mut observer)
-    }));
+    let run =
+        std::panic::catch_unwind(AssertUnwindSafe(|| runner::run_spec_with(&spec, limits, models, &mut observer)));
     match run {
         Ok(Ok(mut outcome)) => {
-            let buckets = child.map(|_| crate::study::buckets::Buckets::from_columns(&outcome.columns).encode());
+            let buckets =
+                keep_trajectory.map(|_| crate::study::buckets::Buckets::from_columns(&outcome.columns).encode());
             if thin {
                 for (_, col) in &mut outcome.columns {
                     let thinned = col.iter().step_by(every as usize).copied().collect();
@@ -1024,7 +1037,7 @@ fn run_blocking(
                     return Done::Failed { message: format!("internal error: metrics: {e}"), sim_time: None };
                 }
             };
-            let keep = child.is_none_or(|c| c.keep_trajectory);
+            let keep = keep_trajectory.unwrap_or(true);
             let encoded = keep.then(|| codec::encode_chunks(&outcome.columns, codec::CHUNK_ROWS));
             // This thread's next run writes into these columns instead of faulting new pages in (sim::run::RunBuffers).
             crate::sim::run::recycle_columns(outcome.columns.into_iter().map(|(_, c)| c));
@@ -1035,10 +1048,10 @@ fn run_blocking(
             }
         }
         Ok(Err(RunError::Sim(SimError::Cancelled { time }))) => {
-            if observer.interrupted {
+            if observer.interrupted() {
                 Done::Interrupted
             } else {
-                Done::Cancelled { sim_time: time }
+                Done::Stopped { sim_time: time }
             }
         }
         Ok(Err(RunError::Sim(e))) => Done::Failed { message: e.to_string(), sim_time: Some(e.time()) },
@@ -1088,6 +1101,12 @@ struct JobObserver {
     last_db: Instant,
     db_every: Duration,
     db_write_in_flight: Arc<AtomicBool>,
+}
+
+impl RunObserver for JobObserver {
+    fn interrupted(&self) -> bool {
+        self.interrupted
+    }
 }
 
 impl Observer for JobObserver {

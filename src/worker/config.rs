@@ -9,7 +9,6 @@ use clap::builder::RangedU64ValueParser;
 use tokio_util::sync::CancellationToken;
 
 use super::{StatsSnapshot, WorkerOptions};
-use crate::spec::Limits;
 use crate::store::backend::Backend;
 use crate::store::pg::{PgStore, is_postgres_url};
 
@@ -39,31 +38,10 @@ pub struct WorkerArgs {
     /// Seconds between the worker's polls of the queue while idle (the fallback of LISTEN/NOTIFY); in [0.05, 600].
     #[arg(long, env = "FOFTSIM_POLL_INTERVAL", default_value_t = 1.0, value_parser = seconds(0.05, 600.0))]
     pub poll_interval: f64,
-    /// How often a run whose lease expired is run again before it is marked `failed` with reason `interrupted`,
-    /// 1 to 100.
-    #[arg(long, env = "FOFTSIM_MAX_ATTEMPTS", default_value_t = 3,
-        value_parser = RangedU64ValueParser::<u32>::new().range(1..=100))]
-    pub max_attempts: u32,
-    /// Seconds that running experiments may take to finish after SIGINT/SIGTERM before they are put back in the
-    /// queue; 0 to 86400.
-    #[arg(long, env = "FOFTSIM_SHUTDOWN_GRACE", default_value_t = 10.0, value_parser = seconds(0.0, 86_400.0))]
-    pub shutdown_grace: f64,
-    /// Milliseconds between progress writes to the database for one running experiment, 10 to 3 600 000.
-    #[arg(long, env = "FOFTSIM_PROGRESS_INTERVAL_MS", default_value_t = 500,
-        value_parser = clap::value_parser!(u64).range(10..=3_600_000))]
-    pub progress_interval_ms: u64,
-    /// Most time steps (duration / dt) in one experiment, 1 to 10⁹ (as `serve`'s).
-    #[arg(long, env = "FOFTSIM_MAX_STEPS", default_value_t = Limits::default().max_steps,
-        value_parser = clap::value_parser!(u64).range(1..=1_000_000_000))]
-    pub max_steps: u64,
-    /// Most time steps of an experiment with `fractional_method: exact`, 1 to 10⁷ (as `serve`'s).
-    #[arg(long, env = "FOFTSIM_MAX_EXACT_STEPS", default_value_t = Limits::default().max_exact_steps,
-        value_parser = clap::value_parser!(u64).range(1..=10_000_000))]
-    pub max_exact_steps: u64,
-    /// Most trajectory rows kept by one experiment, 2 to 10⁸ (as `serve`'s).
-    #[arg(long, env = "FOFTSIM_MAX_OUTPUT_POINTS", default_value_t = Limits::default().max_output_points,
-        value_parser = clap::value_parser!(u64).range(2..=100_000_000))]
-    pub max_output_points: u64,
+    /// The limits of a run, its progress writes, its attempts and the shutdown grace: the same flags as
+    /// `foftsim serve`'s.
+    #[command(flatten)]
+    pub run: crate::config::RunArgs,
 }
 
 /// `--blob-store`: a `file://` or `s3://` URL.
@@ -108,17 +86,13 @@ impl WorkerArgs {
         o.heartbeat = heartbeat;
         // Checks (cancel by another process) at least every 200 ms, and several times per heartbeat.
         o.check = (heartbeat / 3).min(Duration::from_millis(200));
-        o.max_attempts = self.max_attempts;
-        o.limits = Limits {
-            max_steps: self.max_steps,
-            max_exact_steps: self.max_exact_steps,
-            max_output_points: self.max_output_points,
-        };
-        o.progress_interval = Duration::from_millis(self.progress_interval_ms);
+        o.max_attempts = self.run.max_attempts();
+        o.limits = self.run.limits();
+        o.progress_interval = self.run.progress_interval();
         o.poll = Duration::from_secs_f64(self.poll_interval);
         // Expired leases are found within half a lease (at most every 5 s).
         o.rescue_every = (lease / 2).min(Duration::from_secs(5));
-        o.shutdown_grace = Duration::from_secs_f64(self.shutdown_grace);
+        o.shutdown_grace = self.run.shutdown_grace();
         o.blob_store = self.blob_store.clone();
         Ok(o)
     }

@@ -42,12 +42,12 @@ use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 use uuid::Uuid;
 
+use crate::jobs::{Done, run_blocking};
 use crate::spec::Limits;
 use crate::store::backend::{Backend, Claim};
 use crate::store::pg::notify::Wake;
 use crate::store::pg::{ClaimedRun, PgStore};
 use crate::store::{self as db, StoreError};
-use run::Done;
 
 /// First and longest wait between retries of a failed database call.
 const RETRY_FIRST: Duration = Duration::from_millis(50);
@@ -463,7 +463,7 @@ impl Shared {
         let (spec, limits) = (run.claim.spec.clone(), self.opts.limits);
         let child = run.study.map(|_| run.keep_trajectory);
         let models = Arc::clone(&self.models);
-        let done = tokio::task::spawn_blocking(move || run::run_blocking(&spec, &limits, &*models, observer, child))
+        let done = tokio::task::spawn_blocking(move || run_blocking(&spec, &limits, &*models, observer, child))
             .await
             .unwrap_or_else(|e| Done::Failed { message: format!("internal error: {e}"), sim_time: None });
         add(&self.stats.progress_writes, writes.load(Ordering::Relaxed));
