@@ -192,6 +192,10 @@ fn main() {
     println!("paper arm, 2-joint path (sim::run):     {paper_us:8.3} µs/step  {:7.3} µs/joint", paper_us / 2.0);
     let dynamics_alone = only.is_none();
     let mut worst_ratio: f64 = 0.0;
+    // The paper arm's cost per joint on the n-joint path (its URDF through the same rigid-body algorithms), for the
+    // like-for-like ratio printed beside the closed form's.
+    let mut paper_nd_per_joint = f64::NAN;
+    let mut worst_nd_ratio: f64 = 0.0;
     for (label, name, model) in [
         ("paper_arm", "paper_arm.urdf, n-joint path", paper_urdf),
         ("ur5", "ur5 (6 joints)", ur5),
@@ -222,8 +226,11 @@ fn main() {
             out = Some(run_model(&sc, &mut NoObserver).expect("n-joint run"));
         });
         let ratio = (us / n as f64) / (paper_us / 2.0);
-        if label != "paper_arm" {
+        if label == "paper_arm" {
+            paper_nd_per_joint = us / n as f64;
+        } else {
             worst_ratio = worst_ratio.max(ratio);
+            worst_nd_ratio = worst_nd_ratio.max((us / n as f64) / paper_nd_per_joint);
         }
         println!(
             "{name:<38} {us:8.3} µs/step  {:7.3} µs/joint  ratio per joint to the paper arm {ratio:5.2}×  (its rigid-body dynamics alone: {dyn_us:.3} µs/step, {:.0} %)",
@@ -247,6 +254,10 @@ fn main() {
         let verdict = if worst_ratio <= 2.0 { "met" } else { "not met" };
         println!(
             "target: UR5 and Panda ≤ 2× the paper arm's cost per joint: {verdict} (worst {worst_ratio:.2}×, same run)"
+        );
+        let verdict = if worst_nd_ratio <= 2.0 { "met" } else { "not met" };
+        println!(
+            "like for like, against the paper arm's URDF on the same n-joint path: {verdict} (worst {worst_nd_ratio:.2}× per joint, same run)"
         );
     }
 }
