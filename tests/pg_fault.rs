@@ -1,16 +1,22 @@
 //! The PostgreSQL worker (`src/worker/`): in-process tests of its claim loop (batches, fenced completion, cancel
 //! from another connection within 500 ms, wake-up by NOTIFY within 100 ms and by polling without it, shutdown,
-//! rescue after the last attempt), then the multi-process fault test: three `foftsim worker` processes on one
-//! throwaway cluster, 500 queued runs, one worker killed (`kill -9`) mid-run and another stopped (`SIGSTOP`) past
-//! its lease and continued; then `pg_ctl restart` during a second batch. Every run must end `succeeded` exactly
-//! once, committed by the worker that held its lease (a trigger records each commit's connection and the row's
-//! holder), none left `running` or `queued`.
+//! rescue after the last attempt), then the multi-process fault test: one API process (`foftsim serve --workers
+//! 0`) and three `foftsim worker` processes on one throwaway cluster with a `file://` blob store, 500 runs
+//! submitted by `POST /experiments`, one worker killed (`kill -9`) mid-run and another stopped (`SIGSTOP`) past
+//! its lease and continued; then the database stopped at once and started again (`pg_ctl restart -m immediate`,
+//! in two halves so the outage is observed) during a second batch, while `/readyz` is polled and more runs are
+//! submitted. Every accepted run must end `succeeded` exactly once, committed by the worker that held its lease (a
+//! trigger records each commit's connection and the row's holder), none left `running` or `queued`; the API says
+//! so for every id, serves the spec's trajectory from the blob store, and the store holds one blob per result.
 //!
 //! Skipped without PostgreSQL except under CI=true (see `tests/pg_support`).
 
 mod pg_support;
 
+use std::collections::BTreeMap;
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use foftsim::store::backend::Backend;
@@ -294,6 +300,12 @@ async fn a_worker_refuses_sqlite() {
 // ---------------------------------------------------------------------------------------------------------------
 // The multi-process fault test.
 
+const BIN: &str = env!("CARGO_BIN_EXE_foftsim");
+
+fn blob_url(dir: &Path) -> String {
+    format!("file://{}", dir.display())
+}
+
 /// A `foftsim worker` process.
 struct Worker {
     name: String,
@@ -301,13 +313,13 @@ struct Worker {
 }
 
 impl Worker {
-    fn start(url: &str, name: &str) -> Self {
+    fn start(url: &str, name: &str, blobs: &Path) -> Self {
         // The URL names the connection after the worker, so the commit trigger can tell who committed.
         let url = format!("{url}&application_name={name}");
-        let child = Command::new(env!("CARGO_BIN_EXE_foftsim"))
+        let child = Command::new(BIN)
             .args(["worker", "--database", &url, "--name", name, "--concurrency", "2"])
             .args(["--lease", "1.5", "--heartbeat", "0.3", "--max-attempts", "20", "--poll-interval", "0.2"])
-            .args(["--shutdown-grace", "5"])
+            .args(["--shutdown-grace", "5", "--blob-store", &blob_url(blobs)])
             .env("RUST_LOG", "warn")
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
@@ -318,9 +330,7 @@ impl Worker {
     }
 
     fn signal(&self, sig: &str) {
-        let pid = self.child.as_ref().map_or(0, Child::id).to_string();
-        let ok = Command::new("kill").args([sig, &pid]).status().expect("kill").success();
-        assert!(ok, "kill {sig} {}", self.name);
+        signal(self.child.as_ref(), sig, &self.name);
     }
 
     /// SIGTERM, then its final counters (one JSON line on standard output).
@@ -334,13 +344,240 @@ impl Worker {
     }
 }
 
+fn signal(child: Option<&Child>, sig: &str, name: &str) {
+    let pid = child.map_or(0, Child::id).to_string();
+    let ok = Command::new("kill").args([sig, &pid]).status().expect("kill").success();
+    assert!(ok, "kill {sig} {name}");
+}
+
+/// Kills what is still running (a failed test).
+fn kill(child: &mut Option<Child>) {
+    if let Some(mut child) = child.take() {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+}
+
 impl Drop for Worker {
     fn drop(&mut self) {
-        if let Some(mut child) = self.child.take() {
-            let _ = child.kill();
-            let _ = child.wait();
+        kill(&mut self.child);
+    }
+}
+
+/// A `foftsim serve --workers 0` process: the API alone, on the workers' database and blob store.
+struct Api {
+    child: Option<Child>,
+    /// The address it logs once it serves (`serving addr=…`).
+    addr: std::sync::mpsc::Receiver<String>,
+}
+
+impl Api {
+    /// Starts it on port 0; [`Api::serving`] waits for its address.
+    fn start(url: &str, blobs: &Path) -> Self {
+        let url = format!("{url}&application_name=api");
+        let mut child = Command::new(BIN)
+            .args(["serve", "--bind", "127.0.0.1:0", "--workers", "0", "--database", &url])
+            .args(["--blob-store", &blob_url(blobs)])
+            .env("RUST_LOG", "error,foftsim::startup=info")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start foftsim serve");
+        let stderr = child.stderr.take().expect("piped");
+        let (tx, addr) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            use std::io::BufRead as _;
+            for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+                if line.contains("serving")
+                    && let Some(a) = line.split_whitespace().find_map(|w| w.strip_prefix("addr="))
+                {
+                    let _ = tx.send(a.to_owned());
+                }
+                eprintln!("api: {line}");
+            }
+        });
+        Self { child: Some(child), addr }
+    }
+
+    /// Waits (blocking) until the process serves; its HTTP client.
+    fn serving(&self) -> Http {
+        let addr = tokio::task::block_in_place(|| self.addr.recv_timeout(Duration::from_secs(60)))
+            .expect("foftsim serve logs `serving addr=…` within 60 s");
+        let client = reqwest::Client::builder().timeout(Duration::from_secs(30)).build().expect("HTTP client");
+        Http { client, base: format!("http://{addr}") }
+    }
+
+    /// SIGTERM; it must exit cleanly.
+    fn stop(mut self) {
+        signal(self.child.as_ref(), "-TERM", "api");
+        let status = self.child.take().expect("running").wait().expect("wait for serve");
+        assert!(status.success(), "foftsim serve exited with {status}");
+    }
+}
+
+impl Drop for Api {
+    fn drop(&mut self) {
+        kill(&mut self.child);
+    }
+}
+
+/// The HTTP client of the API process.
+#[derive(Clone)]
+struct Http {
+    client: reqwest::Client,
+    base: String,
+}
+
+/// What the API answered a request.
+#[derive(Debug, Clone)]
+struct Answer {
+    status: u16,
+    /// `Content-Type: application/problem+json`.
+    problem: bool,
+    body: serde_json::Value,
+}
+
+impl Answer {
+    fn id(&self) -> Option<Uuid> {
+        self.body["id"].as_str().and_then(|s| s.parse().ok())
+    }
+}
+
+impl Http {
+    async fn answer(r: reqwest::Response) -> reqwest::Result<Answer> {
+        let status = r.status().as_u16();
+        let problem = r.headers().get("content-type").and_then(|v| v.to_str().ok()) == Some("application/problem+json");
+        let body = r.json().await?;
+        Ok(Answer { status, problem, body })
+    }
+
+    /// `POST /experiments` of [`SHORT`], with an `Idempotency-Key` when given.
+    async fn post(&self, key: Option<&str>) -> reqwest::Result<Answer> {
+        let mut req = self
+            .client
+            .post(format!("{}/experiments", self.base))
+            .header("content-type", "application/json")
+            .body(SHORT);
+        if let Some(key) = key {
+            req = req.header("idempotency-key", key);
+        }
+        Self::answer(req.send().await?).await
+    }
+
+    async fn get(&self, path: &str) -> reqwest::Result<Answer> {
+        Self::answer(self.client.get(format!("{}{path}", self.base)).send().await?).await
+    }
+}
+
+/// Submits `n` runs by `POST /experiments`, eight requests at a time; every one must be accepted (202).
+async fn submit(http: &Http, n: usize) -> Vec<Uuid> {
+    let mut tasks = tokio::task::JoinSet::new();
+    for k in 0..8 {
+        let http = http.clone();
+        let share = n / 8 + usize::from(k < n % 8);
+        tasks.spawn(async move {
+            let mut ids = Vec::with_capacity(share);
+            for _ in 0..share {
+                let a = http.post(None).await.expect("POST /experiments");
+                assert_eq!(a.status, 202, "{a:?}");
+                ids.push(a.id().expect("an id"));
+            }
+            ids
+        });
+    }
+    let mut ids: Vec<Uuid> = tasks.join_all().await.into_iter().flatten().collect();
+    ids.sort_unstable();
+    ids
+}
+
+/// `GET /experiments/{id}` of every id, eight at a time: each `succeeded`, with the metrics of `reference`.
+async fn assert_api_says_succeeded(http: &Http, ids: &[Uuid], reference: &serde_json::Value) {
+    let mut tasks = tokio::task::JoinSet::new();
+    for part in ids.chunks(ids.len().div_ceil(8).max(1)) {
+        let (http, part, metrics) = (http.clone(), part.to_vec(), reference["metrics"].clone());
+        tasks.spawn(async move {
+            for id in part {
+                let a = http.get(&format!("/experiments/{id}")).await.expect("GET /experiments/{id}");
+                assert_eq!((a.status, a.body["status"].as_str()), (200, Some("succeeded")), "{id}: {a:?}");
+                assert_eq!(a.body["metrics"], metrics, "{id}: the metrics of the same spec run here");
+            }
+        });
+    }
+    tasks.join_all().await;
+}
+
+/// `GET /experiments/{id}/trajectory` (full resolution, from the blob store) of each of `ids`: the trajectory of
+/// the same spec simulated here.
+async fn assert_trajectories(http: &Http, ids: &[Uuid], reference: &serde_json::Value) {
+    for id in ids {
+        let a = http.get(&format!("/experiments/{id}/trajectory")).await.expect("GET trajectory");
+        assert_eq!(a.status, 200, "{id}: {a:?}");
+        assert_eq!(a.body, reference["trajectory"], "{id}: the stored trajectory is the simulated one");
+    }
+}
+
+/// `foftsim simulate` of [`SHORT`]: its metrics and trajectory, which every stored run of it must give.
+fn reference() -> serde_json::Value {
+    use std::io::Write as _;
+    let mut child = Command::new(BIN)
+        .args(["simulate", "-"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("foftsim simulate");
+    child.stdin.take().expect("stdin").write_all(SHORT.as_bytes()).expect("write the spec");
+    let out = child.wait_with_output().expect("simulate");
+    assert!(out.status.success());
+    serde_json::from_slice(&out.stdout).expect("JSON")
+}
+
+/// The files of the blob store's directory: key (the path below it) → size.
+fn blob_files(dir: &Path) -> BTreeMap<String, u64> {
+    fn walk(root: &Path, dir: &Path, out: &mut BTreeMap<String, u64>) {
+        for entry in std::fs::read_dir(dir).expect("read the blob directory").flatten() {
+            let path = entry.path();
+            let meta = entry.metadata().expect("metadata");
+            if meta.is_dir() {
+                walk(root, &path, out);
+            } else {
+                let key = path.strip_prefix(root).expect("below the root").to_string_lossy().into_owned();
+                out.insert(key, meta.len());
+            }
         }
     }
+    let mut out = BTreeMap::new();
+    walk(dir, dir, &mut out);
+    out
+}
+
+/// The blobs the database names: key → recorded size; and the trajectories stored in the database instead.
+async fn blob_rows(backend: &Backend) -> (BTreeMap<String, u64>, i64) {
+    let rows: Vec<(String, i64)> =
+        sqlx::query_as("SELECT blob_key, blob_size FROM trajectories WHERE blob_key IS NOT NULL")
+            .fetch_all(pg(backend).pool())
+            .await
+            .expect("read");
+    let in_db = count(backend, "SELECT count(*) FROM trajectories WHERE blob_key IS NULL").await
+        + count(backend, "SELECT count(*) FROM trajectory_chunks").await;
+    (rows.into_iter().map(|(k, n)| (k, u64::try_from(n).expect("a size"))).collect(), in_db)
+}
+
+/// The experiment a blob key belongs to (`trajectories/<experiment>/<attempt>.<hash>`).
+fn blob_experiment(key: &str) -> Option<Uuid> {
+    key.split('/').nth(1)?.parse().ok()
+}
+
+/// Every blob the database names is a file of the recorded size, and no trajectory is in the database; the
+/// files no row names (orphans).
+async fn check_blobs(backend: &Backend, dir: &Path) -> Vec<String> {
+    let files = blob_files(dir);
+    let (rows, in_db) = blob_rows(backend).await;
+    assert_eq!(in_db, 0, "with --blob-store, no trajectory block is stored in the database");
+    for (key, size) in &rows {
+        assert_eq!(files.get(key), Some(size), "the blob {key} is a file of the recorded size");
+    }
+    files.into_keys().filter(|k| !rows.contains_key(k)).collect()
 }
 
 /// Records every commit of `succeeded`: which connection wrote it and which worker held the row then.
@@ -355,12 +592,17 @@ CREATE TRIGGER log_commit AFTER UPDATE OF status ON experiments
     FOR EACH ROW WHEN (NEW.status = 'succeeded') EXECUTE FUNCTION log_commit();
 ";
 
-/// Waits until no run of the database is queued or running (or `limit`); how many succeeded.
+/// Waits until no run of the database is queued or running (or `limit`); how many succeeded. The queries
+/// themselves may fail while the database restarts: they are retried.
 async fn drain(backend: &Backend, limit: Duration) -> i64 {
-    wait_until(limit, || async {
-        count(backend, "SELECT count(*) FROM experiments WHERE status IN ('queued', 'running')").await == 0
-    })
-    .await;
+    let pool = pg(backend).pool();
+    let open = || async {
+        sqlx::query_scalar::<_, i64>("SELECT count(*) FROM experiments WHERE status IN ('queued', 'running')")
+            .fetch_one(pool)
+            .await
+            .is_ok_and(|n| n == 0)
+    };
+    wait_until(limit, open).await;
     count(backend, "SELECT count(*) FROM experiments WHERE status = 'succeeded'").await
 }
 
@@ -376,6 +618,12 @@ async fn assert_exactly_once(backend: &Backend, ids: &[Uuid]) {
     .await
     .expect("read");
     assert!(not_succeeded.is_empty(), "not succeeded: {not_succeeded:?}");
+    let rows: i64 = sqlx::query_scalar("SELECT count(*) FROM experiments WHERE id = ANY($1)")
+        .bind(ids)
+        .fetch_one(pg(backend).pool())
+        .await
+        .expect("read");
+    assert_eq!(rows, ids.len() as i64, "a row for every accepted id");
     let commits: Vec<(Uuid, i64)> = sqlx::query_as(
         "SELECT id, count(*) FROM commit_log WHERE id = ANY($1) GROUP BY id HAVING count(*) <> 1 LIMIT 5",
     )
@@ -407,8 +655,53 @@ async fn assert_exactly_once(backend: &Backend, ids: &[Uuid]) {
     assert_eq!(trajectories, ids.len() as i64, "one stored trajectory per run");
 }
 
+/// The claims `worker` holds: running rows leased to it, with their attempt.
+async fn held_claims(backend: &Backend, worker: &str) -> Vec<(Uuid, i32)> {
+    sqlx::query_as("SELECT id, attempts FROM experiments WHERE status = 'running' AND worker = $1")
+        .bind(worker)
+        .fetch_all(pg(backend).pool())
+        .await
+        .expect("read")
+}
+
+/// What the API answered while the database restarted: `/readyz` polled every 10 ms, and submissions (each with
+/// an `Idempotency-Key`) every 20 ms, each with the time it was answered.
+#[derive(Default)]
+struct Outage {
+    ready: Vec<(Instant, u16, bool, String)>,
+    posts: Vec<(Instant, String, Result<Answer, String>)>,
+}
+
+/// Polls `/readyz` and submits runs until `stop`, recording every answer in `log`.
+fn observe(http: &Http, log: &Arc<Mutex<Outage>>, stop: &CancellationToken) -> tokio::task::JoinSet<()> {
+    let mut tasks = tokio::task::JoinSet::new();
+    let (h, l, s) = (http.clone(), Arc::clone(log), stop.clone());
+    tasks.spawn(async move {
+        while !s.is_cancelled() {
+            if let Ok(a) = h.get("/readyz").await {
+                let detail = a.body["detail"].as_str().unwrap_or_default().to_owned();
+                l.lock().expect("log").ready.push((Instant::now(), a.status, a.problem, detail));
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+    });
+    let (h, l, s) = (http.clone(), Arc::clone(log), stop.clone());
+    tasks.spawn(async move {
+        for n in 0.. {
+            if s.is_cancelled() {
+                break;
+            }
+            let key = format!("outage-{n}");
+            let answer = h.post(Some(&key)).await.map_err(|e| e.to_string());
+            l.lock().expect("log").posts.push((Instant::now(), key, answer));
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    });
+    tasks
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn three_worker_processes_survive_kill_stop_and_a_database_restart_with_every_result_stored_once() {
+async fn one_api_and_three_worker_processes_survive_kill_stop_and_a_database_restart_with_every_result_stored_once() {
     let Some(cluster) = pg_support::own() else { return };
     let t_start = Instant::now();
     let url = cluster.fresh_database().await;
@@ -426,81 +719,193 @@ async fn three_worker_processes_survive_kill_stop_and_a_database_restart_with_ev
         .expect("synchronous_commit = on");
         c.close().await.ok();
     }
-    // Three processes start on an empty database at once: one migrates under the advisory lock.
-    let workers: Vec<Worker> = ["w1", "w2", "w3"].iter().map(|n| Worker::start(&url, n)).collect();
-    // TODO(lead): with pgserve's `serve --database postgres://`, submit through an API process here instead.
-    let backend = Backend::connect(&url).await.expect("connect");
+    let blobs = tempfile::tempdir().expect("blob store directory");
+    let reference = reference();
+    // One API process and three workers start on an empty database at once: one of them migrates under the
+    // advisory lock.
+    let api = Api::start(&url, blobs.path());
+    let workers: Vec<Worker> = ["w1", "w2", "w3"].iter().map(|n| Worker::start(&url, n, blobs.path())).collect();
+    let backend = Backend::open(&url, Some(&blob_url(blobs.path()))).await.expect("connect");
     sqlx::raw_sql(COMMIT_LOG).execute(pg(&backend).pool()).await.expect("commit trigger");
     let migrations = foftsim::store::pg::MIGRATOR.iter().count() as i64;
     assert_eq!(count(&backend, "SELECT count(*) FROM _sqlx_migrations").await, migrations, "migrated once");
+    let http = api.serving();
+    let ready = http.get("/readyz").await.expect("GET /readyz");
+    assert_eq!((ready.status, &ready.body["queued"]), (200, &serde_json::json!(0)), "{ready:?}");
 
-    // Batch 1: kill -9 one worker mid-run, SIGSTOP another past its lease, then SIGCONT it.
-    let first = queue(&backend, SHORT, 500).await;
-    let some_done = wait_until(Duration::from_secs(30), || async {
+    // Batch 1: 500 runs submitted through the API; SIGSTOP two workers holding runs, kill -9 one of them, keep the
+    // other stopped until its claims were rescued (past its lease), then SIGCONT it.
+    let t0 = Instant::now();
+    let first = submit(&http, 500).await;
+    println!("batch 1: 500 runs accepted by POST /experiments in {:.2} s", t0.elapsed().as_secs_f64());
+    let [w1, w2, w3]: [Worker; 3] = workers.try_into().map_err(|_| ()).expect("three workers");
+    let mid_run = wait_until(Duration::from_secs(30), || async {
         count(&backend, "SELECT count(*) FROM experiments WHERE status = 'succeeded'").await >= 100
+            && !held_claims(&backend, "w1").await.is_empty()
+            && !held_claims(&backend, "w2").await.is_empty()
     })
     .await;
-    assert!(some_done.is_some(), "100 runs done within 30 s");
-    let [w1, w2, w3]: [Worker; 3] = workers.try_into().map_err(|_| ()).expect("three workers");
-    let held_by = |name: &'static str| {
-        let backend = backend.clone();
-        async move {
-            let sql = format!("SELECT count(*) FROM experiments WHERE status = 'running' AND worker = '{name}'");
-            count(&backend, &sql).await
-        }
-    };
-    let (held1, held2) = (held_by("w1").await, held_by("w2").await);
-    w1.signal("-KILL");
+    assert!(mid_run.is_some(), "100 runs done and w1 and w2 holding runs within 30 s");
+    w1.signal("-STOP");
     w2.signal("-STOP");
-    println!("batch 1: killed w1 holding {held1} runs, stopped w2 holding {held2}");
-    // Past its lease (1.5 s) and a rescue (every 0.75 s).
-    tokio::time::sleep(Duration::from_millis(3000)).await;
+    // Stopped, they can commit nothing more: what they hold now must be run again by another claim.
+    let (held1, held2) = (held_claims(&backend, "w1").await, held_claims(&backend, "w2").await);
+    w1.signal("-KILL");
+    let t_stop = Instant::now();
+    println!("batch 1: killed w1 holding {} runs, stopped w2 holding {}", held1.len(), held2.len());
+    let rescued = wait_until(Duration::from_secs(15), || async {
+        let still = held_claims(&backend, "w2").await;
+        !held2.iter().any(|c| still.contains(c))
+    })
+    .await;
+    assert!(rescued.is_some(), "w2's claims rescued within 15 s: {held2:?}");
+    println!("batch 1: w2's claims rescued {:.2} s after it was stopped (lease 1.5 s)", t_stop.elapsed().as_secs_f64());
     w2.signal("-CONT");
     let succeeded = drain(&backend, Duration::from_secs(30)).await;
-    println!("batch 1: {succeeded} of 500 succeeded after {:.1} s", t_start.elapsed().as_secs_f64());
+    println!("batch 1: {succeeded} of 500 succeeded after {:.1} s", t0.elapsed().as_secs_f64());
     assert_exactly_once(&backend, &first).await;
+    for (id, attempt) in held1.iter().chain(&held2) {
+        let (committer, committed): (String, i32) =
+            sqlx::query_as("SELECT committer, attempt FROM commit_log WHERE id = $1")
+                .bind(id)
+                .fetch_one(pg(&backend).pool())
+                .await
+                .expect("logged commit");
+        assert!(committed > *attempt && committer != "w1", "{id}: run again ({committed} > {attempt}) by {committer}");
+    }
     let retried = count(&backend, "SELECT count(*) FROM experiments WHERE attempts > 1").await;
     println!("batch 1: {retried} runs took more than one attempt");
+    // Through the API: every run succeeded with the metrics of the spec; the trajectories, read from the blob
+    // store, are the spec's (the runs taken from the stopped workers among them).
+    assert_api_says_succeeded(&http, &first, &reference).await;
+    let mut sample: Vec<Uuid> = held1.iter().chain(&held2).map(|c| c.0).take(8).collect();
+    sample.extend([first[0], first[first.len() - 1]]);
+    assert_trajectories(&http, &sample, &reference).await;
+    // The blob store: a file per stored result. w2's refused results deleted their blobs at once; w1, killed
+    // between writing a blob and committing it, may have left some: only blobs of runs it held, which the sweep
+    // deletes.
+    let orphans = check_blobs(&backend, blobs.path()).await;
+    let of_w1: Vec<Uuid> = held1.iter().map(|c| c.0).collect();
+    assert!(
+        orphans.iter().all(|k| blob_experiment(k).is_some_and(|id| of_w1.contains(&id))),
+        "blobs no row names, other than of runs w1 held when it was killed: {orphans:?}"
+    );
+    let swept = backend.sweep_orphan_blobs(Duration::ZERO).await.expect("sweep");
+    assert_eq!(swept.deleted, orphans.len() as u64, "{swept:?}");
+    assert!(check_blobs(&backend, blobs.path()).await.is_empty());
+    assert_eq!(blob_files(blobs.path()).len(), 500, "one blob per stored result");
+    println!("batch 1: 500 blob files, one per result; {} orphan(s) of the killed worker swept", orphans.len());
     drop(w1);
 
-    // Batch 2: the database restarts (immediate stop, as a crash) while the runs go on.
+    // Batch 2: the database stops at once (as a crash) while runs go on and the API is asked for readiness and
+    // given submissions, and starts again.
     let t_second = Instant::now();
-    let second = queue(&backend, SHORT, 300).await;
+    let second = submit(&http, 300).await;
     let started = wait_until(Duration::from_secs(30), || async {
         count(&backend, "SELECT count(*) FROM experiments WHERE status = 'succeeded'").await >= 500 + 60
     })
     .await;
     assert!(started.is_some(), "the second batch runs");
-    cluster.restart().expect("pg_ctl restart");
-    println!("batch 2: database restarted");
-    // The store's pool reconnects too.
+    let log = Arc::new(Mutex::new(Outage::default()));
+    let stop_observing = CancellationToken::new();
+    let observers = observe(&http, &log, &stop_observing);
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    let t_down = Instant::now();
+    tokio::task::block_in_place(|| cluster.stop_immediately()).expect("pg_ctl stop -m immediate");
+    let seen = wait_until(Duration::from_secs(20), || async {
+        let l = log.lock().expect("log");
+        l.ready.iter().any(|r| r.0 > t_down && r.1 == 503) && l.posts.iter().filter(|p| p.0 > t_down).count() >= 3
+    })
+    .await;
+    assert!(seen.is_some(), "/readyz answered 503 and three submissions were answered while the database was down");
+    let t_up = Instant::now();
+    tokio::task::block_in_place(|| cluster.start_again()).expect("pg_ctl start");
+    let t_started = Instant::now();
+    let back = wait_until(Duration::from_secs(30), || async {
+        log.lock().expect("log").ready.iter().any(|r| r.0 > t_started && r.1 == 200)
+    })
+    .await;
+    assert!(back.is_some(), "/readyz answered 200 within 30 s of the database's start");
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    stop_observing.cancel();
+    observers.join_all().await;
+    let outage = std::mem::take(&mut *log.lock().expect("log"));
+
+    // /readyz: 200 before, 503 problems naming the database while it is down, 200 again after.
+    let down: Vec<_> = outage.ready.iter().filter(|r| r.0 > t_down && r.0 < t_started).collect();
+    assert!(down.iter().any(|r| r.1 == 503), "no 503 while down: {down:?}");
+    for (_, status, problem, detail) in &outage.ready {
+        assert!(
+            *status == 200 || (*status == 503 && *problem && detail.contains("database")),
+            "/readyz answered {status} (problem: {problem}) {detail:?}"
+        );
+    }
+    assert_eq!(outage.ready.last().map(|r| r.1), Some(200), "ready again at the end");
+    let first_503 = outage.ready.iter().find(|r| r.0 > t_down && r.1 == 503).map(|r| r.0 - t_down);
+    let last_503 = outage.ready.iter().rev().find(|r| r.1 == 503).map(|r| r.0);
+    let ready_again = outage.ready.iter().find(|r| r.0 > t_started && r.1 == 200).map(|r| r.0 - t_started);
+    // Submissions: accepted (202), or refused with a 503 problem; the refused ones are submitted again with their
+    // key once the database is back: 202 if nothing was stored, 200 (a replay) if it was after all.
+    let (mut accepted, mut refused) = (Vec::new(), Vec::new());
+    for (_, key, answer) in &outage.posts {
+        let a = answer.as_ref().unwrap_or_else(|e| panic!("{key}: no answer: {e}"));
+        match (a.status, a.problem) {
+            (202, false) => accepted.push(a.id().expect("an id")),
+            (503, true) => refused.push(key.clone()),
+            _ => panic!("{key}: a submission during the outage answered {a:?}"),
+        }
+    }
+    let mut replayed = 0;
+    for key in &refused {
+        let a = http.post(Some(key)).await.expect("POST again");
+        assert!(matches!(a.status, 200 | 202), "{key}: {a:?}");
+        replayed += usize::from(a.status == 200);
+        accepted.push(a.id().expect("an id"));
+    }
+    println!(
+        "batch 2: database down {:.2} s (stopped at +0, `pg_ctl start` from +{:.2} s to +{:.2} s); /readyz: {} \
+         answers meanwhile, {} of them 503, the first at +{:.0} ms, the last at +{:.0} ms; 200 again {:.0} ms after \
+         the start; submissions during the outage: {} answered, {} accepted (202), {} refused (503 problem), of \
+         which {replayed} had been stored after all (200, a replay of the key)",
+        (t_started - t_down).as_secs_f64(),
+        (t_up - t_down).as_secs_f64(),
+        (t_started - t_down).as_secs_f64(),
+        down.len(),
+        down.iter().filter(|r| r.1 == 503).count(),
+        first_503.unwrap_or_default().as_secs_f64() * 1e3,
+        last_503.map_or(f64::NAN, |t| t.saturating_duration_since(t_down).as_secs_f64() * 1e3),
+        ready_again.unwrap_or_default().as_secs_f64() * 1e3,
+        outage.posts.len(),
+        outage.posts.len() - refused.len(),
+        refused.len(),
+    );
     let mut all = first.clone();
     all.extend(&second);
-    let mut succeeded = 0;
-    for _ in 0..300 {
-        if let Ok(n) = sqlx::query_scalar::<_, i64>("SELECT count(*) FROM experiments WHERE status = 'succeeded'")
-            .fetch_one(pg(&backend).pool())
-            .await
-        {
-            succeeded = n;
-            let open: i64 =
-                sqlx::query_scalar("SELECT count(*) FROM experiments WHERE status IN ('queued', 'running')")
-                    .fetch_one(pg(&backend).pool())
-                    .await
-                    .unwrap_or(1);
-            if open == 0 {
-                break;
-            }
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
-    println!("batch 2: {succeeded} of 800 succeeded, {:.1} s after it was queued", t_second.elapsed().as_secs_f64());
+    all.extend(&accepted);
+    let succeeded = drain(&backend, Duration::from_secs(30)).await;
+    println!(
+        "batch 2: {succeeded} of {} succeeded, {:.1} s after it was queued",
+        all.len(),
+        t_second.elapsed().as_secs_f64()
+    );
     assert_exactly_once(&backend, &all).await;
+    assert_eq!(
+        count(&backend, "SELECT count(*) FROM experiments").await,
+        all.len() as i64,
+        "no row that no client was given"
+    );
+    let later: Vec<Uuid> = second.iter().chain(&accepted).copied().collect();
+    assert_api_says_succeeded(&http, &later, &reference).await;
+    assert_trajectories(&http, &[later[0], later[later.len() - 1]], &reference).await;
+    let orphans = check_blobs(&backend, blobs.path()).await;
+    assert!(orphans.is_empty(), "blobs no row names after the restart: {orphans:?}");
+    assert_eq!(blob_files(blobs.path()).len(), all.len(), "one blob per stored result");
 
     let (s2, s3) = (w2.stop(), w3.stop());
+    api.stop();
     println!("w2 (stopped and continued): {s2:?}");
     println!("w3: {s3:?}");
-    assert!(s2.stopped + s2.refused >= 1 || held2 == 0, "w2's lost claims were noticed: {s2:?}");
+    assert!(s2.stopped + s2.refused >= 1, "w2's lost claims were noticed: {s2:?}");
     assert!(s2.db_errors + s3.db_errors >= 1, "the restart was seen as errors and retried");
     println!("fault test: {:.1} s in all", t_start.elapsed().as_secs_f64());
 }

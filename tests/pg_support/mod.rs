@@ -165,7 +165,20 @@ impl Cluster {
 
     /// Stops the server at once (`-m immediate`, as a crash would) and starts it again.
     pub fn restart(&self) -> Result<(), String> {
-        self.run("pg_ctl", &["-D", path_str(&self.data()), "-m", "immediate", "-w", "stop"])?;
+        self.stop_immediately()?;
+        self.start_again()
+    }
+
+    /// The first half of [`Cluster::restart`]: `pg_ctl stop -m immediate` (the server dies as in a crash; its
+    /// socket is removed, so clients are refused at once). A test observes the outage, then calls
+    /// [`Cluster::start_again`].
+    pub fn stop_immediately(&self) -> Result<(), String> {
+        self.run("pg_ctl", &["-D", path_str(&self.data()), "-m", "immediate", "-w", "stop"])
+    }
+
+    /// The second half of [`Cluster::restart`]: `pg_ctl start`, waiting until the server accepts connections
+    /// (after its crash recovery).
+    pub fn start_again(&self) -> Result<(), String> {
         self.pg_ctl_start()
     }
 
