@@ -1,6 +1,7 @@
 //! The PostgreSQL worker (`src/worker/`): in-process tests of its claim loop (batches, fenced completion, cancel
 //! from another connection within 500 ms, wake-up by NOTIFY within 100 ms and by polling without it, shutdown,
-//! rescue after the last attempt), then the multi-process fault test: one API process (`foftsim serve --workers
+//! rescue after the last attempt, a rescue that a row locked by a stalled transaction does not block, a worker
+//! process stopped at arbitrary moments never caught inside a transaction), then the multi-process fault test: one API process (`foftsim serve --workers
 //! 0`) and three `foftsim worker` processes on one throwaway cluster with a `file://` blob store, 500 runs
 //! submitted by `POST /experiments`, one worker killed (`kill -9`) mid-run and another stopped (`SIGSTOP`) past
 //! its lease and continued; then the database stopped at once and started again (`pg_ctl restart -m immediate`,
@@ -287,6 +288,40 @@ async fn expired_leases_are_rescued_and_fail_after_the_last_attempt() {
     assert_eq!(backend.get_experiment(again).await.expect("get").expect("row").attempts, 2);
     stop.cancel();
     w.wait().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_rescue_is_not_blocked_by_a_row_another_transaction_holds() {
+    let Some((backend, url)) = open().await else { return };
+    let [locked, free] = queue(&backend, SHORT, 2).await[..] else { unreachable!() };
+    sqlx::query(
+        "UPDATE experiments SET status = 'running', worker = 'dead', lease_expires_at = now() - interval '1 s', \
+         attempts = 1",
+    )
+    .execute(pg(&backend).pool())
+    .await
+    .expect("stage");
+    // Another process stalled inside a transaction that holds one of the rows (a cancel between its statements,
+    // a worker of an older build between its commit's statements).
+    use sqlx::Connection as _;
+    let mut other = sqlx_postgres::PgConnection::connect(&url).await.expect("connect");
+    sqlx::raw_sql("BEGIN").execute(&mut other).await.expect("begin");
+    sqlx::query("SELECT 1 FROM experiments WHERE id = $1 FOR UPDATE")
+        .bind(locked)
+        .execute(&mut other)
+        .await
+        .expect("lock the row");
+    let rescued = tokio::time::timeout(Duration::from_secs(3), pg(&backend).rescue(3, foftsim::store::now()))
+        .await
+        .expect("the rescue does not wait for the lock")
+        .expect("rescue");
+    assert_eq!((rescued.requeued, rescued.failed), (1, 0), "the row that is not locked is rescued");
+    assert_eq!((status(&backend, locked).await, status(&backend, free).await), (Status::Running, Status::Queued));
+    // Once the lock is gone, the next rescue takes the other row too.
+    sqlx::raw_sql("ROLLBACK").execute(&mut other).await.expect("rollback");
+    let rescued = pg(&backend).rescue(3, foftsim::store::now()).await.expect("rescue");
+    assert_eq!((rescued.requeued, rescued.failed), (1, 0));
+    assert_eq!(status(&backend, locked).await, Status::Queued);
 }
 
 #[tokio::test]
@@ -908,4 +943,50 @@ async fn one_api_and_three_worker_processes_survive_kill_stop_and_a_database_res
     assert!(s2.stopped + s2.refused >= 1, "w2's lost claims were noticed: {s2:?}");
     assert!(s2.db_errors + s3.db_errors >= 1, "the restart was seen as errors and retried");
     println!("fault test: {:.1} s in all", t_start.elapsed().as_secs_f64());
+}
+
+/// A worker stopped (SIGSTOP) at any moment holds no row lock: each of its writes is one statement, never a
+/// transaction left open between round trips, so a stalled worker (a pause, a partition) cannot block the rescue
+/// of its claims or anyone's commit. Stopped forty times at arbitrary moments of a busy queue, none of its
+/// sessions is ever `idle in transaction`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_stopped_at_any_moment_is_never_inside_a_transaction() {
+    let Some((backend, url)) = open().await else { return };
+    let blobs = tempfile::tempdir().expect("blob store directory");
+    queue(&backend, SHORT, 600).await;
+    let w = Worker::start(&url, "ws", blobs.path());
+    let busy = wait_until(Duration::from_secs(30), || async {
+        count(&backend, "SELECT count(*) FROM experiments WHERE status = 'succeeded'").await >= 20
+    })
+    .await;
+    assert!(busy.is_some(), "the worker runs");
+    let (mut stops, mut caught) = (0, Vec::new());
+    for k in 0..40u64 {
+        tokio::time::sleep(Duration::from_millis(3 + (k * 7) % 13)).await;
+        w.signal("-STOP");
+        stops += 1;
+        // A statement sent just before the stop may still be running: look for 20 ms.
+        for _ in 0..4 {
+            let open: Vec<(String, String)> = sqlx::query_as(
+                "SELECT state, query FROM pg_stat_activity WHERE application_name = 'ws' \
+                 AND state LIKE 'idle in transaction%'",
+            )
+            .fetch_all(pg(&backend).pool())
+            .await
+            .expect("read");
+            if !open.is_empty() {
+                caught.extend(open);
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        w.signal("-CONT");
+    }
+    let done = count(&backend, "SELECT count(*) FROM experiments WHERE status = 'succeeded'").await;
+    println!(
+        "worker stopped {stops} times while it ran ({done} runs done): caught inside a transaction {} times",
+        caught.len()
+    );
+    assert!(caught.is_empty(), "a stopped worker held a transaction open: {caught:?}");
+    w.stop();
 }

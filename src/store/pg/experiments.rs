@@ -201,31 +201,32 @@ impl PgStore {
     }
 
     /// Rescues every running experiment whose lease has expired: back to `queued`, or `failed` (`interrupted: …`)
-    /// once it has been claimed `max_attempts` times. One transaction; safe to run from any number of processes
-    /// at once (a row being completed meanwhile is re-checked after its commit and left alone).
+    /// once it has been claimed `max_attempts` times. One statement (so a rescuer that stalls holds no lock between
+    /// round trips), safe to run from any number of processes at once: rows another transaction has locked (a
+    /// commit or a cancel in progress, or a rescuer's) are skipped, not waited for, and left to the next rescue if
+    /// still expired then, so a process stalled inside a transaction never blocks the rescue of everyone else's.
     pub async fn rescue(&self, max_attempts: u32, now: Time) -> Result<Rescued, StoreError> {
-        let mut tx = self.begin().await?;
-        let failed = sqlx::query(
-            "UPDATE experiments SET status = 'failed', finished_at = $1, error_sim_time = NULL, \
-             lease_expires_at = NULL, \
-             error_message = 'interrupted: the lease of worker ' || COALESCE(worker, '?') || \
-             ' expired while this experiment was running, ' || attempts || ' times' \
-             WHERE status = 'running' AND lease_expires_at < now() AND attempts >= $2",
+        let (failed, requeued): (i64, i64) = sqlx::query_as(
+            "WITH expired AS (SELECT id FROM experiments WHERE status = 'running' AND lease_expires_at < now() \
+                              FOR UPDATE SKIP LOCKED), \
+             failed AS (UPDATE experiments e SET status = 'failed', finished_at = $1, error_sim_time = NULL, \
+                        lease_expires_at = NULL, \
+                        error_message = 'interrupted: the lease of worker ' || COALESCE(e.worker, '?') || \
+                        ' expired while this experiment was running, ' || e.attempts || ' times' \
+                        FROM expired x WHERE e.id = x.id AND e.status = 'running' \
+                        AND e.lease_expires_at < now() AND e.attempts >= $2 RETURNING 1), \
+             requeued AS (UPDATE experiments e SET status = 'queued', progress = 0, started_at = NULL, worker = NULL, \
+                          lease_expires_at = NULL \
+                          FROM expired x WHERE e.id = x.id AND e.status = 'running' \
+                          AND e.lease_expires_at < now() AND e.attempts < $2 RETURNING 1) \
+             SELECT (SELECT count(*) FROM failed), (SELECT count(*) FROM requeued)",
         )
         .bind(now)
         .bind(i64::from(max_attempts))
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        let requeued = sqlx::query(
-            "UPDATE experiments SET status = 'queued', progress = 0, started_at = NULL, worker = NULL, \
-             lease_expires_at = NULL WHERE status = 'running' AND lease_expires_at < now()",
-        )
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        tx.commit().await?;
-        Ok(Rescued { requeued, failed })
+        .fetch_one(&self.pool)
+        .await?;
+        let n = |v: i64| u64::try_from(v).unwrap_or(0);
+        Ok(Rescued { requeued: n(requeued), failed: n(failed) })
     }
 
     /// Records the progress of a running experiment under `claim`.
@@ -264,7 +265,10 @@ impl PgStore {
         committed
     }
 
-    /// The fenced commit of [`PgStore::finish_succeeded`].
+    /// The fenced commit of [`PgStore::finish_succeeded`]: one statement (the row's update, and only if it
+    /// matched, the trajectory's row and blocks), so it is one round trip and a worker that stalls (a pause, a
+    /// partition) is never caught inside a transaction holding the row's lock, which would block the rescue of
+    /// its lease and every commit or cancel of that row until its connection died.
     async fn commit_succeeded(
         &self,
         claim: &Claim,
@@ -274,29 +278,44 @@ impl PgStore {
         buckets: Option<&[u8]>,
         now: Time,
     ) -> Result<bool, StoreError> {
-        let mut tx = self.begin().await?;
-        let done = sqlx::query(
-            "UPDATE experiments SET status = 'succeeded', progress = 1, metrics = $1, finished_at = $2, \
-             error_message = NULL, error_sim_time = NULL, buckets = $3, lease_expires_at = NULL \
-             WHERE id = $4 AND status = 'running' AND attempts = $5",
+        let shape = trajectory.map(|t| trajectories::Shape::of(t, blob)).transpose()?;
+        let no_chunks = trajectories::Chunks::default();
+        let chunks = shape.as_ref().map_or(&no_chunks, |s| &s.chunks);
+        let done: i64 = sqlx::query_scalar(
+            "WITH done AS (UPDATE experiments SET status = 'succeeded', progress = 1, metrics = $1, finished_at = $2, \
+                           error_message = NULL, error_sim_time = NULL, buckets = $3, lease_expires_at = NULL \
+                           WHERE id = $4 AND status = 'running' AND attempts = $5 RETURNING id), \
+             shape AS (INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data, \
+                       chunk_rows, blob_key, blob_size, blob_sha256, blob_chunk_sizes) \
+                       SELECT id, $6::text, $7::bigint, $8::text, $9::bigint, $10::bytea, $11::bigint, $12::text, \
+                       $13::bigint, $14::bytea, $15::bigint[] FROM done WHERE $16::boolean), \
+             blocks AS (INSERT INTO trajectory_chunks (experiment_id, col, chunk, data) \
+                        SELECT done.id, c.col, c.chunk, c.data FROM done, \
+                        UNNEST($17::integer[], $18::integer[], $19::bytea[]) AS c(col, chunk, data)) \
+             SELECT count(*) FROM done",
         )
         .bind(metrics_json)
         .bind(now)
         .bind(buckets)
         .bind(claim.id)
         .bind(attempt_i32(claim.attempt))
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        if done == 0 {
-            tx.rollback().await?;
-            return Ok(false);
-        }
-        if let Some(trajectory) = trajectory {
-            trajectories::insert_trajectory(&mut tx, claim.id, trajectory, blob).await?;
-        }
-        tx.commit().await?;
-        Ok(true)
+        .bind(shape.as_ref().map(|s| s.encoding))
+        .bind(shape.as_ref().map(|s| s.row_count))
+        .bind(shape.as_ref().map(|s| s.column_names.as_str()))
+        .bind(shape.as_ref().map(|s| s.raw_bytes))
+        .bind(shape.as_ref().map(|s| s.data))
+        .bind(shape.as_ref().and_then(|s| s.chunk_rows))
+        .bind(blob.map(|b| b.key.as_str()))
+        .bind(blob.map(|b| b.size))
+        .bind(blob.map(|b| b.sha256.as_slice()))
+        .bind(blob.map(|b| b.chunk_sizes.as_slice()))
+        .bind(shape.is_some())
+        .bind(&chunks.cols)
+        .bind(&chunks.chunks)
+        .bind(chunks.data)
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(done == 1)
     }
 
     /// Marks `claim` `failed`, fenced like [`PgStore::finish_succeeded`].

@@ -329,6 +329,58 @@ pub(super) async fn blob_keys_of_study(
     .await?)
 }
 
+/// The values of a result's `trajectories` row and of its `trajectory_chunks` rows, as the inserts bind them
+/// ([`insert_trajectory`], and the one-statement fenced commit of a worker).
+pub(super) struct Shape<'a> {
+    pub encoding: &'a str,
+    pub row_count: i64,
+    /// JSON array of the column names.
+    pub column_names: String,
+    pub raw_bytes: i64,
+    /// The one-blob encoding's bytes in the database; empty with a blob store.
+    pub data: &'a [u8],
+    pub chunk_rows: Option<i64>,
+    /// The blocks for `trajectory_chunks`: none with a blob store (they are in the blob).
+    pub chunks: Chunks<'a>,
+}
+
+/// `trajectory_chunks` rows as the arrays that `UNNEST` takes: column, block, bytes.
+#[derive(Default)]
+pub(super) struct Chunks<'a> {
+    pub cols: Vec<i32>,
+    pub chunks: Vec<i32>,
+    pub data: &'a [Vec<u8>],
+}
+
+impl<'a> Shape<'a> {
+    /// The rows of `trajectory`, its blocks in the database unless `blob` names the blob that holds them.
+    pub fn of(trajectory: &'a EncodedTrajectory, blob: Option<&BlobRef>) -> Result<Self, StoreError> {
+        let empty: &[u8] = &[];
+        let chunks = match (trajectory.chunk_rows, blob) {
+            (Some(chunk_rows), None) => {
+                let per_column = codec::chunk_count(trajectory.row_count, chunk_rows).max(1);
+                let index = |k: usize| i32::try_from(k).unwrap_or(i32::MAX);
+                Chunks {
+                    cols: (0..trajectory.chunks.len()).map(|k| index(k / per_column)).collect(),
+                    chunks: (0..trajectory.chunks.len()).map(|k| index(k % per_column)).collect(),
+                    data: &trajectory.chunks,
+                }
+            }
+            _ => Chunks::default(),
+        };
+        Ok(Self {
+            encoding: &trajectory.encoding,
+            row_count: big(trajectory.row_count),
+            column_names: serde_json::to_string(&trajectory.column_names)
+                .map_err(|e| StoreError::Corrupt(e.to_string()))?,
+            raw_bytes: big(trajectory.raw_bytes),
+            data: if blob.is_some() { empty } else { trajectory.data.as_slice() },
+            chunk_rows: trajectory.chunk_rows.map(big),
+            chunks,
+        })
+    }
+}
+
 /// Inserts a result's trajectory in `tx`: its shape row, and its blocks either as rows of `trajectory_chunks` or,
 /// when `blob` names the blob already written, only as that blob's key, size, hash and block lengths.
 pub(super) async fn insert_trajectory(
@@ -337,39 +389,34 @@ pub(super) async fn insert_trajectory(
     trajectory: &EncodedTrajectory,
     blob: Option<&BlobRef>,
 ) -> Result<(), StoreError> {
-    let empty: &[u8] = &[];
+    let shape = Shape::of(trajectory, blob)?;
     sqlx::query(
         "INSERT INTO trajectories (experiment_id, encoding, row_count, column_names, raw_bytes, data, chunk_rows, \
          blob_key, blob_size, blob_sha256, blob_chunk_sizes) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
     )
     .bind(id)
-    .bind(&trajectory.encoding)
-    .bind(big(trajectory.row_count))
-    .bind(serde_json::to_string(&trajectory.column_names).map_err(|e| StoreError::Corrupt(e.to_string()))?)
-    .bind(big(trajectory.raw_bytes))
-    .bind(if blob.is_some() { empty } else { trajectory.data.as_slice() })
-    .bind(trajectory.chunk_rows.map(big))
+    .bind(shape.encoding)
+    .bind(shape.row_count)
+    .bind(&shape.column_names)
+    .bind(shape.raw_bytes)
+    .bind(shape.data)
+    .bind(shape.chunk_rows)
     .bind(blob.map(|b| b.key.as_str()))
     .bind(blob.map(|b| b.size))
     .bind(blob.map(|b| b.sha256.as_slice()))
     .bind(blob.map(|b| b.chunk_sizes.as_slice()))
     .execute(&mut **tx)
     .await?;
-    if let (Some(chunk_rows), None) = (trajectory.chunk_rows, blob) {
-        let per_column = codec::chunk_count(trajectory.row_count, chunk_rows).max(1);
+    if !shape.chunks.data.is_empty() {
         // One statement for all the blocks (arrays unnested), not one round trip per block.
-        let cols: Vec<i32> =
-            (0..trajectory.chunks.len()).map(|k| i32::try_from(k / per_column).unwrap_or(i32::MAX)).collect();
-        let chunks: Vec<i32> =
-            (0..trajectory.chunks.len()).map(|k| i32::try_from(k % per_column).unwrap_or(i32::MAX)).collect();
         sqlx::query(
             "INSERT INTO trajectory_chunks (experiment_id, col, chunk, data) \
              SELECT $1, * FROM UNNEST($2::integer[], $3::integer[], $4::bytea[])",
         )
         .bind(id)
-        .bind(&cols)
-        .bind(&chunks)
-        .bind(&trajectory.chunks)
+        .bind(&shape.chunks.cols)
+        .bind(&shape.chunks.chunks)
+        .bind(shape.chunks.data)
         .execute(&mut **tx)
         .await?;
     }
