@@ -175,7 +175,6 @@ enum Deployment {
 
 /// What one deployment measured.
 struct Figures {
-    runs: usize,
     runs_per_s: f64,
     /// Sorted, ms.
     claim_ms: Vec<f64>,
@@ -350,7 +349,6 @@ async fn measure(
         }
     };
     Figures {
-        runs,
         runs_per_s: runs as f64 / elapsed.as_secs_f64(),
         claim_ms,
         get_ms,
@@ -491,11 +489,13 @@ fn paragraph(cores: usize, sim_ms: f64, sqlite: f64, two: &Figures, tiny: &Figur
          {:.1} KiB; the trajectory goes to the blob store ({:.1} KiB per run, \
          one put). On N machines the simulation scales with the workers and the database's share per run stays \
          as above: {machines:.0} machines like this one at their simulation bound would complete {rate:.0} runs/s, \
-         which asks PostgreSQL for about {:.0} write transactions/s and {:.1} MB/s of rows, and the blob store for \
-         {rate:.0} puts/s and {:.1} MB/s. A single PostgreSQL server takes some thousands of such small write \
-         transactions per second on ordinary disks (its group commit batches the WAL flushes; not measured here), \
-         so it, not the workers, is the bound from a few hundred machines of this kind on; the blob store scales \
-         on its own (an object store, or a shared file system).",
+          which asks PostgreSQL for about {:.0} write transactions/s and {:.1} MB/s of rows, and the blob store for \
+         {rate:.0} puts/s and {:.1} MB/s. What the database takes is measured here only as a lower bound: with \
+         everything on these {cores} cores, the queue alone ran {:.0} runs/s ({:.0} write transactions/s), the \
+         output of {:.1} machines like this one at their simulation bound; a dedicated PostgreSQL server takes \
+         more (its group commit batches the WAL flushes of concurrent commits), but its commit rate and its WAL \
+         bandwidth, not the workers, are what bound the deployment as machines are added, while the blob store \
+         scales on its own (an object store, or a shared file system).",
         sqlite / bound,
         two.runs_per_s / bound,
         two.get_ms.len(),
@@ -508,5 +508,13 @@ fn paragraph(cores: usize, sim_ms: f64, sqlite: f64, two: &Figures, tiny: &Figur
         rate * (1.0 + trips),
         rate * two.db_bytes_per_run / 1e6,
         rate * p.blob_bytes_per_run / 1e6,
+        tiny.runs_per_s,
+        tiny.runs_per_s
+            * tiny.pg.as_ref().map_or(f64::NAN, |t| {
+                let s = &t.stats;
+                1.0 + (s.claim_calls + s.heartbeat_calls + s.check_calls + s.progress_writes + s.commit_calls) as f64
+                    / s.claimed.max(1) as f64
+            }),
+        tiny.runs_per_s / bound,
     );
 }
