@@ -154,7 +154,7 @@ pub struct StatsSnapshot {
     pub heartbeat_calls: u64,
     pub check_calls: u64,
     pub progress_writes: u64,
-    /// Fenced completions tried (each a transaction: BEGIN, UPDATE, the trajectory's two INSERTs, COMMIT).
+    /// Fenced completions tried (each one statement: the row's update with the trajectory's inserts).
     pub commit_calls: u64,
     pub db_errors: u64,
 }
