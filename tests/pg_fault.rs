@@ -783,7 +783,19 @@ async fn one_api_and_three_worker_processes_survive_kill_stop_and_a_database_res
     assert!(mid_run.is_some(), "100 runs done and w1 and w2 holding runs within 30 s");
     w1.signal("-STOP");
     w2.signal("-STOP");
-    // Stopped, they can commit nothing more: what they hold now must be run again by another claim.
+    // Stopped, they can commit nothing more once the statements they sent before the stop are done (each write is
+    // one statement, so none of their sessions is left inside a transaction): what they hold then must be run
+    // again by another claim.
+    let settled = wait_until(Duration::from_secs(10), || async {
+        count(
+            &backend,
+            "SELECT count(*) FROM pg_stat_activity WHERE application_name IN ('w1', 'w2') AND state <> 'idle'",
+        )
+        .await
+            == 0
+    })
+    .await;
+    assert!(settled.is_some(), "the stopped workers' last statements finish");
     let (held1, held2) = (held_claims(&backend, "w1").await, held_claims(&backend, "w2").await);
     w1.signal("-KILL");
     let t_stop = Instant::now();
