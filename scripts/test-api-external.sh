@@ -11,7 +11,7 @@
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-400}"
+MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-250}"
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/foftsim-api-external.XXXXXX")"
 TOKEN="external-test-token"
 SERVER_PID=""

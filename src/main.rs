@@ -30,7 +30,7 @@ fn main() -> anyhow::Result<ExitCode> {
                 .thread_name("foftsim-worker")
                 .build()
                 .context("starting the async runtime")?;
-            let stats = runtime.block_on(foftsim::worker::config::run(args))?;
+            let stats = runtime.block_on(foftsim::startup::run_worker(args))?;
             println!("{}", serde_json::to_string(&stats).context("the worker's counters")?);
             Ok(ExitCode::SUCCESS)
         }

@@ -28,6 +28,15 @@ use crate::config::Config;
 use crate::jobs::{Jobs, JobsConfig};
 use crate::store::backend::Backend;
 
+/// A future compiled in this library (see [`Application::build`]).
+pub type BoxFuture<T> = Pin<Box<dyn std::future::Future<Output = T> + Send + 'static>>;
+
+/// `foftsim worker`'s process ([`crate::worker::config::run`]) as a future compiled here, once (see
+/// [`Application::build`]), rather than in the binary.
+pub fn run_worker(args: crate::worker::config::WorkerArgs) -> BoxFuture<anyhow::Result<crate::worker::StatsSnapshot>> {
+    Box::pin(crate::worker::config::run(args))
+}
+
 /// A built, bound, not yet serving application.
 pub struct Application {
     listener: TcpListener,
@@ -39,7 +48,15 @@ pub struct Application {
 
 impl Application {
     /// Opens and migrates the database, re-queues interrupted experiments, and binds the listener.
-    pub async fn build(cfg: Config) -> anyhow::Result<Self> {
+    ///
+    /// Boxed, as [`Self::run_until_stopped`] and [`run_worker`]: an async fn's state machine is compiled where it is
+    /// polled, so the binary and every test binary that awaits it would compile it (and everything it awaits)
+    /// once more; a boxed future is compiled here, once, and its callers only poll through the box.
+    pub fn build(cfg: Config) -> BoxFuture<anyhow::Result<Self>> {
+        Box::pin(Self::build_here(cfg))
+    }
+
+    async fn build_here(cfg: Config) -> anyhow::Result<Self> {
         let store = Backend::open(&cfg.database, cfg.blob_store.as_deref())
             .await
             .with_context(|| format!("opening {}", cfg.database))?
@@ -102,7 +119,11 @@ impl Application {
     /// Starts the workers and serves until stopped; then stops accepting, ends event streams, lets open
     /// connections finish their requests, gives running experiments the grace period, puts the rest back in the
     /// queue, and closes the database.
-    pub async fn run_until_stopped(self) -> anyhow::Result<()> {
+    pub fn run_until_stopped(self) -> BoxFuture<anyhow::Result<()>> {
+        Box::pin(self.run_here())
+    }
+
+    async fn run_here(self) -> anyhow::Result<()> {
         let Self { listener, addr, state, stop, cfg } = self;
         let worker_stop = CancellationToken::new();
         let mut worker = None;

@@ -51,12 +51,35 @@ async fn an_800_kb_hostile_body_is_answered_within_100_ms_with_a_short_list() {
     assert!(best <= Duration::from_millis(100), "{times:?}");
 }
 
-/// The test's runtime has one thread, which also serves the application: a check on it would hold every other
-/// request for its whole duration (two 800 KB checks back to back ≈ 120 ms or more on the old code).
+/// CPU time of the calling thread so far (Linux: the first field of `/proc/thread-self/schedstat`, nanoseconds on
+/// a CPU). Unlike wall time it does not grow while the thread waits for a core, so it does not depend on the load.
+fn thread_cpu() -> Duration {
+    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").expect("/proc/thread-self/schedstat");
+    Duration::from_nanos(stat.split_whitespace().next().and_then(|ns| ns.parse().ok()).expect("nanoseconds"))
+}
+
+/// The test's runtime has one thread, which also serves the application (and runs the client): a check on it would
+/// hold every other request for its whole duration (two 800 KB checks back to back ≈ 120 ms or more on the old
+/// code). What proves that the checks run elsewhere is that thread's own CPU time while six hostile bodies are
+/// checked: on the old code it includes the six checks, on the blocking pool it is only the I/O of the bodies (both
+/// ends) and the probes. CPU time rather than /healthz's wall time (once bounded by 60 ms, which failed on a loaded
+/// machine): a thread waiting for a core spends none. The probes' worst wall time is printed.
 #[tokio::test]
 async fn healthz_answers_promptly_while_hostile_bodies_are_checked() {
     let app = std::sync::Arc::new(spawn_app().await);
     let body = hostile_body();
+    // One check's CPU time, on this thread: the same parse and check as POST /experiments (best of 3, the first
+    // also warms the schema).
+    let limits = foftsim::spec::Limits::default();
+    let check = (0..3)
+        .map(|_| {
+            let cpu = thread_cpu();
+            assert!(foftsim::api::schema::parse_spec(&body, &limits).is_err(), "the hostile body is refused");
+            thread_cpu() - cpu
+        })
+        .min()
+        .unwrap_or_default();
+    let cpu_start = thread_cpu();
     let hostile: Vec<_> = (0..2)
         .map(|_| {
             let (app, body) = (app.clone(), body.clone());
@@ -80,9 +103,17 @@ async fn healthz_answers_promptly_while_hostile_bodies_are_checked() {
     for h in hostile {
         h.await.expect("hostile requests");
     }
-    println!("GET /healthz during 2 concurrent 800 KB hostile bodies (x3): worst {worst:?} over {probes} probes");
+    let runtime_cpu = thread_cpu() - cpu_start;
+    println!(
+        "GET /healthz during 2 concurrent 800 KB hostile bodies (x3): worst {worst:?} over {probes} probes; the \
+         runtime thread's CPU time meanwhile {runtime_cpu:?}, one check's {check:?} (6 checks: {:?})",
+        check * 6
+    );
     assert!(probes >= 3, "{probes} probes");
-    assert!(worst < Duration::from_millis(60), "worst {worst:?}");
+    assert!(check >= Duration::from_millis(1), "one check costs {check:?}: the body no longer measures anything");
+    // On the runtime thread the six checks alone would be 6 × `check`: it must have spent less than 4 × (about 1.6 ×
+    // here, the bodies' I/O at both ends).
+    assert!(runtime_cpu < check * 4, "the runtime thread spent {runtime_cpu:?} (one check: {check:?})");
 }
 
 /// An application with short timeouts and a small connection cap.
