@@ -9,15 +9,15 @@
 # Needs cargo and python3 (3.11+, with venv and pip); schemathesis and openapi-python-client come from the cached venv
 # of scripts/apitest-venv.sh; PostgreSQL's binaries from scripts/pg-install.sh. Exits non-zero on any failure.
 #
-# Environment: SCHEMATHESIS_MAX_EXAMPLES (default 250 per operation and phase, 40 before issue 7; on 18 operations 400
+# Environment: SCHEMATHESIS_MAX_EXAMPLES (default 120 per operation and phase, 40 before issue 7; on 18 operations 400
 # generated 8 582 cases in 3 min 40 s idle and 1000 gave 17 222 in 8 min 54 s; beside the test build, niced, 400 took
-# longer than the build itself and held the Rust tests back), CARGO_TARGET_DIR (honoured), FOFTSIM_BIN (a built
+# longer than the build itself and held the Rust tests back, and 250 finished 67 s after it), CARGO_TARGET_DIR (honoured), FOFTSIM_BIN (a built
 # binary to test instead of building one: scripts/test runs this beside the benchmark build),
 # FOFTSIM_API_EXTERNAL_BACKENDS (default "sqlite postgres": which passes run).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-250}"
+MAX_EXAMPLES="${SCHEMATHESIS_MAX_EXAMPLES:-120}"
 BACKENDS="${FOFTSIM_API_EXTERNAL_BACKENDS:-sqlite postgres}"
 WORK="$(mktemp -d "${TMPDIR:-/tmp}/foftsim-api-external.XXXXXX")"
 TOKEN="external-test-token"
