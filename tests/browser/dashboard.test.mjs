@@ -675,12 +675,20 @@ test('history: filters by status and controller, deletes an experiment', { timeo
     const rows = [...document.querySelectorAll('#history-body tr')];
     return rows.length > 0 && rows.every((r) => r.querySelector('.ctl').textContent === 'FTSMC');
   }, null, { timeout: 10_000 });
+  // The list for the first change (no filter) is held back 600 ms, so it answers after the second's: only the
+  // newest refresh may be shown (an older answer arriving last used to replace it with every status).
+  const unfiltered = (url) => url.pathname === '/experiments' && !url.searchParams.has('status');
+  await page.route(unfiltered, async (route) => { await new Promise((r) => setTimeout(r, 600)); await route.continue(); });
   await page.locator('#filter-controller').selectOption('');
   await page.locator('#filter-status').selectOption('cancelled');
-  await page.waitForFunction(() => {
+  const onlyCancelled = () => {
     const rows = [...document.querySelectorAll('#history-body tr')];
     return rows.length > 0 && rows.every((r) => r.dataset.status === 'cancelled');
-  }, null, { timeout: 10_000 });
+  };
+  await page.waitForFunction(onlyCancelled, null, { timeout: 10_000 });
+  await page.waitForTimeout(900);
+  await page.unroute(unfiltered);
+  assert.ok(await page.evaluate(onlyCancelled), 'the held-back answer of the older filter did not replace the newer one');
   const row = page.locator('#history-body tr').first();
   const id = await row.getAttribute('data-id');
   page.once('dialog', (d) => d.accept());

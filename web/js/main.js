@@ -582,17 +582,23 @@ $('#cmp-metrics-csv').addEventListener('click', () => {
 
 // ------------------------------------------------------------------ history
 
+// Each refresh is numbered and only the newest one's answer is shown: two filter changes in a row send two lists,
+// and the answer to the first can arrive after the second's (it then showed rows of the old filter).
+let historyRequest = 0;
 async function refreshHistory({ append = false } = {}) {
   const status = $('#filter-status').value;
   const controller = $('#filter-controller').value;
+  const request = ++historyRequest;
   try {
     const page = await api.list({ status, controller, limit: 25, cursor: append ? state.history.next : undefined });
+    if (request !== historyRequest) return;
     state.history.items = append ? [...state.history.items, ...page.items] : page.items;
     state.history.next = page.next_cursor;
     // Runs started elsewhere (another tab, the API, before a reload) show their progress here too.
     for (const e of page.items) if (!TERMINAL.has(e.status) && !state.runs.has(e.id)) trackRun(e);
     renderHistory();
   } catch (err) {
+    if (request !== historyRequest) return;
     $('#history-status').textContent = `Could not load the history: ${err.message}`;
   }
 }
