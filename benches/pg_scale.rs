@@ -62,29 +62,13 @@ impl Proc {
 
     /// `foftsim serve` on port 0; the base URL it logs (`serving addr=…`).
     fn serve(database: &str, workers: usize, blobs: Option<&Path>) -> (Self, String) {
-        let mut cmd = Command::new(BIN);
-        cmd.args(["serve", "--bind", "127.0.0.1:0", "--database", database, "--workers", &workers.to_string()]);
-        if let Some(dir) = blobs {
-            cmd.args(["--blob-store", &format!("file://{}", dir.display())]);
+        let workers = workers.to_string();
+        let blob_url = blobs.map(|dir| format!("file://{}", dir.display()));
+        let mut args = vec!["--database", database, "--workers", &workers];
+        if let Some(url) = &blob_url {
+            args.extend(["--blob-store", url]);
         }
-        let mut child = cmd
-            .env("RUST_LOG", "error,foftsim::startup=info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start foftsim serve");
-        let stderr = child.stderr.take().expect("piped");
-        let (tx, rx) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            use std::io::BufRead as _;
-            for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
-                match line.split_whitespace().find_map(|w| w.strip_prefix("addr=")) {
-                    Some(a) if line.contains("serving") => drop(tx.send(a.to_owned())),
-                    _ => eprintln!("serve: {line}"),
-                }
-            }
-        });
+        let (child, rx) = pg_support::spawn_serve(&args, "serve");
         let addr = rx.recv_timeout(Duration::from_secs(60)).expect("foftsim serve logs its address");
         (Self(Some(child)), format!("http://{addr}"))
     }

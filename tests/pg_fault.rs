@@ -410,28 +410,9 @@ impl Api {
     /// Starts it on port 0; [`Api::serving`] waits for its address.
     fn start(url: &str, blobs: &Path) -> Self {
         let url = format!("{url}&application_name=api");
-        let mut child = Command::new(BIN)
-            .args(["serve", "--bind", "127.0.0.1:0", "--workers", "0", "--database", &url])
-            .args(["--blob-store", &blob_url(blobs)])
-            .env("RUST_LOG", "error,foftsim::startup=info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start foftsim serve");
-        let stderr = child.stderr.take().expect("piped");
-        let (tx, addr) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            use std::io::BufRead as _;
-            for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
-                if line.contains("serving")
-                    && let Some(a) = line.split_whitespace().find_map(|w| w.strip_prefix("addr="))
-                {
-                    let _ = tx.send(a.to_owned());
-                }
-                eprintln!("api: {line}");
-            }
-        });
+        let blob_url = blob_url(blobs);
+        let (child, addr) =
+            pg_support::spawn_serve(&["--workers", "0", "--database", &url, "--blob-store", &blob_url], "api");
         Self { child: Some(child), addr }
     }
 

@@ -267,3 +267,30 @@ pub fn shared() -> Option<&'static Cluster> {
     static SHARED: OnceLock<Option<Cluster>> = OnceLock::new();
     SHARED.get_or_init(own).as_ref()
 }
+
+/// Starts `foftsim serve --bind 127.0.0.1:0` with `args` (database, workers, blob store), logging at `error` except
+/// its start-up line: the process, and the address it logs once it serves (`serving addr=…`). Every other line of
+/// its standard error is echoed, prefixed with `label`.
+pub fn spawn_serve(args: &[&str], label: &'static str) -> (std::process::Child, std::sync::mpsc::Receiver<String>) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_foftsim"))
+        .args(["serve", "--bind", "127.0.0.1:0"])
+        .args(args)
+        .env("RUST_LOG", "error,foftsim::startup=info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start foftsim serve");
+    let stderr = child.stderr.take().expect("piped");
+    let (tx, addr) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead as _;
+        for line in std::io::BufReader::new(stderr).lines().map_while(Result::ok) {
+            match line.split_whitespace().find_map(|w| w.strip_prefix("addr=")) {
+                Some(a) if line.contains("serving") => drop(tx.send(a.to_owned())),
+                _ => eprintln!("{label}: {line}"),
+            }
+        }
+    });
+    (child, addr)
+}
