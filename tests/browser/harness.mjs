@@ -59,6 +59,13 @@ export async function launch(base, { ignore = () => false } = {}) {
   return { context, page, consoleErrors, foreignRequests, close };
 }
 
+/** Opens the dashboard and waits until its form is up and the model list (GET /models) has filled the model picker. */
+export async function openWithModels(page, base) {
+  await page.goto(`${base}/`);
+  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  await page.locator('#model-select option[value="ur5"]').waitFor({ state: 'attached' });
+}
+
 /** Runs axe-core (WCAG 2.x A/AA rules) on the page; returns the serious and critical violations, summarised. */
 export async function axeViolations(page) {
   // Evaluated through the DevTools protocol, which the page's Content-Security-Policy (no inline scripts) does not

@@ -9,7 +9,7 @@ import { mkdtemp, rm, writeFile } from 'node:fs/promises';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { jointRows } from '../../web/js/models.js';
-import { axeViolations, launch, serviceUrl } from './harness.mjs';
+import { axeViolations, launch, openWithModels, serviceUrl } from './harness.mjs';
 
 let base;
 let browser;
@@ -34,9 +34,7 @@ before(async () => {
   dir = await mkdtemp(join(tmpdir(), 'foftsim-urdf-'));
   browser = await launch(base, { ignore: (msg) => expected422 > 0 && /status of 422/.test(msg.text()) && expected422-- > 0 });
   page = browser.page;
-  await page.goto(`${base}/`);
-  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
-  await page.locator('#model-select option[value="ur5"]').waitFor({ state: 'attached' });
+  await openWithModels(page, base);
 });
 
 after(async () => {

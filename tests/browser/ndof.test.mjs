@@ -13,7 +13,7 @@ import { copyFile, readFile } from 'node:fs/promises';
 import { join } from 'node:path';
 import { violationText } from '../../web/js/metrics.js';
 import { rangeText } from '../../web/js/schema.js';
-import { ARTIFACTS, axeViolations, launch, ROOT, serviceUrl } from './harness.mjs';
+import { ARTIFACTS, axeViolations, launch, openWithModels, ROOT, serviceUrl } from './harness.mjs';
 
 const QUANTITIES = ['q', 'q_err', 'tau', 's'];
 const K1 = [31, 29, 27, 25, 23, 21];
@@ -32,9 +32,7 @@ before(async () => {
   schemas = (await (await fetch(`${base}/openapi.json`)).json()).components.schemas;
   browser = await launch(base, { ignore: (msg) => expected422 > 0 && /status of 422/.test(msg.text()) && expected422-- > 0 });
   page = browser.page;
-  await page.goto(`${base}/`);
-  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
-  await page.locator('#model-select option[value="ur5"]').waitFor({ state: 'attached' });
+  await openWithModels(page, base);
 });
 
 after(async () => {

@@ -10,7 +10,7 @@ import assert from 'node:assert/strict';
 import { join } from 'node:path';
 import { fmt } from '../../web/js/format.js';
 import { frameAt } from '../../web/js/robot.js';
-import { ARTIFACTS, axeViolations, launch, ROOT, serviceUrl } from './harness.mjs';
+import { ARTIFACTS, axeViolations, launch, openWithModels, ROOT, serviceUrl } from './harness.mjs';
 
 let base;
 let browser;
@@ -20,9 +20,7 @@ before(async () => {
   base = serviceUrl();
   browser = await launch(base);
   page = browser.page;
-  await page.goto(`${base}/`);
-  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
-  await page.locator('#model-select option[value="ur5"]').waitFor({ state: 'attached' });
+  await openWithModels(page, base);
 });
 
 after(async () => {

@@ -10,7 +10,7 @@ import assert from 'node:assert/strict';
 import { readFile } from 'node:fs/promises';
 import { join } from 'node:path';
 import { fmt } from '../../web/js/format.js';
-import { ARTIFACTS, axeViolations, launch, serviceUrl } from './harness.mjs';
+import { ARTIFACTS, axeViolations, launch, openWithModels, serviceUrl } from './harness.mjs';
 
 let base;
 let browser;
@@ -352,10 +352,8 @@ test('accessibility: axe-core finds no serious or critical violation in study mo
 });
 
 test('study mode on a URDF model: "vary" offers the robot fields; a per-joint gain varied over noise seeds, end to end', { timeout: 60_000 }, async () => {
-  await page.goto(`${base}/`);
-  await page.getByRole('heading', { name: 'Compose an experiment' }).waitFor();
+  await openWithModels(page, base);
   await page.getByLabel('Study (sweep, Monte Carlo)').check();
-  await page.locator('#model-select option[value="ur5"]').waitFor({ state: 'attached' });
   await page.selectOption('#model-select', 'ur5');
   await page.locator('.group-robot:not([hidden])').waitFor();
   const visibleKeys = () => page.$$eval('button.vary', (bs) => bs.filter((b) => b.checkVisibility()).map((b) => b.dataset.varyKey));
