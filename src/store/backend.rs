@@ -20,7 +20,7 @@ use super::experiments::{CancelOutcome, DeleteOutcome};
 use super::models::{DeleteModel, InsertModel, ModelRow, NewModel};
 use super::pg::{PgStore, is_postgres_url};
 use super::studies::{CancelStudy, ChildRow, Counts, DeleteStudy, NewChild, StudyRow, StudyState};
-use super::trajectories::{Columns, ResultRead};
+use super::trajectories::{Columns, ResultRead, read_columns};
 use super::{ExperimentRow, ListFilter, NewExperiment, Status, Store, StoreError};
 
 type Time = chrono::DateTime<chrono::Utc>;
@@ -307,22 +307,8 @@ impl Backend {
         match self {
             Self::Postgres(p) => p.trajectory_columns(id).await,
             Self::Sqlite(s) => {
-                let ResultRead::Found(stored, mut reader) = s.get_result(id).await? else { return Ok(None) };
-                let Some(block_rows) = stored.block_rows() else { return stored.decode().map(Some) };
-                let rows = stored.row_count;
-                let mut columns: Columns = Vec::with_capacity(stored.column_names.len());
-                for (col, name) in stored.column_names.iter().enumerate() {
-                    let mut values = Vec::with_capacity(rows);
-                    for chunk in 0..super::codec::chunk_count(rows, block_rows) {
-                        let n = block_rows.min(rows - chunk * block_rows);
-                        let block = reader.block(col, chunk, n).await?.ok_or_else(|| {
-                            StoreError::Corrupt(format!("trajectory of {id}: block {chunk} of column {col} missing"))
-                        })?;
-                        values.extend(block);
-                    }
-                    columns.push((name.clone(), values));
-                }
-                Ok(Some(columns))
+                let ResultRead::Found(stored, reader) = s.get_result(id).await? else { return Ok(None) };
+                read_columns(id, stored, reader).await.map(Some)
             }
         }
     }

@@ -109,6 +109,29 @@ impl ResultReader {
     }
 }
 
+/// Every column of a found trajectory, block by block (on either database, or from its blob).
+pub(crate) async fn read_columns(
+    id: Uuid,
+    stored: StoredTrajectory,
+    mut reader: ResultReader,
+) -> Result<Columns, StoreError> {
+    let Some(block_rows) = stored.block_rows() else { return stored.decode() };
+    let rows = stored.row_count;
+    let mut columns: Columns = Vec::with_capacity(stored.column_names.len());
+    for (col, name) in stored.column_names.iter().enumerate() {
+        let mut values = Vec::with_capacity(rows);
+        for chunk in 0..codec::chunk_count(rows, block_rows) {
+            let n = block_rows.min(rows - chunk * block_rows);
+            let block = reader.block(col, chunk, n).await?.ok_or_else(|| {
+                StoreError::Corrupt(format!("trajectory of {id}: block {chunk} of column {col} missing"))
+            })?;
+            values.extend(block);
+        }
+        columns.push((name.clone(), values));
+    }
+    Ok(columns)
+}
+
 /// The blocks of a trajectory stored as one blob (`--blob-store`): a block is a byte range of the blob, found by
 /// the block lengths its row recorded. The blob's size and SHA-256 were checked against the row before this reader
 /// was made; a small blob is held in memory from that check, a large one is read a block at a time.

@@ -25,7 +25,7 @@ use super::PgStore;
 use crate::store::backend::Claim;
 use crate::store::blob::{self, BlobError, BlobStore};
 use crate::store::codec::{self, EncodedTrajectory};
-use crate::store::trajectories::{BlobReader, Columns, ResultRead, ResultReader, StoredTrajectory};
+use crate::store::trajectories::{BlobReader, Columns, ResultRead, ResultReader, StoredTrajectory, read_columns};
 use crate::store::{Status, StoreError};
 
 /// Blobs up to this size are read whole to be checked and then served from memory; larger ones are checked as a
@@ -271,29 +271,6 @@ impl PgStore {
             _ => Ok(None),
         }
     }
-}
-
-/// Every column of a found trajectory, block by block.
-pub(crate) async fn read_columns(
-    id: Uuid,
-    stored: StoredTrajectory,
-    mut reader: ResultReader,
-) -> Result<Columns, StoreError> {
-    let Some(block_rows) = stored.block_rows() else { return stored.decode() };
-    let rows = stored.row_count;
-    let mut columns: Columns = Vec::with_capacity(stored.column_names.len());
-    for (col, name) in stored.column_names.iter().enumerate() {
-        let mut values = Vec::with_capacity(rows);
-        for chunk in 0..codec::chunk_count(rows, block_rows) {
-            let n = block_rows.min(rows - chunk * block_rows);
-            let block = reader.block(col, chunk, n).await?.ok_or_else(|| {
-                StoreError::Corrupt(format!("trajectory of {id}: block {chunk} of column {col} missing"))
-            })?;
-            values.extend(block);
-        }
-        columns.push((name.clone(), values));
-    }
-    Ok(columns)
 }
 
 /// Which of `keys` a `trajectories` row references.
