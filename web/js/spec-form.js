@@ -539,16 +539,7 @@ export class SpecForm {
       spec.robot = this.robot.read(type, errors);
     }
     spec.controller = controller;
-    if (this.model) {
-      spec.solver = { dt: val('/solver/dt'), duration: val('/solver/duration'), fractional_method: val('/solver/fractional_method') };
-      spec.output = { every: val('/output/every') };
-      spec.metrics = {
-        transient_time: val('/metrics/transient_time'),
-        settling_tolerance: val('/metrics/settling_tolerance'),
-        hf_window: val('/metrics/hf_window'),
-      };
-      return errors.length ? { errors } : { spec };
-    }
+    if (this.model) return this.readRunSections(spec, val, errors);
     const plant = { params: {}, inertia_model: val('/plant/inertia_model') };
     for (const [key] of PLANT) plant.params[key] = val(`/plant/params/${key}`);
     for (const part of ['actual', 'actual_scale']) {
@@ -584,6 +575,11 @@ export class SpecForm {
         seed: val('/noise/seed'),
       };
     }
+    return this.readRunSections(spec, val, errors);
+  }
+
+  /** The sections every spec has, after the model's or the paper arm's: solver, output, metrics; then the result. */
+  readRunSections(spec, val, errors) {
     spec.solver = { dt: val('/solver/dt'), duration: val('/solver/duration'), fractional_method: val('/solver/fractional_method') };
     spec.output = { every: val('/output/every') };
     spec.metrics = {
