@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from pinocchio_reference import angles_to_q, crba_full, lim  # noqa: E402
+from pinocchio_reference import random_states  # noqa: E402
 
 
 def floats(text, n):
@@ -70,28 +70,7 @@ def main():
                                 frame.placement)
     data = model.createData()
     rng = np.random.default_rng(args.seed)
-    ranges = []
-    for j in range(1, model.njoints):
-        jm = model.joints[j]
-        ranges.append(lim(model, jm.idx_q, -np.pi, np.pi) if jm.nq == 1 else (-np.pi, np.pi))
-    states = []
-    for _ in range(args.states):
-        theta = np.array([rng.uniform(lo, hi) for lo, hi in ranges])
-        dq = rng.uniform(-2.0, 2.0, model.nv)
-        ddq = rng.uniform(-5.0, 5.0, model.nv)
-        tau = rng.uniform(-10.0, 10.0, model.nv)
-        q = angles_to_q(model, theta)
-        states.append({
-            "q": theta.tolist(),
-            "dq": dq.tolist(),
-            "ddq": ddq.tolist(),
-            "tau": tau.tolist(),
-            "rnea": pin.rnea(model, data, q, dq, ddq).tolist(),
-            "crba": crba_full(model, data, q).tolist(),
-            "nle": pin.nonLinearEffects(model, data, q, dq).tolist(),
-            "gravity": pin.computeGeneralizedGravity(model, data, q).tolist(),
-            "aba": pin.aba(model, data, q, dq, tau).tolist(),
-        })
+    states = random_states(model, data, rng, args.states)
     names = [model.names[j] for j in range(1, model.njoints)]
     json.dump({"pinocchio": pin.__version__, "joints": names, "states": states}, sys.stdout)
     sys.stdout.write("\n")

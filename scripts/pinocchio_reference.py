@@ -120,6 +120,39 @@ def per_copy(model, q, dq, ddq, tau):
     return {key: times[1][key] - times[0][key] for key in times[0]}
 
 
+def random_states(model, data, rng, count):
+    """`count` random states (q as one angle per joint, q̇, q̈, τ) and Pinocchio's RNEA, CRBA, nonlinear effects,
+    gravity and ABA at each, drawn from `rng` in a fixed order (the Rust tests replay them by seed)."""
+    # Per velocity coordinate: the range to draw positions from (inside the limits where they are finite and
+    # narrower than a turn; the prismatic fingers' 0..0.04 m included), joints' own q index for the limits.
+    ranges = []
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq == 1:
+            ranges.append(lim(model, jm.idx_q, -np.pi, np.pi))
+        else:
+            ranges.append((-np.pi, np.pi))
+    states = []
+    for _ in range(count):
+        theta = np.array([rng.uniform(lo, hi) for lo, hi in ranges])
+        dq = rng.uniform(-2.0, 2.0, model.nv)
+        ddq = rng.uniform(-5.0, 5.0, model.nv)
+        tau = rng.uniform(-10.0, 10.0, model.nv)
+        q = angles_to_q(model, theta)
+        states.append({
+            "q": theta.tolist(),
+            "dq": dq.tolist(),
+            "ddq": ddq.tolist(),
+            "tau": tau.tolist(),
+            "rnea": pin.rnea(model, data, q, dq, ddq).tolist(),
+            "crba": crba_full(model, data, q).tolist(),
+            "nle": pin.nonLinearEffects(model, data, q, dq).tolist(),
+            "gravity": pin.computeGeneralizedGravity(model, data, q).tolist(),
+            "aba": pin.aba(model, data, q, dq, tau).tolist(),
+        })
+    return states
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--states", type=int, default=20)
@@ -138,33 +171,7 @@ def main():
         data = model.createData()
         nv = model.nv
         names = [model.names[j] for j in range(1, model.njoints)]
-        # Per velocity coordinate: the range to draw positions from (inside the limits where they are finite and
-        # narrower than a turn; the prismatic fingers' 0..0.04 m included), joints' own q index for the limits.
-        ranges = []
-        for j in range(1, model.njoints):
-            jm = model.joints[j]
-            if jm.nq == 1:
-                ranges.append(lim(model, jm.idx_q, -np.pi, np.pi))
-            else:
-                ranges.append((-np.pi, np.pi))
-        states = []
-        for _ in range(args.states):
-            theta = np.array([rng.uniform(lo, hi) for lo, hi in ranges])
-            dq = rng.uniform(-2.0, 2.0, nv)
-            ddq = rng.uniform(-5.0, 5.0, nv)
-            tau = rng.uniform(-10.0, 10.0, nv)
-            q = angles_to_q(model, theta)
-            states.append({
-                "q": theta.tolist(),
-                "dq": dq.tolist(),
-                "ddq": ddq.tolist(),
-                "tau": tau.tolist(),
-                "rnea": pin.rnea(model, data, q, dq, ddq).tolist(),
-                "crba": crba_full(model, data, q).tolist(),
-                "nle": pin.nonLinearEffects(model, data, q, dq).tolist(),
-                "gravity": pin.computeGeneralizedGravity(model, data, q).tolist(),
-                "aba": pin.aba(model, data, q, dq, tau).tolist(),
-            })
+        states = random_states(model, data, rng, args.states)
         entry = {"path": path, "locked": lock.split(",") if lock else [], "name": model.name, "joints": names, "nv": nv, "states": states}
         if args.timeit:
             s = states[0]
