@@ -12,10 +12,30 @@
 # builds (nothing in the workspace is cfg(not(test))) and their rustc warnings are refused by scripts/test's first
 # build (`--message-format` warnings check).
 #
-#   FOFTSIM_CLIPPY_ROOT   the workspace root (crates whose CARGO_MANIFEST_DIR is under it are linted)
-#   FOFTSIM_CLIPPY_DRIVER the clippy-driver to use
+# Test harnesses of the packages in FOFTSIM_UNOPTIMISED_TESTS (units compiled with `--test`: a library or binary
+# under cfg(test), an integration test) get `-C opt-level=0` after cargo's `-C opt-level=3` (rustc takes the last),
+# which is what a plain `cargo test` (the `test` profile) would give them. The test build shares the release
+# profile with `cargo run --release` so that no dependency is compiled twice, but it does not need LLVM's optimiser
+# for test code that drives the service: in the service package the opt-level 3 test harnesses were about 60 % of
+# the test build's CPU. The code under test is the same: the integration tests link the release library as
+# `cargo run --release` built it, and the libraries' unit tests are the same source at another opt-level (Rust
+# defines one result for both; no fast-math). Benchmarks (`harness = false`: no `--test`) and the numerical crates'
+# tests (200 000-step checks) are not listed and stay at opt-level 3.
+#
+#   FOFTSIM_CLIPPY_ROOT          the workspace root (crates whose CARGO_MANIFEST_DIR is under it are linted)
+#   FOFTSIM_CLIPPY_DRIVER        the clippy-driver to use
+#   FOFTSIM_UNOPTIMISED_TESTS    package names, space-separated, whose test harnesses are compiled at opt-level 0
 set -eu
 case "${CARGO_MANIFEST_DIR:-}/" in
-"${FOFTSIM_CLIPPY_ROOT:?the workspace root}"/*) exec "${FOFTSIM_CLIPPY_DRIVER:?a clippy-driver}" "$@" ;;
+"${FOFTSIM_CLIPPY_ROOT:?the workspace root}"/*) ;;
 *) exec "$@" ;;
 esac
+driver="${FOFTSIM_CLIPPY_DRIVER:?a clippy-driver}"
+case " ${FOFTSIM_UNOPTIMISED_TESTS:-} " in
+*" ${CARGO_PKG_NAME:-} "*)
+  for arg in "$@"; do
+    if [ "$arg" = "--test" ]; then exec "$driver" "$@" -C opt-level=0; fi
+  done
+  ;;
+esac
+exec "$driver" "$@"
