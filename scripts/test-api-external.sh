@@ -157,13 +157,16 @@ if [[ " $BACKENDS " == *" postgres "* ]]; then
     psql() { bash "$ROOT/scripts/pg-cluster.sh" psql "$PG_URL" -tA "$@"; }
     experiment="$(sed -n 's/.* experiment \([0-9a-f-]*\) succeeded.*/\1/p' "$WORK/postgres.client")"
     study="$(sed -n 's/.* study \([0-9a-f-]*\) succeeded.*/\1/p' "$WORK/postgres.client")"
+    cancelled="$(sed -n 's/.* experiment \([0-9a-f-]*\) cancelled.*/\1/p' "$WORK/postgres.client")"
     "$VENV/bin/python" - "$WORK/worker.out" "$experiment" "$study" "$BLOBS" \
+        "$(psql -c "SELECT count(*) FROM experiments e JOIN trajectories t ON t.experiment_id = e.id WHERE e.status = 'cancelled'")" \
+        "$cancelled" \
         "$(psql -c "SELECT status || ' ' || coalesce(worker, '-') FROM experiments WHERE id = '$experiment'")" \
         "$(psql -c "SELECT count(*) FROM experiments WHERE study_id = '$study' AND status = 'succeeded'")" \
         "$(psql -c "SELECT count(*) FROM experiments WHERE status = 'succeeded'")" \
         "$(psql -c "SELECT blob_key FROM trajectories WHERE experiment_id = '$experiment'")" <<'PY'
 import json, os, sys
-worker_out, experiment, study, blobs, row, children, succeeded, blob_key = sys.argv[1:]
+worker_out, experiment, study, blobs, cancelled_stored, cancelled, row, children, succeeded, blob_key = sys.argv[1:]
 assert experiment and study, "the client's summary line names no experiment or study"
 stats = json.loads(open(worker_out).read().strip().splitlines()[-1])
 # The experiment row in the cluster, finished by the worker process (stamped with its --name).
@@ -171,7 +174,13 @@ assert row == "succeeded api-external-worker", row
 assert children == "6", f"study children succeeded in the cluster: {children}"
 # Every run that succeeded is one the worker committed (the API process runs none with --workers 0).
 assert stats["succeeded"] == int(succeeded) >= 7, (stats, succeeded)
-assert stats["failed"] == 0 and stats["refused"] == 0, stats
+assert stats["failed"] == 0, stats
+# The cancelled run, if the worker had claimed it before the cancel, was stopped by the worker's cancellation check
+# or its commit was refused (the row was no longer the worker's): either way its result was dropped (no cancelled
+# row has a trajectory). Every other claim was committed.
+assert stats["stopped"] + stats["refused"] <= (1 if cancelled else 0), (stats, cancelled)
+assert stats["succeeded"] + stats["stopped"] + stats["refused"] == stats["claimed"], stats
+assert cancelled_stored == "0", f"{cancelled_stored} cancelled rows have a stored trajectory"
 # The trajectory went to the blob store: its key is in the row and the object is in the directory.
 assert blob_key.startswith(f"trajectories/{experiment}/"), blob_key
 assert os.path.isfile(os.path.join(blobs, blob_key)), f"no blob {blob_key} under {blobs}"
