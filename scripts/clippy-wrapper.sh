@@ -16,8 +16,9 @@
 # under cfg(test), an integration test) get `-C opt-level=0` after cargo's `-C opt-level=3` (rustc takes the last),
 # which is what a plain `cargo test` (the `test` profile) would give them. The test build shares the release
 # profile with `cargo run --release` so that no dependency is compiled twice, but it does not need LLVM's optimiser
-# for test code that drives the service: in the service package the opt-level 3 test harnesses were about 60 % of
-# the test build's CPU. The code under test is the same: the integration tests link the release library as
+# for test code that drives the service: the service package's test build (`cargo test --no-run -p foftsim` after
+# touching its sources, its library rebuilt too) took 634 s of CPU with them at opt-level 3, 263 s at opt-level 0,
+# and its tests ran no slower (`tests/api` 15.9 s, then 13.9 s). The code under test is the same: the integration tests link the release library as
 # `cargo run --release` built it, and the libraries' unit tests are the same source at another opt-level (Rust
 # defines one result for both; no fast-math). Benchmarks (`harness = false`: no `--test`) and the numerical crates'
 # tests (200 000-step checks) are not listed and stay at opt-level 3.
