@@ -12,7 +12,7 @@ use uuid::Uuid;
 use super::AppState;
 use super::error::{ApiError, ExperimentNotFound, InvalidId, Problem, Unauthorized};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
-use super::types::{Experiment, ExperimentList, ListQuery, SubmitHeaders};
+use super::types::{Experiment, ExperimentList, LIST_PAGE, ListQuery, SubmitHeaders};
 use crate::spec::ExperimentSpec;
 use crate::store::experiments::{CancelOutcome, DeleteOutcome};
 use crate::store::{self as db, ListFilter, NewExperiment, Status, StoreError};
@@ -26,10 +26,6 @@ pub fn router() -> OpenApiRouter<AppState> {
 
 /// The name of the idempotency header.
 pub const IDEMPOTENCY_KEY: &str = "idempotency-key";
-
-/// Default and largest page sizes of the list.
-const DEFAULT_LIMIT: u32 = 20;
-const MAX_LIMIT: u32 = 100;
 
 pub(crate) fn not_found(id: Uuid) -> ApiError {
     ApiError::NotFound(format!("no experiment with id {id}"))
@@ -215,10 +211,7 @@ async fn list_experiments(
     State(st): State<AppState>,
     ApiQuery(q): ApiQuery<ListQuery>,
 ) -> Result<Json<ExperimentList>, ApiError> {
-    let limit = q.limit.unwrap_or(DEFAULT_LIMIT);
-    if !(1..=MAX_LIMIT).contains(&limit) {
-        return Err(ApiError::bad_request("invalid-query", format!("limit must be in [1, {MAX_LIMIT}]; got {limit}")));
-    }
+    let limit = LIST_PAGE.resolve(q.limit)?;
     let before = q.cursor;
     let filter = ListFilter {
         status: q.status,

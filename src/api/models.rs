@@ -17,6 +17,7 @@ use uuid::Uuid;
 use super::AppState;
 use super::error::{ApiError, ModelNotFound, Problem, Unauthorized};
 use super::extract::{ApiPath, ApiQuery, read_body};
+use super::types::LIST_PAGE;
 use crate::registry::{self, MAX_NAME_CHARS, MAX_URDF_BYTES, ModelSummary};
 use crate::spec::FieldError;
 use crate::store::models::{DeleteModel, InsertModel, ModelRow, NewModel, content_hash};
@@ -28,10 +29,6 @@ pub fn router() -> OpenApiRouter<AppState> {
         .routes(routes!(get_model, delete_model))
         .routes(routes!(get_model_urdf))
 }
-
-/// Default and largest page sizes of the list.
-const DEFAULT_LIMIT: u32 = 20;
-const MAX_LIMIT: u32 = 100;
 
 /// Related resources of a model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -86,8 +83,8 @@ pub struct ModelList {
 #[derive(Debug, Clone, Default, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct ModelListQuery {
-    /// Page size, 1 to 100. Default 20.
-    #[param(minimum = 1, maximum = 100)]
+    /// Page size.
+    #[param(minimum = 1, maximum = 100, default = super::types::list_page_default)]
     pub limit: Option<u32>,
     /// The `next_cursor` of the previous page (a model id).
     pub cursor: Option<String>,
@@ -382,10 +379,7 @@ async fn list_models(
     State(st): State<AppState>,
     ApiQuery(q): ApiQuery<ModelListQuery>,
 ) -> Result<Json<ModelList>, ApiError> {
-    let limit = q.limit.unwrap_or(DEFAULT_LIMIT);
-    if !(1..=MAX_LIMIT).contains(&limit) {
-        return Err(ApiError::bad_request("invalid-query", format!("limit must be in [1, {MAX_LIMIT}]; got {limit}")));
-    }
+    let limit = LIST_PAGE.resolve(q.limit)?;
     let builtins = registry::builtin_summaries();
     // A cursor is the last id of the previous page: a built-in name (continue after it) or an uploaded id.
     let (first_builtin, after) = match q.cursor.as_deref() {
@@ -405,7 +399,7 @@ async fn list_models(
     let mut items: Vec<Model> =
         builtins[first_builtin..].iter().take(want).map(|(name, s)| builtin_model(name, s)).collect();
     if items.len() < want {
-        let rest = u32::try_from(want - items.len()).unwrap_or(MAX_LIMIT + 1);
+        let rest = u32::try_from(want - items.len()).unwrap_or(LIST_PAGE.max + 1);
         for row in st.store.list_models(after, rest).await? {
             items.push(stored_model(row)?);
         }

@@ -31,13 +31,17 @@ pub const POSES_MIN: u32 = 2;
 pub const POSES_MAX: u32 = 5_000;
 pub const POSES_DEFAULT: u32 = 300;
 
+fn poses_default() -> u32 {
+    POSES_DEFAULT
+}
+
 /// Query of `GET /experiments/{id}/poses`.
 #[derive(Debug, Clone, Default, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct PosesQuery {
-    /// At most this many poses (2 to 5000, default 300), at evenly spaced rows of the stored trajectory, the first
-    /// and the last included. Not less than the number of rows: every row.
-    #[param(minimum = 2, maximum = 5000)]
+    /// At most this many poses, at evenly spaced rows of the stored trajectory, the first and the last included.
+    /// Not less than the number of rows: every row.
+    #[param(minimum = 2, maximum = 5000, default = poses_default)]
     pub max_points: Option<u32>,
 }
 

@@ -22,6 +22,7 @@ use uuid::Uuid;
 use super::AppState;
 use super::error::{ApiError, InvalidId, Problem, Unauthorized};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
+use super::types::{LIST_PAGE, RUNS_PAGE};
 use crate::jobs::studies::plan_of;
 use crate::result::Metrics;
 use crate::store::Status;
@@ -113,8 +114,8 @@ pub struct StudyList {
 #[into_params(parameter_in = Query)]
 pub struct StudyListQuery {
     pub status: Option<StudyStatus>,
-    /// Page size, 1 to 100. Default 20.
-    #[param(minimum = 1, maximum = 100)]
+    /// Page size.
+    #[param(minimum = 1, maximum = 100, default = super::types::list_page_default)]
     pub limit: Option<u32>,
     pub cursor: Option<Uuid>,
 }
@@ -162,7 +163,7 @@ pub enum RunsFormat {
 #[derive(Debug, Clone, Default, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct RunsQuery {
-    /// Only this cell.
+    /// Only this cell. Default: every cell.
     #[param(value_type = Option<u64>, minimum = 0, maximum = 4_294_967_295_u64)]
     pub cell: Option<u32>,
     /// Only this variant (by name).
@@ -172,8 +173,8 @@ pub struct RunsQuery {
     /// `index` (default: cell, variant, replicate) or `<metric><joint>` (e.g. `settling_time1`), `-` first for
     /// descending; runs without the value last.
     pub sort: Option<String>,
-    /// 1 to 100 000. Default 100.
-    #[param(minimum = 1, maximum = 100_000)]
+    /// Page size.
+    #[param(minimum = 1, maximum = 100_000, default = super::types::runs_page_default)]
     pub limit: Option<u32>,
     /// The `next_cursor` of the previous page.
     pub cursor: Option<String>,
@@ -184,8 +185,8 @@ pub struct RunsQuery {
 #[derive(Debug, Clone, Default, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct BandsQuery {
-    /// Cell index. Default 0.
-    #[param(value_type = Option<u64>, minimum = 0, maximum = 4_294_967_295_u64)]
+    /// Cell index.
+    #[param(value_type = Option<u64>, minimum = 0, maximum = 4_294_967_295_u64, default = 0)]
     pub cell: Option<u32>,
     /// Variant name. Default: the first.
     pub variant: Option<String>,
@@ -362,10 +363,7 @@ async fn list_studies(
     State(st): State<AppState>,
     ApiQuery(q): ApiQuery<StudyListQuery>,
 ) -> Result<Json<StudyList>, ApiError> {
-    let limit = q.limit.unwrap_or(20);
-    if !(1..=100).contains(&limit) {
-        return Err(ApiError::bad_request("invalid-query", format!("limit must be in [1, 100]; got {limit}")));
-    }
+    let limit = LIST_PAGE.resolve(q.limit)?;
     let states: &[StudyState] = match q.status {
         None => &[],
         Some(StudyStatus::Queued | StudyStatus::Running) => &[StudyState::Active, StudyState::Finalizing],
@@ -545,10 +543,7 @@ async fn study_runs(
     let (_, plan) = plan_for(&st, id).await?;
     let variant = q.variant.as_deref().map(|v| variant_index(&plan, v)).transpose()?;
     let sort = parse_sort(q.sort.as_deref())?;
-    let limit = q.limit.unwrap_or(100);
-    if !(1..=100_000).contains(&limit) {
-        return Err(ApiError::bad_request("invalid-query", format!("limit must be in [1, 100000]; got {limit}")));
-    }
+    let limit = RUNS_PAGE.resolve(q.limit)?;
     let offset: usize = match &q.cursor {
         None => 0,
         Some(c) => {

@@ -7,7 +7,42 @@ use serde_json::value::RawValue;
 use utoipa::{IntoParams, ToSchema};
 use uuid::Uuid;
 
+use crate::api::error::ApiError;
 use crate::store::{ExperimentRow, Status, StoreError};
+
+/// The page size of a list, `limit`: absent means `default`, allowed 1 to `max`. Each list's query type publishes
+/// both in its schema from the same constant (`#[param(maximum = …, default = …)]`) that its handler checks with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PageSize {
+    pub default: u32,
+    pub max: u32,
+}
+
+impl PageSize {
+    /// The page size of `limit`, or a 400 problem that names `limit` and its range.
+    pub fn resolve(self, limit: Option<u32>) -> Result<u32, ApiError> {
+        let limit = limit.unwrap_or(self.default);
+        if (1..=self.max).contains(&limit) {
+            Ok(limit)
+        } else {
+            Err(ApiError::bad_request("invalid-query", format!("limit must be in [1, {}]; got {limit}", self.max)))
+        }
+    }
+}
+
+/// Page size of `GET /experiments`, `GET /models` and `GET /studies`.
+pub const LIST_PAGE: PageSize = PageSize { default: 20, max: 100 };
+/// Page size of `GET /studies/{id}/runs`.
+pub const RUNS_PAGE: PageSize = PageSize { default: 100, max: 100_000 };
+
+// For utoipa's `default = …`, which calls a function (it takes no constant there, nor one in `maximum`, where the
+// attributes carry literals that tests/integration/defaults.rs checks against these constants).
+pub(crate) fn list_page_default() -> u32 {
+    LIST_PAGE.default
+}
+pub(crate) fn runs_page_default() -> u32 {
+    RUNS_PAGE.default
+}
 
 /// An experiment: its spec, where it is in its life, and its result once finished.
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
@@ -142,8 +177,8 @@ pub struct ListQuery {
     pub controller: Option<ControllerType>,
     /// Only the children of this study.
     pub study: Option<Uuid>,
-    /// Page size, 1 to 100. Default 20.
-    #[param(minimum = 1, maximum = 100)]
+    /// Page size.
+    #[param(minimum = 1, maximum = 100, default = list_page_default)]
     pub limit: Option<u32>,
     /// The `next_cursor` of the previous page.
     pub cursor: Option<Uuid>,
@@ -166,7 +201,7 @@ pub enum TrajectoryFormat {
 pub struct TrajectoryQuery {
     /// At most this many rows (≥ 2). The rows are split into `max_points / 2` buckets of consecutive samples and
     /// each bucket keeps, for every column, its minimum and its maximum in time order, so peaks and chattering
-    /// stay visible. Absent, or not less than the number of rows: full resolution.
+    /// stay visible. Default: every row (full resolution), as with any value not less than the number of rows.
     #[param(minimum = 2, maximum = 10_000_000)]
     pub max_points: Option<u32>,
     /// `json` (default) or `csv`.

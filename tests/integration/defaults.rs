@@ -370,3 +370,62 @@ fn published_defaults_are_what_the_parser_fills_in() {
         "{failures:?}"
     );
 }
+
+/// The optional numeric query parameters of every operation: (operation, name, schema, description).
+fn numeric_query_parameters(doc: &Value) -> Vec<(String, String, &Value, String)> {
+    let mut out = vec![];
+    for (path, ops) in doc["paths"].as_object().expect("paths") {
+        for (method, op) in ops.as_object().expect("operations") {
+            for param in op.get("parameters").and_then(Value::as_array).into_iter().flatten() {
+                let required = param.get("required").and_then(Value::as_bool).unwrap_or(false);
+                if param["in"] == "query" && !required && numeric(doc, &param["schema"]) {
+                    let name = param["name"].as_str().expect("a parameter's name").to_owned();
+                    out.push((format!("{method} {path}"), name, &param["schema"], description(param).to_owned()));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The same rule for the query parameters (page sizes, point counts, the bands' cell): each publishes its default,
+/// or says in words what its absence means; and the page sizes and the poses' count publish the constants their
+/// handlers check against (utoipa takes literals for `maximum`, so these are the guard against two numbers
+/// drifting apart).
+#[test]
+fn every_optional_numeric_query_parameter_publishes_its_default_and_range() {
+    use foftsim::api::poses::{POSES_DEFAULT, POSES_MAX, POSES_MIN};
+    use foftsim::api::types::{LIST_PAGE, RUNS_PAGE};
+    let doc = doc();
+    let params = numeric_query_parameters(&doc);
+    assert!(
+        params.len() >= 7,
+        "numeric query parameters: {:?}",
+        params.iter().map(|p| (&p.0, &p.1)).collect::<Vec<_>>()
+    );
+    let missing: Vec<String> = params
+        .iter()
+        .filter(|(_, _, schema, text)| schema.get("default").is_none_or(Value::is_null) && !text.contains("Default: "))
+        .map(|(op, name, _, text)| format!("{op} ?{name}: {text:?}"))
+        .collect();
+    assert!(missing.is_empty(), "query parameters without a default:\n{}", missing.join("\n"));
+
+    let mut limits = 0;
+    for (op, name, schema, _) in &params {
+        let expected = match (op.as_str(), name.as_str()) {
+            ("get /studies/{id}/runs", "limit") => Some((1, RUNS_PAGE.max, RUNS_PAGE.default)),
+            (_, "limit") => Some((1, LIST_PAGE.max, LIST_PAGE.default)),
+            ("get /experiments/{id}/poses", "max_points") => Some((POSES_MIN, POSES_MAX, POSES_DEFAULT)),
+            _ => None,
+        };
+        if let Some((min, max, default)) = expected {
+            limits += 1;
+            assert_eq!(
+                (&schema["minimum"], &schema["maximum"], &schema["default"]),
+                (&json!(min), &json!(max), &json!(default)),
+                "{op} ?{name}: the published minimum, maximum and default are not the handler's"
+            );
+        }
+    }
+    assert_eq!(limits, 5, "four lists' limit and the poses' max_points");
+}
