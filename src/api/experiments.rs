@@ -169,7 +169,12 @@ async fn submit_experiment(
             Err(match e.unavailable() {
                 Some(why) => {
                     tracing::warn!(error = %e, "submission refused: the database cannot store it");
-                    ApiError::Unavailable(format!("{why}; nothing was accepted"))
+                    // Not "nothing was stored": an error at COMMIT (a connection lost then) can hide a commit that
+                    // happened, so the message points to the retry that is safe either way.
+                    ApiError::Unavailable(format!(
+                        "{why}; the submission is most likely not stored (an error at its commit can hide one that \
+                         was): retry with the same Idempotency-Key, which cannot store it twice"
+                    ))
                 }
                 None => e.into(),
             })

@@ -362,6 +362,8 @@ async fn postgres_readyz_names_the_sqlstate_and_the_schema_version() {
     let p = assert_problem(app.submit(&short_spec()).await, 503).await;
     let detail = p["detail"].as_str().expect("detail");
     assert!(detail.contains("SQLSTATE 25006") && detail.contains("read_only_sql_transaction"), "{p}");
+    // It names the retry that is safe whether or not a commit happened behind the error.
+    assert!(detail.contains("retry with the same Idempotency-Key"), "{p}");
     assert_eq!(app.get_json("/healthz").await.0, 200);
     let (_, list) = app.get_json("/experiments").await;
     assert_eq!(list["items"], json!([]), "nothing was accepted");
