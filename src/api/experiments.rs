@@ -12,7 +12,7 @@ use uuid::Uuid;
 use super::AppState;
 use super::error::{ApiError, ExperimentNotFound, InvalidId, Problem, Unauthorized};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
-use super::types::{Experiment, ExperimentList, LIST_PAGE, ListQuery, SubmitHeaders};
+use super::types::{Experiment, ExperimentList, LIST_PAGE, ListQuery, SubmitHeaders, close_page};
 use crate::spec::ExperimentSpec;
 use crate::store::experiments::{CancelOutcome, DeleteOutcome};
 use crate::store::{self as db, ListFilter, NewExperiment, Status, StoreError};
@@ -226,12 +226,7 @@ async fn list_experiments(
         limit: limit + 1,
     };
     let mut rows = st.store.list_experiments(&filter).await?;
-    let next_cursor = if rows.len() > limit as usize {
-        rows.truncate(limit as usize);
-        rows.last().map(|r| r.id.to_string())
-    } else {
-        None
-    };
+    let next_cursor = close_page(&mut rows, limit, |r| r.id.to_string());
     let items = rows
         .into_iter()
         .map(|row| {

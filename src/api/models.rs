@@ -17,7 +17,7 @@ use uuid::Uuid;
 use super::AppState;
 use super::error::{ApiError, ModelNotFound, Problem, Unauthorized};
 use super::extract::{ApiPath, ApiQuery, read_body};
-use super::types::LIST_PAGE;
+use super::types::{LIST_PAGE, close_page};
 use crate::registry::{self, MAX_NAME_CHARS, MAX_URDF_BYTES, ModelSummary};
 use crate::spec::FieldError;
 use crate::store::models::{DeleteModel, InsertModel, ModelRow, NewModel, content_hash};
@@ -404,12 +404,7 @@ async fn list_models(
             items.push(stored_model(row)?);
         }
     }
-    let next_cursor = if items.len() > limit as usize {
-        items.truncate(limit as usize);
-        items.last().map(|m| m.id.clone())
-    } else {
-        None
-    };
+    let next_cursor = close_page(&mut items, limit, |m| m.id.clone());
     Ok(Json(ModelList { items, next_cursor }))
 }
 

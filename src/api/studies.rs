@@ -371,32 +371,30 @@ async fn list_studies(
         Some(StudyStatus::Failed) => &[StudyState::Failed],
         Some(StudyStatus::Cancelled) => &[StudyState::Cancelled],
     };
-    // Queued and running share a stored state; fetch more and filter by the derived status.
-    let mut items = Vec::new();
+    // Queued and running share a stored state, so rows are filtered by the derived status after reading. Each
+    // read asks for one row more than the page still needs: a row adds at most one item, so the page can only
+    // fill at the last row taken, and the extra row says whether any is left after it.
+    let limit = limit as usize;
+    let mut items = Vec::with_capacity(limit);
     let mut before = q.cursor;
-    let mut next_cursor = None;
     loop {
-        let rows = st.store.list_studies(states, before, limit + 1).await?;
-        let more = rows.len() > limit as usize;
-        for row in rows.into_iter().take(limit as usize) {
+        let need = limit - items.len();
+        let rows = st.store.list_studies(states, before, u32::try_from(need + 1).unwrap_or(u32::MAX)).await?;
+        let more = rows.len() > need;
+        for row in rows.into_iter().take(need) {
             before = Some(row.id);
             let s = to_study(&st, row, false).await?;
             if q.status.is_none_or(|want| want == s.status) {
                 items.push(s);
             }
-            if items.len() == limit as usize {
-                break;
-            }
-        }
-        if items.len() == limit as usize {
-            next_cursor = more.then(|| before.map(|b| b.to_string())).flatten();
-            break;
         }
         if !more {
-            break;
+            return Ok(Json(StudyList { items, next_cursor: None }));
+        }
+        if items.len() == limit {
+            return Ok(Json(StudyList { items, next_cursor: before.map(|b| b.to_string()) }));
         }
     }
-    Ok(Json(StudyList { items, next_cursor }))
 }
 
 /// Get a study: definition, status, counts per status, progress, and the summary once finished.

@@ -30,6 +30,18 @@ impl PageSize {
     }
 }
 
+/// Ends a page read with one row more than `limit`: when that extra row came, drops it and answers the cursor of the
+/// page's last item (the lists continue after it), else `None`, the last page.
+pub fn close_page<T>(items: &mut Vec<T>, limit: u32, cursor_of: impl Fn(&T) -> String) -> Option<String> {
+    let limit = limit as usize;
+    if items.len() > limit {
+        items.truncate(limit);
+        items.last().map(cursor_of)
+    } else {
+        None
+    }
+}
+
 /// Page size of `GET /experiments`, `GET /models` and `GET /studies`.
 pub const LIST_PAGE: PageSize = PageSize { default: 20, max: 100 };
 /// Page size of `GET /studies/{id}/runs`.

@@ -290,3 +290,45 @@ async fn cancelling_the_last_queued_child_on_its_own_finalises_the_study() {
     assert_eq!((s["counts"]["succeeded"].clone(), s["counts"]["cancelled"].clone()), (json!(1), json!(1)));
     assert_eq!(s["summary"]["counts"]["cancelled"], 1, "{s}");
 }
+
+/// Queued and running studies share one stored state, so `GET /studies` filters them by the derived status after
+/// reading. Following `next_cursor` through either filter, at every page size, must still list each matching study
+/// once, newest first (a page that filled before the end of its read once answered no cursor and lost the rest).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn paging_a_status_filter_lists_every_matching_study_once() {
+    let app = spawn_app().await;
+    // Oldest first: three running studies (one child cancelled, the other queued), then a queued one.
+    let mut studies = Vec::new();
+    for running in [true, true, true, false] {
+        let id = submit_study(&app, &monte_carlo(1, "none")).await["id"].as_str().expect("id").to_owned();
+        if running {
+            let (_, runs) = app.get_json(&format!("/studies/{id}/runs?limit=1")).await;
+            let child = runs["items"][0]["experiment_id"].as_str().expect("child").to_owned();
+            let res = app.client.post(app.url(&format!("/experiments/{child}/cancel"))).send().await.expect("request");
+            assert_eq!(res.status(), 200);
+        }
+        studies.push((id, running));
+    }
+    for (status, running) in [("running", true), ("queued", false)] {
+        let want: Vec<&str> = studies.iter().rev().filter(|s| s.1 == running).map(|s| s.0.as_str()).collect();
+        for limit in 1..=5 {
+            let mut got = Vec::new();
+            let mut cursor = String::new();
+            for _ in 0..=want.len() {
+                let (code, page) = app.get_json(&format!("/studies?status={status}&limit={limit}{cursor}")).await;
+                assert_eq!(code, 200, "{page}");
+                let items = page["items"].as_array().expect("items");
+                assert!(items.len() <= limit, "{page}");
+                for s in items {
+                    assert_eq!(s["status"], status, "{s}");
+                    got.push(s["id"].as_str().expect("id").to_owned());
+                }
+                match page["next_cursor"].as_str() {
+                    Some(c) => cursor = format!("&cursor={c}"),
+                    None => break,
+                }
+            }
+            assert_eq!(got, want, "status={status}, limit={limit}");
+        }
+    }
+}
