@@ -5,10 +5,11 @@
 //! `scripts/pinocchio-venv.sh` installs; `scripts/test` puts its path in FOFTSIM_PINOCCHIO_PYTHON. Without the
 //! variable the test is skipped with a message, except under CI=true, where it fails.
 
+use std::ffi::OsString;
 use std::path::Path;
 use std::process::Command;
 
-use foftsim_sim::rigid::Workspace;
+use foftsim_sim::rigid::{Model, Workspace};
 use foftsim_urdf::parse;
 use nalgebra::DMatrix;
 use serde_json::Value;
@@ -28,17 +29,119 @@ fn rel(a: &[f64], b: &[f64]) -> f64 {
     if scale == 0.0 { diff } else { diff / scale }
 }
 
-#[test]
-fn dynamics_agree_with_pinocchio() {
-    let Some(python) = std::env::var_os("FOFTSIM_PINOCCHIO_PYTHON") else {
+/// The python of the Pinocchio venv, or `None` (skip) outside CI when it is not set.
+fn pinocchio_python() -> Option<OsString> {
+    let python = std::env::var_os("FOFTSIM_PINOCCHIO_PYTHON");
+    if python.is_none() {
         assert!(
             std::env::var("CI").as_deref() != Ok("true"),
             "FOFTSIM_PINOCCHIO_PYTHON is not set under CI=true: run through scripts/test, which installs Pinocchio \
              (scripts/pinocchio-venv.sh) and sets it"
         );
         eprintln!("skipped: FOFTSIM_PINOCCHIO_PYTHON is not set (scripts/test sets it; see scripts/pinocchio-venv.sh)");
-        return;
-    };
+    }
+    python
+}
+
+/// What each state compares: the slice algorithms on a `Workspace`, then the hot loop's layout (`RigidPlant<N>`:
+/// `FixedModel<N>`): M, C q̇ + G, G and q̈ (Cholesky).
+const COMPARED: [&str; 10] = [
+    "rnea",
+    "crba",
+    "nle",
+    "gravity",
+    "aba",
+    "cholesky fd",
+    "fixed crba",
+    "fixed nle",
+    "fixed gravity",
+    "fixed cholesky fd",
+];
+
+/// Pinocchio's joint order (its joint names, in its order) mapped to ours.
+struct JointOrder(Vec<usize>);
+
+impl JointOrder {
+    fn new(model: &Model, joints: &Value) -> Self {
+        let pin: Vec<&str> = joints.as_array().expect("names").iter().map(|v| v.as_str().expect("a name")).collect();
+        assert_eq!(pin.len(), model.dof(), "joint count");
+        JointOrder(
+            model
+                .joint_names()
+                .iter()
+                .map(|name| pin.iter().position(|p| p == name).unwrap_or_else(|| panic!("{name} not in Pinocchio's")))
+                .collect(),
+        )
+    }
+
+    /// A vector of Pinocchio's, in our joint order.
+    fn ours(&self, v: &Value) -> Vec<f64> {
+        let v = vector(v);
+        self.0.iter().map(|&k| v[k]).collect()
+    }
+}
+
+/// The worst relative ∞-norm of each of [`COMPARED`] over a reference's seeded states (each with Pinocchio's RNEA,
+/// CRBA, nonlinear effects, gravity and ABA).
+fn worst_over_states(model: &Model, order: &JointOrder, states: &Value) -> [f64; 10] {
+    let n = model.dof();
+    let (ours, perm) = (|v: &Value| order.ours(v), &order.0);
+    let mut ws = Workspace::new(model);
+    let mut worst = [0.0f64; 10];
+    for s in states.as_array().expect("states") {
+        let (q, dq, ddq, tau) = (ours(&s["q"]), ours(&s["dq"]), ours(&s["ddq"]), ours(&s["tau"]));
+        let rows: Vec<Vec<f64>> = s["crba"].as_array().expect("rows").iter().map(vector).collect();
+        let pin_m: Vec<f64> = (0..n * n).map(|k| rows[perm[k / n]][perm[k % n]]).collect();
+        let (rnea, nle, gravity, aba) = (ours(&s["rnea"]), ours(&s["nle"]), ours(&s["gravity"]), ours(&s["aba"]));
+        let mut got = Vec::with_capacity(COMPARED.len());
+        let mut out = vec![0.0; n];
+        model.rnea(&mut ws, &q, &dq, &ddq, &mut out);
+        got.push(rel(&out, &rnea));
+        let mut m = DMatrix::zeros(n, n);
+        model.crba(&mut ws, &q, &mut m);
+        got.push(rel(&(0..n * n).map(|k| m[(k / n, k % n)]).collect::<Vec<_>>(), &pin_m));
+        model.nonlinear_effects(&mut ws, &q, &dq, &mut out);
+        got.push(rel(&out, &nle));
+        model.gravity(&mut ws, &q, &mut out);
+        got.push(rel(&out, &gravity));
+        model.aba(&mut ws, &q, &dq, &tau, &mut out);
+        got.push(rel(&out, &aba));
+        model.forward_dynamics_cholesky(&mut ws, &q, &dq, &tau, &mut out);
+        got.push(rel(&out, &aba));
+        let fixed = match n {
+            2 => fixed_plant::<2>(model, &q, &dq, &tau),
+            6 => fixed_plant::<6>(model, &q, &dq, &tau),
+            9 => fixed_plant::<9>(model, &q, &dq, &tau),
+            n => panic!("no fixed-layout instance for {n} joints"),
+        };
+        for (f, want) in fixed.iter().zip([&pin_m, &nle, &gravity, &aba]) {
+            got.push(rel(f, want));
+        }
+        // `f64::max` would drop a NaN; this keeps one, so that the tolerance check fails on it.
+        for (w, g) in worst.iter_mut().zip(got) {
+            if !w.is_nan() && (g.is_nan() || g > *w) {
+                *w = g;
+            }
+        }
+    }
+    worst
+}
+
+/// "label value, …" for a printed line, and the labels above [`TOLERANCE`] (or NaN).
+fn report(worst: &[f64; 10]) -> (String, Vec<String>) {
+    let line = COMPARED.iter().zip(worst).map(|(l, w)| format!("{l} {w:.1e}")).collect::<Vec<_>>().join(", ");
+    let above = COMPARED
+        .iter()
+        .zip(worst)
+        .filter(|(_, w)| w.is_nan() || **w > TOLERANCE)
+        .map(|(l, w)| format!("{l} {w:e}"))
+        .collect();
+    (line, above)
+}
+
+#[test]
+fn dynamics_agree_with_pinocchio() {
+    let Some(python) = pinocchio_python() else { return };
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let paths: Vec<_> = MODELS.iter().map(|m| root.join(format!("models/{m}.urdf"))).collect();
     let output = Command::new(&python)
@@ -54,75 +157,17 @@ fn dynamics_agree_with_pinocchio() {
     for (entry, path) in reference["models"].as_array().expect("models").iter().zip(&paths) {
         let text = std::fs::read_to_string(path).expect("the model file");
         let urdf = parse(&text).expect("a valid URDF");
-        let model = &urdf.model;
-        let n = model.dof();
-        // Pinocchio's joint order → ours.
-        let pin_names: Vec<&str> =
-            entry["joints"].as_array().expect("names").iter().map(|v| v.as_str().expect("a name")).collect();
-        let perm: Vec<usize> = model
-            .joint_names()
-            .iter()
-            .map(|name| {
-                pin_names.iter().position(|p| p == name).unwrap_or_else(|| panic!("{name} not in Pinocchio's model"))
-            })
-            .collect();
-        assert_eq!(pin_names.len(), n, "{}: joint count", path.display());
-        let ours = |v: &Value| -> Vec<f64> {
-            let v = vector(v);
-            perm.iter().map(|&k| v[k]).collect()
-        };
-        let mut ws = Workspace::new(model);
-        let mut worst = [0.0f64; 6];
-        // The hot loop's layout (`RigidPlant<N>`: `FixedModel<N>`): M, C q̇ + G, G and q̈ (Cholesky).
-        let mut worst_fixed = [0.0f64; 4];
-        for s in entry["states"].as_array().expect("states") {
-            let (q, dq, ddq, tau) = (ours(&s["q"]), ours(&s["dq"]), ours(&s["ddq"]), ours(&s["tau"]));
-            let mut out = vec![0.0; n];
-            model.rnea(&mut ws, &q, &dq, &ddq, &mut out);
-            worst[0] = worst[0].max(rel(&out, &ours(&s["rnea"])));
-            let rows: Vec<Vec<f64>> = s["crba"].as_array().expect("rows").iter().map(vector).collect();
-            let pin_m: Vec<f64> = (0..n * n).map(|k| rows[perm[k / n]][perm[k % n]]).collect();
-            let mut m = DMatrix::zeros(n, n);
-            model.crba(&mut ws, &q, &mut m);
-            let our_m: Vec<f64> = (0..n * n).map(|k| m[(k / n, k % n)]).collect();
-            worst[1] = worst[1].max(rel(&our_m, &pin_m));
-            model.nonlinear_effects(&mut ws, &q, &dq, &mut out);
-            worst[2] = worst[2].max(rel(&out, &ours(&s["nle"])));
-            model.gravity(&mut ws, &q, &mut out);
-            worst[3] = worst[3].max(rel(&out, &ours(&s["gravity"])));
-            model.aba(&mut ws, &q, &dq, &tau, &mut out);
-            worst[4] = worst[4].max(rel(&out, &ours(&s["aba"])));
-            model.forward_dynamics_cholesky(&mut ws, &q, &dq, &tau, &mut out);
-            worst[5] = worst[5].max(rel(&out, &ours(&s["aba"])));
-            let fixed = match n {
-                2 => fixed_plant::<2>(model, &q, &dq, &tau),
-                6 => fixed_plant::<6>(model, &q, &dq, &tau),
-                9 => fixed_plant::<9>(model, &q, &dq, &tau),
-                n => panic!("no fixed-layout instance for {n} joints"),
-            };
-            let expected = [pin_m.clone(), ours(&s["nle"]), ours(&s["gravity"]), ours(&s["aba"])];
-            for (w, (got, want)) in worst_fixed.iter_mut().zip(fixed.iter().zip(&expected)) {
-                *w = w.max(rel(got, want));
-            }
-        }
-        let labels = ["rnea", "crba", "nle", "gravity", "aba", "cholesky fd"];
-        let line: Vec<String> = labels.iter().zip(worst).map(|(l, w)| format!("{l} {w:.1e}")).collect();
-        println!("{:16} ({n} joints) worst relative ∞-norm: {}", urdf.name, line.join(", "));
-        let fixed_labels = ["fixed crba", "fixed nle", "fixed gravity", "fixed cholesky fd"];
-        let line: Vec<String> = fixed_labels.iter().zip(worst_fixed).map(|(l, w)| format!("{l} {w:.1e}")).collect();
-        println!("{:16} ({n} joints) the hot loop's layout: {}", urdf.name, line.join(", "));
-        for (l, &w) in labels.iter().chain(&fixed_labels).zip(worst.iter().chain(&worst_fixed)) {
-            if w.is_nan() || w > TOLERANCE {
-                failures.push(format!("{}: {l} {w:e}", urdf.name));
-            }
-        }
+        let worst = worst_over_states(&urdf.model, &JointOrder::new(&urdf.model, &entry["joints"]), &entry["states"]);
+        let (line, above) = report(&worst);
+        println!("{:16} ({} joints) worst relative ∞-norm: {line}", urdf.name, urdf.model.dof());
+        failures.extend(above.into_iter().map(|a| format!("{}: {a}", urdf.name)));
     }
     assert!(failures.is_empty(), "above {TOLERANCE:e}: {failures:?}");
 }
 
 /// M (row-major), C q̇ + G, G and q̈ = M⁻¹(τ − C q̇ − G) from the integrator's plant (`RigidPlant<N>`, the fixed
 /// layout), at one state given in our joint order.
-fn fixed_plant<const N: usize>(model: &foftsim_sim::rigid::Model, q: &[f64], dq: &[f64], tau: &[f64]) -> [Vec<f64>; 4] {
+fn fixed_plant<const N: usize>(model: &Model, q: &[f64], dq: &[f64], tau: &[f64]) -> [Vec<f64>; 4] {
     use foftsim_sim::plant::Plant;
     use foftsim_sim::rigid::RigidPlant;
     use nalgebra::SVector;
@@ -142,14 +187,10 @@ fn fixed_plant<const N: usize>(model: &foftsim_sim::rigid::Model, q: &[f64], dq:
 /// joints below `panda_link7`). To ≤ 1e-10 relative, as the nominal models.
 #[test]
 fn mismatch_agrees_with_pinocchio() {
+    use foftsim_sim::rigid::Inertia;
     use foftsim_sim::rigid::model::LinkChange;
-    use foftsim_sim::rigid::{Inertia, Model};
     use nalgebra::{Matrix3, Vector3};
-    let Some(python) = std::env::var_os("FOFTSIM_PINOCCHIO_PYTHON") else {
-        assert!(std::env::var("CI").as_deref() != Ok("true"), "FOFTSIM_PINOCCHIO_PYTHON is not set under CI=true");
-        eprintln!("skipped: FOFTSIM_PINOCCHIO_PYTHON is not set (scripts/test sets it; see scripts/pinocchio-venv.sh)");
-        return;
-    };
+    let Some(python) = pinocchio_python() else { return };
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     // (model, payload (link, mass, com, [ixx, iyy, izz, ixy, ixz, iyz]), scales (link, mass?, factor)).
     type Case<'a> = (&'a str, (&'a str, f64, [f64; 3], [f64; 6]), &'a [(&'a str, bool, f64)]);
@@ -189,57 +230,15 @@ fn mismatch_agrees_with_pinocchio() {
                 "{name}: the payload's mass"
             );
         }
-        let n = model.dof();
-        let pin_names: Vec<&str> =
-            reference["joints"].as_array().expect("names").iter().filter_map(Value::as_str).collect();
-        let perm: Vec<usize> =
-            model.joint_names().iter().map(|j| pin_names.iter().position(|p| p == j).expect("joint")).collect();
-        let ours = |v: &Value| -> Vec<f64> {
-            let v = vector(v);
-            perm.iter().map(|&k| v[k]).collect()
-        };
-        let mut ws = Workspace::new(&model);
-        let mut worst = [0.0f64; 9];
-        for s in reference["states"].as_array().expect("states") {
-            let (q, dq, ddq, tau) = (ours(&s["q"]), ours(&s["dq"]), ours(&s["ddq"]), ours(&s["tau"]));
-            let mut out = vec![0.0; n];
-            model.rnea(&mut ws, &q, &dq, &ddq, &mut out);
-            worst[0] = worst[0].max(rel(&out, &ours(&s["rnea"])));
-            let rows: Vec<Vec<f64>> = s["crba"].as_array().expect("rows").iter().map(vector).collect();
-            let pin_m: Vec<f64> = (0..n * n).map(|k| rows[perm[k / n]][perm[k % n]]).collect();
-            let mut m = DMatrix::zeros(n, n);
-            model.crba(&mut ws, &q, &mut m);
-            worst[1] = worst[1].max(rel(&(0..n * n).map(|k| m[(k / n, k % n)]).collect::<Vec<_>>(), &pin_m));
-            let pin_m = pin_m.clone();
-            model.nonlinear_effects(&mut ws, &q, &dq, &mut out);
-            worst[2] = worst[2].max(rel(&out, &ours(&s["nle"])));
-            model.gravity(&mut ws, &q, &mut out);
-            worst[3] = worst[3].max(rel(&out, &ours(&s["gravity"])));
-            model.aba(&mut ws, &q, &dq, &tau, &mut out);
-            worst[4] = worst[4].max(rel(&out, &ours(&s["aba"])));
-            // The integrator's plant (the fixed layout) of the changed model.
-            let fixed = match n {
-                6 => fixed_plant::<6>(&model, &q, &dq, &tau),
-                9 => fixed_plant::<9>(&model, &q, &dq, &tau),
-                n => panic!("no fixed-layout instance for {n} joints"),
-            };
-            let expected = [pin_m, ours(&s["nle"]), ours(&s["gravity"]), ours(&s["aba"])];
-            for (w, (got, want)) in worst[5..].iter_mut().zip(fixed.iter().zip(&expected)) {
-                *w = w.max(rel(got, want));
-            }
-        }
-        let line: Vec<String> =
-            ["rnea", "crba", "nle", "gravity", "aba", "fixed crba", "fixed nle", "fixed gravity", "fixed fd"]
-                .iter()
-                .zip(worst)
-                .map(|(l, w)| format!("{l} {w:.1e}"))
-                .collect();
-        println!("{name} with its mismatch: worst relative ∞-norm: {}", line.join(", "));
-        assert!(worst.iter().all(|w| *w <= TOLERANCE), "{name}: {line:?} above {TOLERANCE:e}");
+        let order = JointOrder::new(&model, &reference["joints"]);
+        let worst = worst_over_states(&model, &order, &reference["states"]);
+        let (line, above) = report(&worst);
+        println!("{name} with its mismatch: worst relative ∞-norm: {line}");
+        assert!(above.is_empty(), "{name}: above {TOLERANCE:e}: {above:?}");
         // And the mismatch matters: the nominal model is far from Pinocchio's changed one.
         let s = &reference["states"][0];
-        let mut g = vec![0.0; n];
-        urdf.model.gravity(&mut Workspace::new(&urdf.model), &ours(&s["q"]), &mut g);
-        assert!(rel(&g, &ours(&s["gravity"])) > 1e-3, "{name}: the nominal gravity is not the changed one");
+        let mut g = vec![0.0; model.dof()];
+        urdf.model.gravity(&mut Workspace::new(&urdf.model), &order.ours(&s["q"]), &mut g);
+        assert!(rel(&g, &order.ours(&s["gravity"])) > 1e-3, "{name}: the nominal gravity is not the changed one");
     }
 }
