@@ -181,18 +181,21 @@ pub const DEFAULT_MAX_FULL_READS: u16 = 4;
 /// migration is that of the SQL text, so databases migrated by an earlier build open unchanged. Written out rather
 /// than by the `migrate!` macro, which needs sqlx's `macros` feature and, with it, a second build of SQLite;
 /// a test compares this list with the directory, so a new file cannot be forgotten.
-pub static MIGRATOR: LazyLock<Migrator> = LazyLock::new(|| {
+pub static MIGRATOR: LazyLock<Migrator> = LazyLock::new(|| embedded_migrator(MIGRATIONS));
+
+/// The migrator of embedded (version, description, SQL) files, as `migrate!` builds it: a file that starts with
+/// `-- no-transaction` runs outside a transaction. Serves SQLite's `MIGRATIONS` and PostgreSQL's.
+pub(crate) fn embedded_migrator(files: &[(i64, &'static str, &'static str)]) -> Migrator {
     Migrator::with_migrations(
-        MIGRATIONS
+        files
             .iter()
             .map(|&(version, description, sql)| {
-                // `-- no-transaction` opts a file out of its transaction, as with `migrate!`.
                 let no_tx = sql.starts_with("-- no-transaction");
                 Migration::new(version, description.into(), MigrationType::Simple, sql.into_sql_str(), no_tx)
             })
             .collect(),
     )
-});
+}
 
 /// (version, description, SQL) of every file in `migrations/`, in order.
 const MIGRATIONS: &[(i64, &str, &str)] = &[
@@ -371,32 +374,42 @@ fn fmt_time(t: chrono::DateTime<chrono::Utc>) -> String {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// `MIGRATIONS` is the directory, file for file: version and description from the name, as `migrate!` derives
     /// them (`0003_trajectory_chunks.sql` → 3, "trajectory chunks"), and the same bytes.
     #[test]
     fn embedded_migrations_are_the_migrations_directory() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("migrations");
-        let mut files: Vec<(i64, String, String)> = std::fs::read_dir(&dir)
-            .expect("read migrations/")
+        assert_embedded_migrations_are_the_directory("migrations", MIGRATIONS, &MIGRATOR);
+    }
+
+    /// `migrations` lists every `.sql` file of the repository's `dir`, in order, with the same bytes, and `migrator`
+    /// records for each the checksum sqlx compares on every start: SHA-384 of the SQL text, as `migrate!` computed
+    /// it, so a database migrated by an earlier build still opens.
+    pub(crate) fn assert_embedded_migrations_are_the_directory(
+        dir: &str,
+        migrations: &[(i64, &str, &str)],
+        migrator: &Migrator,
+    ) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(dir);
+        let mut files: Vec<(i64, String, String)> = std::fs::read_dir(&path)
+            .unwrap_or_else(|e| panic!("read {dir}/: {e}"))
             .map(|entry| {
                 let name = entry.expect("directory entry").file_name().into_string().expect("UTF-8 file name");
                 let stem = name.strip_suffix(".sql").unwrap_or_else(|| panic!("{name}: not a .sql file"));
                 let (version, description) = stem.split_once('_').unwrap_or_else(|| panic!("{name}: no `_`"));
-                let sql = std::fs::read_to_string(dir.join(&name)).expect("read a migration");
+                let sql = std::fs::read_to_string(path.join(&name)).expect("read a migration");
                 (version.parse().expect("numeric version"), description.replace('_', " "), sql)
             })
             .collect();
         files.sort();
         let embedded: Vec<(i64, String, String)> =
-            MIGRATIONS.iter().map(|&(v, d, sql)| (v, d.to_owned(), sql.to_owned())).collect();
-        assert_eq!(embedded, files, "store::MIGRATIONS must list every file of migrations/, in order");
-        // What sqlx records per applied migration, and compares on every start: SHA-384 of the SQL text, as
-        // `migrate!` computed it, so a database migrated by an earlier build still opens.
+            migrations.iter().map(|&(v, d, sql)| (v, d.to_owned(), sql.to_owned())).collect();
+        assert_eq!(embedded, files, "the embedded list must name every file of {dir}/, in order");
         use sha2::Digest as _;
-        for (m, (version, _, sql)) in MIGRATOR.iter().zip(&files) {
+        assert_eq!(migrator.iter().count(), files.len());
+        for (m, (version, _, sql)) in migrator.iter().zip(&files) {
             assert_eq!(m.version, *version);
             assert_eq!(&*m.checksum, &sha2::Sha384::digest(sql.as_bytes())[..], "checksum of migration {version}");
         }

@@ -27,25 +27,15 @@ use std::str::FromStr;
 use std::sync::LazyLock;
 use std::time::Duration;
 
-use sqlx::migrate::{Migration, MigrationType, Migrator};
-use sqlx::{SqlSafeStr as _, Transaction};
+use sqlx::Transaction;
+use sqlx::migrate::Migrator;
 use sqlx_postgres::{PgConnectOptions, PgPool, PgPoolOptions, Postgres};
 
 use super::StoreError;
 
 /// The migrations of `migrations_pg/`, embedded as `store::MIGRATOR` embeds `migrations/` (the same checksum:
 /// SHA-384 of the SQL text; a test keeps the list equal to the directory).
-pub static MIGRATOR: LazyLock<Migrator> = LazyLock::new(|| {
-    Migrator::with_migrations(
-        MIGRATIONS
-            .iter()
-            .map(|&(version, description, sql)| {
-                let no_tx = sql.starts_with("-- no-transaction");
-                Migration::new(version, description.into(), MigrationType::Simple, sql.into_sql_str(), no_tx)
-            })
-            .collect(),
-    )
-});
+pub static MIGRATOR: LazyLock<Migrator> = LazyLock::new(|| super::embedded_migrator(MIGRATIONS));
 
 /// (version, description, SQL) of every file in `migrations_pg/`, in order.
 const MIGRATIONS: &[(i64, &str, &str)] = &[
@@ -237,33 +227,12 @@ pub fn is_postgres_url(url: &str) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use std::path::Path;
-
     use super::*;
 
     /// `MIGRATIONS` is `migrations_pg/`, file for file, with the checksums sqlx records (as for SQLite's list).
     #[test]
     fn embedded_migrations_are_the_migrations_pg_directory() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("migrations_pg");
-        let mut files: Vec<(i64, String, String)> = std::fs::read_dir(&dir)
-            .expect("read migrations_pg/")
-            .map(|entry| {
-                let name = entry.expect("directory entry").file_name().into_string().expect("UTF-8 file name");
-                let stem = name.strip_suffix(".sql").unwrap_or_else(|| panic!("{name}: not a .sql file"));
-                let (version, description) = stem.split_once('_').unwrap_or_else(|| panic!("{name}: no `_`"));
-                let sql = std::fs::read_to_string(dir.join(&name)).expect("read a migration");
-                (version.parse().expect("numeric version"), description.replace('_', " "), sql)
-            })
-            .collect();
-        files.sort();
-        let embedded: Vec<(i64, String, String)> =
-            MIGRATIONS.iter().map(|&(v, d, sql)| (v, d.to_owned(), sql.to_owned())).collect();
-        assert_eq!(embedded, files, "store::pg::MIGRATIONS must list every file of migrations_pg/, in order");
-        use sha2::Digest as _;
-        for (m, (version, _, sql)) in MIGRATOR.iter().zip(&files) {
-            assert_eq!(m.version, *version);
-            assert_eq!(&*m.checksum, &sha2::Sha384::digest(sql.as_bytes())[..], "checksum of migration {version}");
-        }
+        crate::store::tests::assert_embedded_migrations_are_the_directory("migrations_pg", MIGRATIONS, &MIGRATOR);
     }
 
     #[test]
