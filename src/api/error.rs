@@ -61,6 +61,11 @@ pub struct Unauthorized(pub Problem);
 #[response(description = "No experiment has this id.", content_type = "application/problem+json")]
 pub struct ExperimentNotFound(pub Problem);
 
+/// `404` of the routes of one study.
+#[derive(ToResponse)]
+#[response(description = "No study has this id.", content_type = "application/problem+json")]
+pub struct StudyNotFound(pub Problem);
+
 /// `404` of the routes of one model.
 #[derive(ToResponse)]
 #[response(

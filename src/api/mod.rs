@@ -88,7 +88,7 @@ pub struct Settings {
     ),
     components(
         schemas(types::ControllerType, types::TrajectoryFormat, types::ProgressEvent, studies::StudyProgressEvent, studies::RunsFormat),
-        responses(error::InvalidId, error::Unauthorized, error::ExperimentNotFound, error::ModelNotFound),
+        responses(error::InvalidId, error::Unauthorized, error::ExperimentNotFound, error::StudyNotFound, error::ModelNotFound),
     ),
     modifiers(&BearerAuth),
 )]

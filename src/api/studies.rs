@@ -20,7 +20,7 @@ use utoipa_axum::routes;
 use uuid::Uuid;
 
 use super::AppState;
-use super::error::{ApiError, InvalidId, Problem, Unauthorized};
+use super::error::{ApiError, InvalidId, Problem, StudyNotFound, Unauthorized};
 use super::extract::{ApiPath, ApiQuery, JsonBody};
 use super::types::{LIST_PAGE, RUNS_PAGE};
 use crate::jobs::studies::plan_of;
@@ -407,7 +407,7 @@ async fn list_studies(
     responses(
         (status = 200, description = "The study.", body = Study),
         (status = 400, response = InvalidId),
-        (status = 404, description = "No study has this id.", body = Problem, content_type = "application/problem+json"),
+        (status = 404, response = StudyNotFound),
     ),
 )]
 async fn get_study(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Result<Json<Study>, ApiError> {
@@ -425,7 +425,7 @@ async fn get_study(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Re
         (status = 200, description = "Cancelled.", body = Study),
         (status = 400, response = InvalidId),
         (status = 401, response = Unauthorized),
-        (status = 404, description = "No study has this id.", body = Problem, content_type = "application/problem+json"),
+        (status = 404, response = StudyNotFound),
         (status = 409, description = "The study has already finished.", body = Problem,
             content_type = "application/problem+json"),
     ),
@@ -465,7 +465,7 @@ async fn cancel_study(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) ->
         (status = 204, description = "Deleted with its children."),
         (status = 400, response = InvalidId),
         (status = 401, response = Unauthorized),
-        (status = 404, description = "No study has this id.", body = Problem, content_type = "application/problem+json"),
+        (status = 404, response = StudyNotFound),
         (status = 409, description = "The study is still running: cancel it first.", body = Problem,
             content_type = "application/problem+json"),
     ),
@@ -530,7 +530,7 @@ fn parse_sort(sort: Option<&str>) -> Result<Option<(MetricName, usize, bool)>, A
         )),
         (status = 400, description = "A query parameter is invalid.", body = Problem,
             content_type = "application/problem+json"),
-        (status = 404, description = "No study has this id.", body = Problem, content_type = "application/problem+json"),
+        (status = 404, response = StudyNotFound),
     ),
 )]
 async fn study_runs(
@@ -651,7 +651,7 @@ pub fn runs_csv(axes: &[String], runs: &[StudyRun]) -> String {
     responses(
         (status = 200, description = "The summary.", body = StudySummary),
         (status = 400, response = InvalidId),
-        (status = 404, description = "No study has this id.", body = Problem, content_type = "application/problem+json"),
+        (status = 404, response = StudyNotFound),
     ),
 )]
 async fn study_summary(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Result<Response, ApiError> {
@@ -678,7 +678,7 @@ async fn study_summary(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -
         (status = 200, description = "The bands.", body = Bands),
         (status = 400, description = "A query parameter is invalid.", body = Problem,
             content_type = "application/problem+json"),
-        (status = 404, description = "No study has this id.", body = Problem, content_type = "application/problem+json"),
+        (status = 404, response = StudyNotFound),
     ),
 )]
 async fn study_bands(
@@ -726,7 +726,7 @@ type EventStream = Sse<axum::response::sse::KeepAliveStream<ReceiverStream<Resul
             `status` event (data: Study). The schema describes one event.", content_type = "text/event-stream",
             body = crate::api::types::ServerSentEventDoc),
         (status = 400, response = InvalidId),
-        (status = 404, description = "No study has this id.", body = Problem, content_type = "application/problem+json"),
+        (status = 404, response = StudyNotFound),
     ),
 )]
 async fn study_events(State(st): State<AppState>, ApiPath(id): ApiPath<Uuid>) -> Result<EventStream, ApiError> {
