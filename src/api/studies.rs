@@ -371,28 +371,30 @@ async fn list_studies(
         Some(StudyStatus::Failed) => &[StudyState::Failed],
         Some(StudyStatus::Cancelled) => &[StudyState::Cancelled],
     };
-    // Queued and running share a stored state, so rows are filtered by the derived status after reading. Each
-    // read asks for one row more than the page still needs: a row adds at most one item, so the page can only
-    // fill at the last row taken, and the extra row says whether any is left after it.
-    let limit = limit as usize;
-    let mut items = Vec::with_capacity(limit);
+    // Queued and running share a stored state, so rows are filtered by the derived status after reading, in reads
+    // of a page and one row. A page ends at the row that fills it; it has a next page when rows are left after that
+    // row, in this read or (when the read came back full) beyond it.
+    let batch = limit + 1;
+    let mut items = Vec::with_capacity(limit as usize);
     let mut before = q.cursor;
     loop {
-        let need = limit - items.len();
-        let rows = st.store.list_studies(states, before, u32::try_from(need + 1).unwrap_or(u32::MAX)).await?;
-        let more = rows.len() > need;
-        for row in rows.into_iter().take(need) {
+        let rows = st.store.list_studies(states, before, batch).await?;
+        let read_all = rows.len() < batch as usize;
+        let mut rows = rows.into_iter();
+        for row in rows.by_ref() {
             before = Some(row.id);
             let s = to_study(&st, row, false).await?;
             if q.status.is_none_or(|want| want == s.status) {
                 items.push(s);
+                if items.len() == limit as usize {
+                    break;
+                }
             }
         }
-        if !more {
-            return Ok(Json(StudyList { items, next_cursor: None }));
-        }
-        if items.len() == limit {
-            return Ok(Json(StudyList { items, next_cursor: before.map(|b| b.to_string()) }));
+        let rest = !rows.as_slice().is_empty() || !read_all;
+        if items.len() == limit as usize || !rest {
+            let next_cursor = rest.then(|| before.map(|b| b.to_string())).flatten();
+            return Ok(Json(StudyList { items, next_cursor }));
         }
     }
 }
